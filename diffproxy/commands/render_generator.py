@@ -1,0 +1,29 @@
+"""`diffproxy render-generator`: render one generator image with given parameters."""
+
+from __future__ import annotations
+
+import argparse
+
+from .. import generators
+from ..images import save_png
+from .params_arg import parse_param_options
+
+NAME = "render-generator"
+HELP = "render one image of a generator (16-bit PNG)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("name", help="generator name")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE", help="set a parameter (repeatable)")
+    p.add_argument("--res", type=int, default=256)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-o", "--output", required=True, help="PNG file to write")
+
+
+def run(args: argparse.Namespace) -> int:
+    gen = generators.get(args.name)
+    params = parse_param_options(gen.space, args.param)
+    img = gen.render(params, res=args.res, seed=args.seed)
+    path = save_png(args.output, img, bits=16)
+    print(f"wrote {path}")
+    return 0

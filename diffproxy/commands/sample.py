@@ -1,0 +1,32 @@
+"""`diffproxy sample`: a contact sheet of random samples from a generator's artist prior."""
+
+from __future__ import annotations
+
+import argparse
+
+from .. import generators
+from ..images import grid, save_png
+from ..errors import ParamError
+
+NAME = "sample"
+HELP = "write a contact sheet of random samples of a generator"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("name", help="generator name (see `diffproxy generators`)")
+    p.add_argument("-n", type=int, default=64, help="number of samples (default 64)")
+    p.add_argument("--seed", type=int, default=0, help="sampling seed")
+    p.add_argument("--res", type=int, default=256, help="resolution of each sample")
+    p.add_argument("--prior", choices=("artist", "uniform"), default="artist")
+    p.add_argument("-o", "--output", required=True, help="PNG file to write")
+
+
+def run(args: argparse.Namespace) -> int:
+    gen = generators.get(args.name)
+    if not 1 <= args.n <= 1024:
+        raise ParamError(f"-n must be in [1, 1024], got {args.n}")
+    params = gen.space.sample(args.n, seed=args.seed, prior=args.prior)
+    images = gen.render_batch(params, res=args.res, seed=args.seed)
+    path = save_png(args.output, grid(list(images)))
+    print(f"wrote {path} ({args.n} samples of {gen.name})")
+    return 0

@@ -1,0 +1,26 @@
+"""Closed-form tile shapes evaluated at tile-local coordinates g ∈ [−1, 1]² (0 outside)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def inside(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+    return (np.abs(gx) <= 1.0) & (np.abs(gy) <= 1.0)
+
+
+def paraboloid(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+    """max(0, 1 − ‖g‖²): a dome, the Tile Generator's Paraboloid pattern."""
+    return np.maximum(0.0, 1.0 - (gx * gx + gy * gy))
+
+
+def _cubic_band(a: np.ndarray, var: float | np.ndarray) -> np.ndarray:
+    """1 inside 1 − var, then a smooth cubic fall-off 0.25t³ − 0.75t + 0.5 to 0 at |g| = 1."""
+    var = np.maximum(var, 1e-6)
+    t = np.clip((a - (1.0 - var)) / (var / 2.0) - 1.0, -1.0, 1.0)
+    return np.where(a <= 1.0 - var, 1.0, 0.25 * t**3 - 0.75 * t + 0.5) * (a <= 1.0)
+
+
+def brick(gx: np.ndarray, gy: np.ndarray, var: float | np.ndarray) -> np.ndarray:
+    """The Tile Generator's Brick pattern: a square with a bevel band of width `var` on each axis."""
+    return _cubic_band(np.abs(gx), var) * _cubic_band(np.abs(gy), var)

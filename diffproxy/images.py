@@ -1,0 +1,132 @@
+"""Image files and grids: 8/16-bit PNG writing, robust reading, contact sheets.
+
+Lives at the bottom of the layer stack (numpy + Pillow only) so that datasets, training and
+reports can all write pictures.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from PIL import Image, UnidentifiedImageError
+
+from .errors import DiffproxyError, ImageError
+
+
+def ensure_writable_dir(path: str | os.PathLike) -> Path:
+    """Create `path` (and parents) or raise a clear error if it cannot be written."""
+    p = Path(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise DiffproxyError(f"cannot create output folder '{p}': {e.strerror}") from None
+    if not os.access(p, os.W_OK):
+        raise DiffproxyError(f"output folder '{p}' is not writable")
+    return p
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write to a temporary file beside `path` and rename it into place, so readers never see half."""
+    path = Path(path)
+    ensure_writable_dir(path.parent)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def to_uint(img: np.ndarray, bits: int = 8) -> np.ndarray:
+    """[0, 1] floats → uint8 or uint16 with rounding."""
+    img = np.nan_to_num(np.asarray(img, dtype=np.float64), nan=0.0)
+    top = (1 << bits) - 1
+    return np.rint(np.clip(img, 0.0, 1.0) * top).astype(np.uint8 if bits == 8 else np.uint16)
+
+
+def save_png(path: str | os.PathLike, img: np.ndarray, bits: int = 8) -> Path:
+    """Save a [0, 1] gray (H, W) or RGB (H, W, 3) float image as PNG, atomically. 16-bit: gray only."""
+    import io
+
+    img = np.asarray(img)
+    if img.ndim == 3 and img.shape[0] in (1, 3) and img.shape[-1] not in (1, 3):
+        img = np.moveaxis(img, 0, -1)
+    if img.ndim == 3 and img.shape[-1] == 1:
+        img = img[..., 0]
+    if bits == 16:
+        if img.ndim != 2:
+            raise ImageError("16-bit PNG export supports grayscale images only")
+        pil = Image.fromarray(to_uint(img, 16))
+    else:
+        pil = Image.fromarray(to_uint(img, 8))
+    buf = io.BytesIO()
+    pil.save(buf, format="PNG")
+    atomic_write_bytes(path, buf.getvalue())
+    return Path(path)
+
+
+def load_image(path: str | os.PathLike, mode: str = "RGB") -> np.ndarray:
+    """Read an image as float32 in [0, 1]: (H, W, 3) for mode "RGB", (H, W) for "L".
+
+    Handles 8/16-bit, gray, RGBA (alpha dropped onto black) and palette images; corrupt or
+    unreadable files raise an `ImageError` naming the file.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ImageError(f"image '{p}' does not exist")
+    try:
+        with Image.open(p) as im:
+            im.load()
+            arr = _pil_to_float(im, mode)
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as e:
+        raise ImageError(f"cannot read image '{p}': {e}") from None
+    if min(arr.shape[:2]) < 1:
+        raise ImageError(f"image '{p}' is empty")
+    return arr
+
+
+def _pil_to_float(im: Image.Image, mode: str) -> np.ndarray:
+    if im.mode in ("I;16", "I;16B", "I;16L", "I"):
+        a = np.asarray(im, dtype=np.float64)
+        a = a / (65535.0 if a.max() > 255 or im.mode.startswith("I;16") else 255.0)
+        gray = np.clip(a, 0, 1).astype(np.float32)
+        return gray if mode == "L" else np.repeat(gray[..., None], 3, axis=2)
+    if im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info):
+        im = im.convert("RGBA")
+        a = np.asarray(im, dtype=np.float32) / 255.0
+        rgb = a[..., :3] * a[..., 3:4]
+    else:
+        rgb = np.asarray(im.convert("RGB"), dtype=np.float32) / 255.0
+    if mode == "L":
+        return (rgb @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)).astype(np.float32)
+    return rgb
+
+
+def grid(images: Sequence[np.ndarray], cols: int | None = None, pad: int = 2, fill: float = 1.0) -> np.ndarray:
+    """Lay equally sized gray or RGB images out in a grid (a contact sheet) with `pad` px borders."""
+    if not len(images):
+        raise ImageError("cannot make a grid of zero images")
+    ims = [np.asarray(i, dtype=np.float32) for i in images]
+    ims = [np.repeat(i[..., None], 3, axis=2) if i.ndim == 2 else i for i in ims]
+    h, w = ims[0].shape[:2]
+    cols = cols or int(np.ceil(np.sqrt(len(ims))))
+    rows = int(np.ceil(len(ims) / cols))
+    sheet = np.full((rows * (h + pad) + pad, cols * (w + pad) + pad, 3), fill, np.float32)
+    for k, im in enumerate(ims):
+        r, c = divmod(k, cols)
+        y, x = pad + r * (h + pad), pad + c * (w + pad)
+        sheet[y:y + h, x:x + w] = im
+    return sheet
+
+
+def tile(img: np.ndarray, k: int = 2) -> np.ndarray:
+    """Repeat an image k×k times (shows tileability)."""
+    reps = (k, k) + (1,) * (np.asarray(img).ndim - 2)
+    return np.tile(img, reps)
