@@ -41,9 +41,11 @@ def test_tileable_no_seam_on_the_torus(name):
     for p in g.space.sample(4, seed=1):
         img = g.render(p, 128).astype(np.float64)
         for a in (img, img.T):
-            interior = np.abs(np.diff(a, axis=1)).mean()
+            # On the torus the wrap-around step is just another column step: it may coincide with
+            # a joint, but it can be no larger than the largest step inside the image.
+            steps = np.abs(np.diff(a, axis=1)).mean(axis=0)
             seam = np.abs(a[:, 0] - a[:, -1]).mean()
-            assert seam <= 2.0 * interior + 0.02, (p, seam, interior)
+            assert seam <= steps.max() + 0.01, (p, seam, steps.max())
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -18,7 +18,7 @@ def _cubic_band(a: np.ndarray, var: float | np.ndarray) -> np.ndarray:
     """1 inside 1 − var, then a smooth cubic fall-off 0.25t³ − 0.75t + 0.5 to 0 at |g| = 1."""
     var = np.maximum(var, 1e-6)
     t = np.clip((a - (1.0 - var)) / (var / 2.0) - 1.0, -1.0, 1.0)
-    return np.where(a <= 1.0 - var, 1.0, 0.25 * t**3 - 0.75 * t + 0.5) * (a <= 1.0)
+    return np.where(a <= 1.0 - var, 1.0, 0.25 * t * t * t - 0.75 * t + 0.5) * (a <= 1.0)
 
 
 def brick(gx: np.ndarray, gy: np.ndarray, var: float | np.ndarray) -> np.ndarray:

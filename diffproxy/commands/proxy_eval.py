@@ -1,0 +1,72 @@
+"""`diffproxy proxy-eval`: fidelity and inversion figures of a trained proxy against its generator."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import torch
+
+from ..errors import DiffproxyError
+from ..images import atomic_write_bytes, ensure_writable_dir, save_png
+from ..proxy import evaluate_proxy, export, inversion_benchmark, load
+
+NAME = "proxy-eval"
+HELP = "measure a proxy on held-out parameters: L1, SSIM, comparison grid, proxy inversion"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("proxy", metavar="NAME_OR_PATH", help="shipped model name, weights file, checkpoint or run folder")
+    p.add_argument("--n", type=int, default=256, help="held-out samples for L1/SSIM (default 256)")
+    p.add_argument("--inversion", type=int, default=20, metavar="N", help="held-out targets to invert (0 = skip)")
+    p.add_argument("--restarts", type=int, default=8, help="random restarts per inversion target")
+    p.add_argument("--inversion-steps", type=int, default=150, help="Adam steps per inversion")
+    p.add_argument("--inversion-lr", type=float, default=0.03, help="Adam learning rate on normalised θ")
+    p.add_argument("--backbone", default="auto", help="perceptual backbone for inversion (default auto)")
+    p.add_argument("--backbone-weights", help="torchvision-format VGG19 weights file")
+    p.add_argument("--l1-only", action="store_true", help="invert with L1 alone (no perceptual backbone)")
+    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    p.add_argument("-o", "--output", metavar="DIR", help="write eval.json and grid.png here")
+    p.add_argument("--export", action="store_true",
+                   help="also ship the proxy to diffproxy/models/ with these figures in its model card")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    torch.set_num_threads(max(1, args.threads))
+    if args.n < 1 or args.inversion < 0 or args.restarts < 1 or args.inversion_steps < 1:
+        raise DiffproxyError("--n, --restarts and --inversion-steps must be ≥ 1 and --inversion ≥ 0")
+    if args.device == "cuda" and not torch.cuda.is_available():
+        raise DiffproxyError("--device cuda was asked for, but CUDA is not available here")
+    proxy = load(args.proxy, device=args.device)
+    figures, sheet = evaluate_proxy(proxy, n=args.n)
+    report = {"proxy": str(args.proxy), "model": {k: proxy.card.get(k) for k in
+                                                 ("generator", "preset", "res", "steps", "samples_seen", "device",
+                                                  "backbone", "fingerprint")},
+              "fidelity": figures}
+    if args.inversion:
+        perceptual = None
+        if not args.l1_only:
+            from ..perceptual import PerceptualLoss, load_backbone
+
+            perceptual = PerceptualLoss(load_backbone(args.backbone, args.backbone_weights, device=args.device))
+        report["inversion"] = inversion_benchmark(proxy, perceptual, n=args.inversion, restarts=args.restarts,
+                                                  steps=args.inversion_steps, lr=args.inversion_lr)
+    if args.output:
+        out = ensure_writable_dir(args.output)
+        save_png(Path(out) / "grid.png", sheet)
+        atomic_write_bytes(Path(out) / "eval.json", (json.dumps(report, indent=2) + "\n").encode())
+    if args.export:
+        report["exported"] = str(export(args.proxy, card_updates={"evaluation": report}))
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        f = figures
+        print(f"{proxy.generator}: held-out L1 {f['l1']:.4f}, SSIM {f['ssim']:.4f} over {f['n']} samples")
+        inv = report.get("inversion")
+        if inv:
+            print(f"inversion over {inv['n']} targets: discrete parameters exact {inv['discrete_exact_share']}, "
+                  f"continuous mean |Δθ| {inv['continuous_mean_abs_error']}")
+    return 0

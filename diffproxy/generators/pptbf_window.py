@@ -1,0 +1,190 @@
+"""PPTBF windows: the cell distance, the cellular window with its smoothed polygon, the radial window.
+
+The cellular window of a pixel's nearest cell is cv = 1 − ‖x − p₀‖ / b, with b the distance from
+the feature point p₀ to the cell border along the ray p₀ → x. The border is approximated by a
+polygon with 2^round(arity) vertices at a random start angle (capped at `MAX_VERTICES`, which is
+within 0.5 % of the true border). The vertex radii depend only on the cell, so they are computed
+once per cell: in closed form for Voronoi cells (larp 0, norm 2), otherwise by bisection along
+each vertex ray on "is p₀ still the nearest point under the cell distance". Per pixel, the ray is
+intersected with the polygon edge (linear cell), the chord between edge midpoints (chamfered) or
+the quadratic Bézier through the midpoints around the vertex (rounded), lerped by smoothness.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from .pptbf_cells import CellTable
+from .pptbf_tilings import TilingType
+
+SALT_START_ANGLE = 301
+MAX_VERTICES = 32
+MIN_NORM = 0.5  # L_n for n below this is too degenerate to be a distance
+BORDER_NEIGHBOURS = 24
+BISECTION_STEPS = 10
+EPS = 1e-6
+
+
+def blend_norm(v: torch.Tensor, n: float) -> torch.Tensor:
+    """‖v‖ over the last axis (size 2) in the PPTBF norm: L_n up to 2, then blended towards L∞.
+
+    For n > 2 the notes use (n − 2)·L∞ + (3 − n)·L_n, so n = 3 is L∞.
+    """
+    a = v.abs()
+    if n == 2.0:
+        ln = torch.hypot(a[..., 0], a[..., 1])
+    elif n == 1.0:
+        ln = a[..., 0] + a[..., 1]
+    else:
+        p = max(n, MIN_NORM)
+        ln = (a[..., 0] ** p + a[..., 1] ** p) ** (1.0 / p)
+    if n <= 2.0:
+        return ln
+    return (n - 2.0) * a.amax(-1) + (3.0 - n) * ln
+
+
+def cell_distance(x: torch.Tensor, p: torch.Tensor, centre: torch.Tensor, half: torch.Tensor,
+                  larp: float, norm: float) -> torch.Tensor:
+    """D(x, p) = (1 − λ)·‖x − p‖_n + λ·max(e_x, e_y) (broadcast over leading axes).
+
+    e is |x − p| over the distance from p to its cell's border on x's side, so λ = 1 gives the
+    rectangles of the tiling and λ = 0 the (L_n) Voronoi cells of the points.
+    """
+    diff = x - p
+    dist = blend_norm(diff, norm)
+    if larp == 0.0:
+        return dist
+    room = torch.where(diff >= 0, centre + half - p, p - centre + half).clamp(min=EPS)
+    return (1.0 - larp) * dist + larp * (diff.abs() / room).amax(-1)
+
+
+def vertex_count(arity: float) -> int:
+    return min(2 ** max(int(round(arity)), 2), MAX_VERTICES)
+
+
+def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, arity: float, larp: float,
+                 norm: float) -> torch.Tensor:
+    """Distance from each inner cell's point to its border at the polygon's vertex angles, (N, V).
+
+    Rows that are not inner cells stay 0 (no pixel has them as its nearest cell).
+    """
+    count = vertex_count(arity)
+    n_cells = len(cells.point)
+    radii = torch.zeros(n_cells, count, device=cells.point.device)
+    rows = torch.nonzero(cells.inner)[:, 0]
+    if not len(rows):
+        return radii
+    p0, c0, h0 = cells.point[rows], cells.centre[rows], cells.half[rows]
+    near = cells.neighbours(p0, tiling)
+    usable = (near >= 0) & (near != rows[:, None])
+    gap = torch.where(usable, (cells.point[near.clamp(min=0)] - p0[:, None]).norm(dim=-1),
+                      torch.full(near.shape, float("inf"), device=near.device))
+    gap, order = gap.topk(min(BORDER_NEIGHBOURS, gap.shape[1]), dim=1, largest=False)
+    near = near.gather(1, order).clamp(min=0)
+    ok = torch.isfinite(gap)[:, None, :]  # (C, 1, K)
+    pj, cj, hj = cells.point[near][:, None], cells.centre[near][:, None], cells.half[near][:, None]
+
+    angle = angle0[rows][:, None] + 2 * math.pi / count * torch.arange(count, device=p0.device)
+    ray = torch.stack([torch.cos(angle), torch.sin(angle)], -1)  # (C, V, 2)
+    reach = 2.0 * h0.sum(-1)[:, None].expand(-1, count)  # no cell reaches past twice its rectangle
+    if larp == 0.0 and norm == 2.0:
+        ahead = ((pj - p0[:, None, None]) * ray[:, :, None]).sum(-1)  # (C, V, K)
+        cross = 0.5 * (gap * gap)[:, None, :] / ahead
+        cross = torch.where(ok & (ahead > EPS), cross, torch.full_like(cross, float("inf")))
+        radii[rows] = torch.minimum(cross.amin(-1), reach)
+        return radii
+
+    def inside(t: torch.Tensor) -> torch.Tensor:
+        y = p0[:, None, :] + t[..., None] * ray  # (C, V, 2)
+        own = cell_distance(y, p0[:, None], c0[:, None], h0[:, None], larp, norm)
+        other = cell_distance(y[:, :, None], pj, cj, hj, larp, norm)
+        other = torch.where(ok, other, torch.full_like(other, float("inf")))
+        return own <= other.amin(-1)
+
+    lo, hi = torch.zeros_like(reach), reach.clone()
+    closed = ~inside(hi)
+    for _ in range(BISECTION_STEPS):
+        mid = 0.5 * (lo + hi)
+        keep = inside(mid)
+        lo, hi = torch.where(keep, mid, lo), torch.where(keep, hi, mid)
+    radii[rows] = torch.where(closed, lo, reach)
+    return radii
+
+
+def start_angles(cells: CellTable) -> torch.Tensor:
+    """The random start angle of each cell's polygon."""
+    return 2 * math.pi * cells.draw(SALT_START_ANGLE, 1)[:, 0]
+
+
+def _cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def _divide(num: torch.Tensor, den: torch.Tensor) -> torch.Tensor:
+    """num / den with |den| kept ≥ EPS (a ray parallel to a boundary meets it far away)."""
+    return num / torch.where(den.abs() < EPS, torch.full_like(den, EPS), den)
+
+
+def _ray_line(ray: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Distance along the unit ray from the origin to the line through a and b."""
+    return _divide(_cross(a, b), _cross(ray, b - a))
+
+
+def _ray_bezier(ray: torch.Tensor, a: torch.Tensor, ctrl: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Distance along the unit ray to the quadratic Bézier a → b with control point ctrl."""
+    c0, c1, c2 = _cross(ray, a), _cross(ray, ctrl), _cross(ray, b)
+    qa, qb, qc = c0 - 2 * c1 + c2, 2 * (c1 - c0), c0
+    disc = (qb * qb - 4 * qa * qc).clamp(min=0).sqrt()
+    q = -0.5 * (qb + torch.where(qb >= 0, disc, -disc))
+    r1, r2 = _divide(qc, q), _divide(q, qa)
+    tau = torch.where((r1 >= 0) & (r1 <= 1), r1, r2).clamp(0, 1)[..., None]
+    point = (1 - tau) ** 2 * a + 2 * tau * (1 - tau) * ctrl + tau ** 2 * b
+    return (point * ray).sum(-1)
+
+
+def cellular_window(x: torch.Tensor, p0: torch.Tensor, angle0: torch.Tensor, radii: torch.Tensor,
+                    smoothness: float) -> torch.Tensor:
+    """cv ∈ [0, 1] for points x (P, 2) of cells with points p0, start angles (P,) and radii (P, V)."""
+    count = radii.shape[1]
+    step = 2 * math.pi / count
+    rel = x - p0
+    dist = rel.norm(dim=-1)
+    ray = rel / dist.clamp(min=EPS)[:, None]
+    turn = torch.remainder(torch.atan2(rel[:, 1], rel[:, 0]) - angle0, 2 * math.pi)
+    sector = torch.floor(turn / step).to(torch.int64).clamp(0, count - 1)
+    idx = torch.remainder(sector[:, None] + torch.arange(-1, 3, device=x.device), count)  # (P, 4)
+    ang = angle0[:, None] + step * idx
+    vert = radii.gather(1, idx)[..., None] * torch.stack([torch.cos(ang), torch.sin(ang)], -1)
+    a, b, c, e = vert.unbind(1)
+    border = _ray_line(ray, b, c)
+    if smoothness > 0:
+        m0, m1, m2 = (a + b) / 2, (b + c) / 2, (c + e) / 2
+        first = (_cross(ray, m1) > 0)[:, None]  # the ray passes the corner at b, else the one at c
+        lo, corner, hi = torch.where(first, m0, m1), torch.where(first, b, c), torch.where(first, m1, m2)
+        chamfer = _ray_line(ray, lo, hi)
+        if smoothness <= 1:
+            border = (1 - smoothness) * border + smoothness * chamfer
+        else:
+            w = smoothness - 1
+            border = (1 - w) * chamfer + w * _ray_bezier(ray, lo, corner, hi)
+    return (1.0 - dist / border.clamp(min=EPS)).clamp(0.0, 1.0)
+
+
+def cellular_profile(cv: torch.Tensor, sigma: float) -> torch.Tensor:
+    """(e^{(cv − 1)σ} − e^{−σ}) / (1 − e^{−σ}): 0 on the border, 1 at the point, → cv as σ → 0."""
+    s = max(sigma, EPS)
+    return (torch.expm1((cv - 1.0) * s) - math.expm1(-s)) / -math.expm1(-s)
+
+
+def radial_window(s: torch.Tensor, shape: int, footprint: float) -> torch.Tensor:
+    """Radial window of a point at distance s: clamped Gaussian (shapes 0, 1), triangle (2), box (3)."""
+    if shape in (0, 1):
+        floor = math.exp(-2.0 * footprint)
+        w = (torch.exp(-2.0 * s) - floor) / (1.0 - floor)
+    elif shape == 2:
+        w = 1.0 - s / footprint
+    else:
+        w = (s <= footprint).to(s.dtype)
+    return w.clamp(0.0, 1.0)

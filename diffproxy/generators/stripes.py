@@ -1,0 +1,72 @@
+"""Stripes (Substance): N parallel stripes per image, skewed by an integer shift, with soft edges.
+
+The phase is t = frac(y·N − x·shift). A stripe of width w' = width·(1 − softness/2) is centred
+at t = ½. Its edges are box-blurred by the softness kernel (softness·width/2 wide) and then by the
+pixel footprint, both in closed form. Counts are integers, so the pattern closes on the torus.
+Substance's Align and Filtering are held fixed: centred stripes, always (analytically) filtered.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..params import ParamSpace, ParamSpec, Params
+from . import register
+from .base import Generator
+from .brick import ramp_integral
+
+SPACE = ParamSpace((
+    ParamSpec("stripes", "int", 1, 100, 10, mean=12, std=8, artist_low=2, artist_high=40,
+              doc="number of stripes N across the image height"),
+    ParamSpec("width", "float", 0.0, 1.0, 0.5, mean=0.5, std=0.2, artist_low=0.1, artist_high=0.9,
+              doc="stripe width as a fraction of the period"),
+    ParamSpec("softness", "float", 0.0, 1.0, 0.0, mean=0.2, std=0.35, artist_low=0.0, artist_high=1.0,
+              doc="edge blur; 1 turns each stripe into a triangle as wide as the stripe"),
+    ParamSpec("shift", "int", 0, 20, 10, mean=0, std=6, artist_low=0, artist_high=20,
+              doc="skew: the phase advances by this many periods across the image width"),
+))
+
+
+def smoothed_step(z: np.ndarray, blur: float, footprint: float) -> np.ndarray:
+    """A unit step at z = 0, box-blurred by width `blur` and then by width `footprint` (> 0)."""
+    blur = max(blur, 1e-3 * footprint)
+    lo = (z + 0.5 * (blur - footprint)) / blur
+    return (ramp_integral(lo + footprint / blur) - ramp_integral(lo)) * (blur / footprint)
+
+
+def stripe_profile(d: np.ndarray, width: float, softness: float, footprint: float) -> np.ndarray:
+    """Pixel value at distance `d` ∈ [0, ½] (in periods) from a stripe centre.
+
+    Softness trades plateau for ramps and keeps the foot at `width` (plateau + blur = width). A
+    footprint near a period wide can reach the neighbouring stripes, so their edges are summed too.
+    """
+    blur = 0.5 * softness * width
+    plateau = width - blur
+    value = np.zeros_like(d)
+    for k in (-1.0, 0.0, 1.0):
+        value += smoothed_step(d + k + 0.5 * plateau, blur, footprint)
+        value -= smoothed_step(d + k - 0.5 * plateau, blur, footprint)
+    return value
+
+
+class StripesGenerator(Generator):
+    name = "stripes"
+    space = SPACE
+    description = "parallel stripes: count, width, soft edges and an integer skew"
+
+    def _render(self, params: Params, res: int, seed: int) -> np.ndarray:
+        n, shift = params["stripes"], params["shift"]
+        # On the pixel grid the phase is a multiple of 1/(2·res): evaluate the profile once per
+        # distinct phase, then gather it with exact integer phases.
+        period = 2 * res
+        phases = np.arange(period) / period
+        # The pixel's footprint in periods: both axes' boxes folded into one of equal variance. A box
+        # one period wide already averages to the mean, so wider footprints are capped there.
+        footprint = min(np.hypot(n, shift) / res, 1.0)
+        profile = stripe_profile(np.abs(phases - 0.5), params["width"], params["softness"], footprint)
+        odd = 2 * np.arange(res, dtype=np.int32) + 1
+        index = (odd * n % period)[:, None] + (period - odd * shift % period)[None, :]
+        return np.tile(profile.astype(np.float32), 2)[index]
+
+
+register(StripesGenerator())

@@ -1,0 +1,268 @@
+"""Tile Generator (Substance), Paraboloid and Brick patterns: a grid of randomised instances.
+
+One engine serves both patterns. Every tile of the nx × ny grid is an instance with a jittered
+centre, a half-size, a rotation and a luminance; its random numbers come from a hash of the
+*wrapped* tile index (one salt per attribute), so changing a count leaves the other tiles' values
+alone. Rendering gathers instead of splatting: each pixel visits the few tiles whose reach can
+cover it, maps itself into each tile's local frame g ∈ [−1, 1]², evaluates the pattern shape there
+and keeps the maximum (blending max over a background of 0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..params import ParamSpace, ParamSpec, Params
+from . import register, shapes
+from .base import Generator
+from .hashing import hash_uniform
+
+#: Salts of the per-tile random attributes (one independent uniform per attribute and tile).
+SALT_JITTER_X, SALT_JITTER_Y, SALT_SCALE, SALT_ROTATION, SALT_LUMINANCE, SALT_MASK = range(1, 7)
+
+#: Narrowest bevel of the Brick pattern, in pixels: its edges stay anti-aliased (`_brick_frame`).
+AA_BEVEL_PX = 1.5
+
+
+def _common_specs() -> tuple[ParamSpec, ...]:
+    """The parameters both patterns share (§2.3 of the generator reference), in proxy order."""
+    return (
+        ParamSpec("x_amount", "int", 1, 64, 10, mean=7, std=4, artist_low=2, artist_high=16,
+                  doc="tiles along x"),
+        ParamSpec("y_amount", "int", 1, 64, 10, mean=7, std=4, artist_low=2, artist_high=16,
+                  doc="tiles along y"),
+        ParamSpec("scale", "float", 0.0, 2.0, 1.0, mean=1.0, std=0.12, artist_low=0.5, artist_high=1.5,
+                  doc="instance size as a fraction of its cell"),
+        ParamSpec("scale_random", "float", 0.0, 1.0, 0.0, mean=0.0, std=0.15,
+                  doc="per-tile size shrink: size × lerp(1, u, scale_random)"),
+        ParamSpec("position_random", "float", 0.0, 1.0, 0.0, mean=0.0, std=0.12,
+                  doc="per-tile jitter of the centre, in cells (±)"),
+        ParamSpec("position_offset", "float", 0.0, 1.0, 0.0, mean=0.3, std=0.35,
+                  doc="x offset of row j: j · position_offset cells (0.5 = running bond)"),
+        ParamSpec("rotation_random", "float", 0.0, 1.0, 0.0, mean=0.0, std=0.02,
+                  doc="per-tile rotation, ± this many turns"),
+        ParamSpec("luminance_random", "float", 0.0, 1.0, 0.0, mean=0.35, std=0.3,
+                  doc="per-tile luminance lerp(1, u, luminance_random)"),
+        ParamSpec("random_mask", "float", 0.0, 1.0, 0.0, mean=0.0, std=0.12, artist_low=0.0, artist_high=0.5,
+                  doc="drop each tile whose random number is below this"),
+    )
+
+
+def _brick_specs() -> tuple[ParamSpec, ...]:
+    """The Brick pattern's extra parameters: bevel width and the interstice (gap) per axis."""
+    return (
+        ParamSpec("pattern_specific", "float", 0.0, 1.0, 0.2, mean=0.2, std=0.15,
+                  doc="bevel width, as a fraction of the tile half-size"),
+        ParamSpec("interstice_x", "float", 0.0, 1.0, 0.0, mean=0.03, std=0.08, artist_low=0.0, artist_high=0.5,
+                  doc="gap between tiles along x, as a fraction of the cell"),
+        ParamSpec("interstice_y", "float", 0.0, 1.0, 0.0, mean=0.03, std=0.08, artist_low=0.0, artist_high=0.5,
+                  doc="gap between tiles along y, as a fraction of the cell"),
+    )
+
+
+def random_factor(u: np.ndarray, amount: float) -> np.ndarray:
+    """lerp(1, u, amount): DiffMat's way of turning a uniform u into a multiplicative randomness
+    (1 when `amount` is 0, u itself when it is 1)."""
+    return 1.0 - amount * (1.0 - u)
+
+
+@dataclass(frozen=True)
+class TileLayout:
+    """Per-tile attributes on the (ny, nx) grid; tile (i, j) is centred at cell coordinates
+    (i + row_offset[j] + jitter_x, j + jitter_y), so tile (0, 0) sits on the image corner and the
+    image border runs through tiles, not along their edges (which would look like a seam)."""
+
+    row_offset: np.ndarray  # (ny,) cells
+    jitter_x: np.ndarray  # (ny, nx) cells
+    jitter_y: np.ndarray  # (ny, nx) cells
+    half_x: np.ndarray  # (ny, nx) image units
+    half_y: np.ndarray  # (ny, nx) image units
+    angle: np.ndarray  # (ny, nx) radians
+    luminance: np.ndarray  # (ny, nx), 0 for masked tiles
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.luminance.shape
+
+
+def tile_layout(p: Params, seed: int) -> TileLayout:
+    """Draw every tile's attributes from hashes of its (wrapped) index."""
+    nx, ny = int(p["x_amount"]), int(p["y_amount"])
+    j, i = np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij")
+
+    def u(salt: int) -> np.ndarray:
+        return hash_uniform(seed, i, j, salt)
+
+    size = p["scale"] * random_factor(u(SALT_SCALE), p["scale_random"])
+    keep = u(SALT_MASK) >= p["random_mask"]
+    return TileLayout(
+        row_offset=(np.arange(ny) * p["position_offset"]) % 1.0,
+        jitter_x=(2.0 * u(SALT_JITTER_X) - 1.0) * p["position_random"],
+        jitter_y=(2.0 * u(SALT_JITTER_Y) - 1.0) * p["position_random"],
+        half_x=0.5 * size * (1.0 - p.get("interstice_x", 0.0)) / nx,
+        half_y=0.5 * size * (1.0 - p.get("interstice_y", 0.0)) / ny,
+        angle=2.0 * math.pi * (2.0 * u(SALT_ROTATION) - 1.0) * p["rotation_random"],
+        luminance=np.where(keep, random_factor(u(SALT_LUMINANCE), p["luminance_random"]), 0.0),
+    )
+
+
+Arrays = list[np.ndarray]
+
+
+@dataclass(frozen=True)
+class PatternFrame:
+    """What a pattern asks of the engine, per tile: factors on the local coordinates (gx, gy),
+    the half-size of its support in units of the tile's half-size, and extra arrays that reach
+    `TilePattern.value` gathered per pixel."""
+
+    scale_x: np.ndarray | float = 1.0
+    scale_y: np.ndarray | float = 1.0
+    support_x: np.ndarray | float = 1.0
+    support_y: np.ndarray | float = 1.0
+    extras: Arrays = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class TilePattern:
+    """How one pattern shape plugs into the tile engine.
+
+    `frame(params, half_x, half_y, cos, sin, res)` gives the per-tile `PatternFrame`;
+    `value(gx, gy, extras)` evaluates the shape; `extent(hx, hy, cos, sin)` is the axis-aligned
+    half-extent of a rotated support of half-sizes (hx, hy), which bounds the gather.
+    """
+
+    frame: Callable[..., PatternFrame]
+    value: Callable[[np.ndarray, np.ndarray, Arrays], np.ndarray]
+    extent: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def _ellipse_extent(hx, hy, c, s):
+    """Axis-aligned half-extent of an ellipse with half-axes (hx, hy) rotated by (cos, sin)."""
+    return np.hypot(hx * c, hy * s), np.hypot(hx * s, hy * c)
+
+
+def _box_extent(hx, hy, c, s):
+    """Axis-aligned half-extent of a rectangle with half-sizes (hx, hy) rotated by (cos, sin)."""
+    c, s = np.abs(c), np.abs(s)
+    return hx * c + hy * s, hx * s + hy * c
+
+
+def _paraboloid_frame(p: Params, hx, hy, c, s, res: int) -> PatternFrame:
+    return PatternFrame()
+
+
+def _paraboloid_value(gx: np.ndarray, gy: np.ndarray, extras: Arrays) -> np.ndarray:
+    return shapes.paraboloid(gx, gy)
+
+
+def _brick_frame(p: Params, hx, hy, c, s, res: int) -> PatternFrame:
+    """Per-axis bevels of at least AA_BEVEL_PX pixels, through the one bevel `shapes.brick` takes.
+
+    A hard-edged square aliases and changes with resolution, so on an axis where the requested
+    bevel `var` (pattern_specific) is narrower than the floor, the band gets the floor's width
+    var_a and moves outwards by grow_a = (var_a − var)/2: its half-height contour stays where
+    `var` puts it, so the tile keeps its apparent size at every resolution. `shapes.brick`'s
+    band of the shared width v = min(var_x, var_y), evaluated at a' = ρ·a + 1 − ρ·(1 + grow_a)
+    with a = |g_a| and ρ = v/var_a, is exactly that band: ρ scales g_a (folded into the frame)
+    and the constant is added after the absolute value.
+    """
+    spread = np.abs(c) + np.abs(s)  # a pixel's footprint projected on a rotated tile axis
+    var = p["pattern_specific"]
+    var_x = np.clip(np.maximum(var, AA_BEVEL_PX * spread / (res * hx)), 0.0, 1.0)
+    var_y = np.clip(np.maximum(var, AA_BEVEL_PX * spread / (res * hy)), 0.0, 1.0)
+    shared = np.minimum(var_x, var_y)
+    rho_x, rho_y = shared / var_x, shared / var_y
+    grow_x, grow_y = 0.5 * np.maximum(var_x - var, 0.0), 0.5 * np.maximum(var_y - var, 0.0)
+    return PatternFrame(
+        scale_x=rho_x, scale_y=rho_y, support_x=1.0 + grow_x, support_y=1.0 + grow_y,
+        extras=[1.0 - rho_x * (1.0 + grow_x), 1.0 - rho_y * (1.0 + grow_y), shared],
+    )
+
+
+def _brick_value(gx: np.ndarray, gy: np.ndarray, extras: Arrays) -> np.ndarray:
+    """`shapes.brick` on the tile's support only: it is 0 elsewhere and its cubic band costs far
+    more per pixel than selecting the few pixels one tile covers."""
+    shift_x, shift_y, var = extras
+    ax, ay = np.abs(gx) + shift_x, np.abs(gy) + shift_y
+    out = np.zeros_like(gx)
+    on = shapes.inside(ax, ay)
+    out[on] = shapes.brick(np.maximum(ax[on], 0.0), np.maximum(ay[on], 0.0), var[on])
+    return out
+
+
+PARABOLOID = TilePattern(_paraboloid_frame, _paraboloid_value, _ellipse_extent)
+BRICK = TilePattern(_brick_frame, _brick_value, _box_extent)
+
+
+class TileGenerator(Generator):
+    """The Tile Generator with a fixed pattern shape; see the module docstring."""
+
+    def __init__(self, name: str, pattern: TilePattern, space: ParamSpace, description: str) -> None:
+        self.name = name
+        self.pattern = pattern
+        self.space = space
+        self.description = description
+
+    def _render(self, p: Params, res: int, seed: int) -> np.ndarray:
+        layout = tile_layout(p, seed)
+        ny, nx = layout.shape
+        cos, sin = np.cos(layout.angle), np.sin(layout.angle)
+        half_x, half_y = np.maximum(layout.half_x, 1e-9), np.maximum(layout.half_y, 1e-9)
+        frame = self.pattern.frame(p, half_x, half_y, cos, sin, res)
+
+        # How far (in cells) any visible tile reaches from its nominal centre: it decides which
+        # candidate tiles a pixel must visit, K per axis (K = ⌊2·reach⌋ + 1).
+        ext_x, ext_y = self.pattern.extent(half_x * frame.support_x, half_y * frame.support_y, cos, sin)
+        live = layout.luminance > 0
+        reach_x = float(np.max(np.abs(layout.jitter_x) + ext_x * nx, where=live, initial=0.0))
+        reach_y = float(np.max(np.abs(layout.jitter_y) + ext_y * ny, where=live, initial=0.0))
+        k_x, k_y = int(2 * reach_x) + 1, int(2 * reach_y) + 1
+
+        # Local frame g = M (p − c) with M = diag(1/hx, 1/hy) · R(−angle); g is affine in the
+        # pixel's y, so per (tile row, x) tables hold g at y = 0 and ∂g/∂y, and each pixel row
+        # picks its table row: no per-pixel gather from the 2-D tile grid.
+        m00, m01 = frame.scale_x * cos / half_x, frame.scale_x * sin / half_x
+        m10, m11 = -frame.scale_y * sin / half_y, frame.scale_y * cos / half_y
+        x = (np.arange(res) + 0.5) / res
+        y = x.astype(np.float32)[:, None]
+        base_row = np.floor(x * ny + reach_y).astype(np.int64)  # per pixel row
+        rows = np.arange(base_row.min() - k_y + 1, base_row.max() + 1)  # unwrapped tile rows
+        wrapped_rows = rows % ny
+        offset = layout.row_offset[wrapped_rows][:, None]
+        base_col = np.floor(x[None, :] * nx - offset + reach_x).astype(np.int64)
+        centre_y = rows[:, None] / ny
+
+        out = np.zeros((res, res), np.float32)
+        for dk in range(k_x):
+            cols = base_col - dk
+            tile = (wrapped_rows[:, None], cols % nx)
+            cx = (cols + offset + layout.jitter_x[tile]) / nx
+            cy = centre_y + layout.jitter_y[tile] / ny
+            dx = x[None, :] - cx
+            tables = [
+                m00[tile] * dx - m01[tile] * cy, m01[tile],
+                m10[tile] * dx - m11[tile] * cy, m11[tile],
+                layout.luminance[tile],
+                *(e[tile] for e in frame.extras),
+            ]
+            tables = [t.astype(np.float32) for t in tables]
+            for dj in range(k_y):
+                pick = base_row - dj - rows[0]
+                gx0, gx_y, gy0, gy_y, lum, *rest = (t[pick] for t in tables)
+                value = self.pattern.value(gx0 + gx_y * y, gy0 + gy_y * y, rest)
+                np.maximum(out, value * lum, out=out)
+        return out
+
+
+register(TileGenerator(
+    "tile_paraboloid", PARABOLOID, ParamSpace(_common_specs()),
+    "Tile Generator, Paraboloid pattern: a jittered grid of domes, max-blended",
+))
+register(TileGenerator(
+    "tile_brick", BRICK, ParamSpace(_common_specs() + _brick_specs()),
+    "Tile Generator, Brick pattern: a jittered grid of bevelled squares, max-blended",
+))

@@ -1,0 +1,57 @@
+"""Fail early, with the estimate, when a graph evaluation would not fit in memory.
+
+The estimate counts full-resolution 3-channel images in float32: with gradients, every node's
+output and about two temporaries per node stay alive for the backward pass; without, the evaluator
+frees an output once its last consumer has run, so a few working images plus the five maps remain.
+The renderer adds about a dozen images of its own. It is deliberately on the high side.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from ..errors import ResolutionError
+
+IMAGES_PER_NODE_WITH_GRAD = 3
+WORKING_IMAGES = 16
+
+
+def estimate_bytes(n_nodes: int, res: int, batch: int = 1, grad: bool = True,
+                   dtype: torch.dtype = torch.float32) -> int:
+    """Bytes a graph of `n_nodes` needs at `res`² for `batch` parameter sets."""
+    image = batch * 3 * res * res * torch.empty((), dtype=dtype).element_size()
+    images = WORKING_IMAGES + (IMAGES_PER_NODE_WITH_GRAD * n_nodes if grad else 0)
+    return images * image
+
+
+def available_bytes(device: torch.device | str) -> int | None:
+    """Free memory on `device` (GPU: free device memory; CPU: MemAvailable), or None if unknown."""
+    device = torch.device(device)
+    if device.type == "cuda":
+        return int(torch.cuda.mem_get_info(device)[0])
+    if device.type == "cpu":
+        try:
+            with open("/proc/meminfo", encoding="ascii") as f:
+                for line in f:
+                    if line.startswith("MemAvailable:"):
+                        return int(line.split()[1]) * 1024
+        except OSError:
+            return None
+    return None
+
+
+def check_fits(name: str, n_nodes: int, res: int, batch: int, grad: bool, dtype: torch.dtype,
+               device: torch.device | str, limit: int | None = None) -> None:
+    """Raise a `ResolutionError` naming the estimate when it exceeds `limit` (default: free memory)."""
+    need = estimate_bytes(n_nodes, res, batch, grad, dtype)
+    have = limit if limit is not None else available_bytes(device)
+    if have is not None and need > have:
+        mode = "with gradients" if grad else "without gradients"
+        raise ResolutionError(
+            f"graph '{name}' at {res}x{res} (batch {batch}, {mode}) needs about {_gb(need)} "
+            f"(estimate) but only {_gb(have)} is available on {torch.device(device)}; "
+            f"lower the resolution or the batch")
+
+
+def _gb(n: int) -> str:
+    return f"{n / 2**30:.1f} GiB"

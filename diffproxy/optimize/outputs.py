@@ -1,0 +1,101 @@
+"""Everything a finished (or interrupted) run leaves in its folder, and its HTML report."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import torch
+
+from ..export import export_material
+from ..graph import Graph, save_graph
+from ..images import atomic_write_bytes, save_png, tile
+from ..report import Figure, Report, Table, plot_curves, write_report
+
+if TYPE_CHECKING:
+    from .problem import Problem
+    from .run import OptimizeResult
+    from .target import Target
+
+STAGE_TITLES = {"initial": "initial", "stage1": "after Stage I", "init_search": "after init search",
+                "stage2": "after Stage II (proxies)", "stage3": "after Stage III (final)", "match": "MATch (final)",
+                "cmaes": "CMA-ES (final)", "grid": "grid search"}
+
+
+def _image(t: torch.Tensor):
+    return t[0].permute(1, 2, 0).clamp(0, 1).numpy()
+
+
+def _history_rows(result: "OptimizeResult") -> list[dict[str, Any]]:
+    rows, offset = [], 0.0
+    for stage, s in result.stages.items():
+        for h in s.get("history", []):
+            rows.append({"method": result.method, "stage": stage, "step": h.get("step"),
+                         "seconds": offset + h.get("seconds", 0.0), "total": h.get("total"),
+                         "feature": h.get("feature", ""), "style": h.get("style", "")})
+        offset += s.get("seconds", 0.0) or 0.0
+    return rows
+
+
+def write_outputs(result: "OptimizeResult", problem: "Problem", target: "Target", initial: Graph,
+                  renders: dict[str, torch.Tensor]) -> None:
+    out = Path(result.out_dir)
+    save_graph(result.graph, out / "graph.json")
+    save_graph(initial, out / "initial_graph.json")
+    export_material(result.graph, out / "material", res=problem.preset.res, tile_count=2, mode="real",
+                    device=problem.device)
+    save_png(out / "renders" / "target.png", _image(target.image.cpu()))
+    with torch.no_grad():
+        final = problem.render().cpu()
+    figures = [Figure("renders/target.png", "target")]
+    for name, img in {**renders, "final": final}.items():
+        save_png(out / "renders" / f"{name}.png", _image(img))
+        figures.append(Figure(f"renders/{name}.png", STAGE_TITLES.get(name, name)))
+    save_png(out / "renders" / "final_tiled.png", tile(_image(final), 2))
+
+    rows = _history_rows(result)
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=["method", "stage", "step", "seconds", "total", "feature", "style"])
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_bytes(out / "loss_history.csv", buf.getvalue().encode())
+    curves = {stage: [(r["seconds"], r["total"]) for r in rows if r["stage"] == stage and r["total"]]
+              for stage in result.stages}
+    plot_curves(out / "loss_curves.png", {k: v for k, v in curves.items() if v}, xlabel="seconds",
+                ylabel="stage loss")
+
+    summary = {k: v for k, v in result.__dict__.items() if k not in ("graph", "out_dir")}
+    summary["stages"] = {k: {kk: vv for kk, vv in s.items() if kk != "history"} for k, s in result.stages.items()}
+    atomic_write_bytes(out / "result.json", json.dumps(summary, indent=2, default=str).encode())
+    timings = {k: s.get("seconds") for k, s in result.stages.items()} | {"total": result.seconds}
+    atomic_write_bytes(out / "timings.json", json.dumps(timings, indent=2).encode())
+    write_report(out / "report.html", _report(result, figures))
+
+
+def _report(result: "OptimizeResult", figures: list[Figure]) -> Report:
+    params = []
+    for nid, before in result.initial_params.items():
+        after = result.final_params.get(nid, {})
+        for name, v in before.items():
+            if after.get(name) != v:
+                params.append((nid, name, v, after.get(name)))
+    stage_rows = [(k, s.get("initial_loss", math.nan), s.get("best_loss", math.nan), s.get("steps", ""),
+                   s.get("seconds", 0.0), "skipped" if s.get("skipped") else s.get("stopped", ""))
+                  for k, s in result.stages.items()]
+    maps = [Figure(f"material/{m}.png", m) for m in ("basecolor", "normal", "roughness", "metallic", "height")]
+    return Report(
+        title=f"diffproxy: {result.graph.name} ({result.method}, preset {result.preset})",
+        summary={"method": result.method, "preset": result.preset, "status": result.status,
+                 "backbone": result.backbone, "wall time (s)": result.seconds,
+                 "initial feature / style": f"{result.initial_loss['feature']:.4f} / {result.initial_loss['style']:.4f}",
+                 "final feature / style": f"{result.final_loss['feature']:.4f} / {result.final_loss['style']:.4f}"},
+        figure_rows=[("Renders", figures), ("Final, tiled 2×2", [Figure("renders/final_tiled.png", "2×2")]),
+                     ("Final maps", maps), ("Loss curves", [Figure("loss_curves.png", "stage losses")])],
+        tables=[Table("Stages", ("stage", "initial loss", "best loss", "steps", "seconds", "note"), stage_rows),
+                Table("Parameters changed", ("node", "parameter", "before", "after"), params)],
+        notes=result.notices,
+    )

@@ -1,0 +1,44 @@
+"""A graph, a target and a loss: renders θ and scores it. Shared by every method."""
+
+from __future__ import annotations
+
+import torch
+
+from ..export import render_maps
+from ..graph import Evaluator, Graph, GraphParameters, ProxyLoader
+from ..perceptual import Backbone
+from .losses import MaterialLoss
+from .presets import OptimizePreset
+
+
+class Problem:
+    """Everything a method needs to evaluate a parameter set: the evaluator, the renderer, the loss."""
+
+    def __init__(self, graph: Graph, target: torch.Tensor, preset: OptimizePreset, backbone: Backbone,
+                 device: torch.device | str = "cpu", proxy_loader: ProxyLoader | None = None):
+        self.graph = graph
+        self.preset = preset
+        self.device = torch.device(device)
+        self.evaluator = Evaluator(graph, proxy_loader=proxy_loader, device=self.device)
+        self.loss = MaterialLoss(backbone.to(self.device), target.to(self.device), preset.res, preset.scales)
+
+    def render(self, theta: GraphParameters | None = None, res: int | None = None) -> torch.Tensor:
+        """The flash-lit render [B, 3, R, R] at `res` (default: the preset's)."""
+        maps = self.evaluator.maps(theta, res or self.preset.res)
+        return render_maps(maps, self.graph.normal_convention)
+
+    def score(self, theta: GraphParameters | None = None) -> dict[str, float]:
+        """The fixed report loss of the current graph (real or proxy, as its modes say): feature and style."""
+        with torch.no_grad():
+            t = self.loss.terms(self.render(theta))
+        return {k: float(v) for k, v in t.items()}
+
+    def style_loss(self, theta: GraphParameters) -> dict[str, torch.Tensor]:
+        """Stages I and III: the multi-scale Gram loss."""
+        t = self.loss.terms(self.render(theta))
+        return {"total": t["style"], **t}
+
+    def global_loss(self, theta: GraphParameters) -> dict[str, torch.Tensor]:
+        """Stage II: feature + α·style."""
+        t = self.loss.terms(self.render(theta))
+        return {"total": t["feature"] + self.preset.style_weight * t["style"], **t}

@@ -1,0 +1,128 @@
+"""`diffproxy.optimize.run`: one optimisation of a graph towards a target, start to finish."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ..errors import DiffproxyError
+from ..graph import Graph, ProxyLoader, load_graph
+from ..perceptual import Backbone, load_backbone
+from .methods import METHODS
+from .outputs import write_outputs
+from .presets import OptimizePreset, get_preset
+from .problem import Problem
+from .rundir import RunDir, run_key
+from .target import Target, load_target
+
+
+@dataclass
+class OptimizeResult:
+    """What a run produced: the optimised graph, per-stage summaries, losses and timings."""
+
+    method: str
+    preset: str
+    graph: Graph
+    initial_params: dict[str, dict[str, Any]]
+    final_params: dict[str, dict[str, Any]]
+    stages: dict[str, dict[str, Any]]
+    initial_loss: dict[str, float]
+    final_loss: dict[str, float]
+    seconds: float
+    backbone: str
+    out_dir: Path | None = None
+    status: str = "complete"
+    notices: list[str] = field(default_factory=list)
+
+
+def _params(graph: Graph) -> dict[str, dict[str, Any]]:
+    return {nid: dict(graph.params(nid)) for nid in graph.order}
+
+
+def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | OptimizePreset = "fast",
+        method: str = "ours", out_dir: str | Path | None = None, seed: int = 0, device: str = "cpu",
+        resume: bool = False, force: bool = False, progress: bool = True, backbone: Backbone | None = None,
+        time_budget: float | None = None, proxy_loader: ProxyLoader | None = None) -> OptimizeResult:
+    """Optimise `graph` so its render matches `target` and return the result.
+
+    `method`: "ours" (the paper's three stages), "match" (filters only), "cmaes" (gradient-free,
+    real generators, `time_budget` seconds) or "grid" (coordinate-descent grid search). With
+    `out_dir` every stage is checkpointed there, the run can be resumed, and the folder receives
+    the optimised graph, maps, renders, loss history, timings and `report.html`.
+    """
+    if method not in METHODS:
+        raise DiffproxyError(f"unknown method '{method}' (known: {', '.join(METHODS)})")
+    preset = get_preset(preset) if isinstance(preset, str) else preset
+    graph = (load_graph(graph) if not isinstance(graph, Graph) else graph).copy()
+    target = target if isinstance(target, Target) else load_target(target, preset.res, graph.normal_convention)
+    torch.manual_seed(seed)
+    backbone = backbone or load_backbone("auto", device=device)
+    initial_graph = graph.copy()
+    folder = out_dir if out_dir is not None else Path(_tmpdir())
+    rundir = RunDir(folder, run_key(graph, target.source, method, preset.name, seed), resume, force)
+    problem = Problem(graph, target.image, preset, backbone, device, proxy_loader)
+    stages = METHODS[method](problem, rundir, seed=seed, progress=progress, time_budget=time_budget)
+    _check_proxies(problem, method)
+
+    t0 = time.perf_counter()
+    summaries: dict[str, dict[str, Any]] = {}
+    status = "complete"
+    renders: dict[str, torch.Tensor] = {}
+    with torch.no_grad():
+        _set_real(graph)
+        renders["initial"] = problem.render(res=preset.res).cpu()
+    initial_loss = problem.score()
+    try:
+        for name, stage in stages:
+            done = rundir.done(name)
+            if done is not None:
+                summaries[name] = done
+                restored = rundir.stage_graph(name)
+                for nid in graph.order:
+                    graph.set_params(nid, restored.params(nid))
+                continue
+            summaries[name] = stage()
+            with torch.no_grad():
+                renders[name] = problem.render(res=preset.res).cpu()
+            rundir.complete(name, graph, summaries[name])
+    except KeyboardInterrupt:
+        status = "interrupted"
+    _set_real(graph)
+    final_loss = problem.score()
+    result = OptimizeResult(method, preset.name, graph, _params(initial_graph), _params(graph), summaries,
+                            initial_loss, final_loss, time.perf_counter() - t0, problem.loss.backbone_name,
+                            Path(folder) if out_dir is not None else None, status, target.notices)
+    rundir.set(status=status)
+    if out_dir is not None:
+        write_outputs(result, problem, target, initial_graph, renders)
+    if status == "interrupted":
+        raise KeyboardInterrupt
+    return result
+
+
+def _set_real(graph: Graph) -> None:
+    for nid in graph.generator_nodes():
+        graph.set_mode(nid, "real")
+
+
+def _check_proxies(problem: Problem, method: str) -> None:
+    """Fail before any work if `ours` needs a proxy that cannot be loaded."""
+    if method != "ours":
+        return
+    theta = problem.evaluator.parameters()
+    for nid in dict.fromkeys(r.node for r in theta.refs_g):
+        problem.graph.set_mode(nid, "proxy")
+        try:
+            problem.evaluator._proxy(problem.graph.nodes[nid])
+        except DiffproxyError as e:
+            raise DiffproxyError(f"{e} (or run with method 'match', which needs no proxies)") from None
+
+
+def _tmpdir() -> str:
+    import tempfile
+
+    return tempfile.mkdtemp(prefix="diffproxy-run-")

@@ -1,0 +1,133 @@
+"""One optimisation stage: Adam on normalised leaves with projection, best-so-far tracking,
+NaN/Inf safety, step halving, atomic checkpoints and resume."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import torch
+from safetensors import safe_open
+from safetensors.torch import load_file, save as st_save
+from tqdm import tqdm
+
+from ..images import atomic_write_bytes
+
+LossFn = Callable[[], dict[str, torch.Tensor]]
+
+
+@dataclass
+class StageResult:
+    """What a stage leaves behind: the best values (already written into the leaves)."""
+
+    name: str
+    best_loss: float
+    initial_loss: float
+    steps_run: int
+    history: list[dict[str, float]] = field(default_factory=list)
+    seconds: float = 0.0
+    stopped: str = ""             # "", "nan", "interrupted"
+
+
+def _save_checkpoint(path: Path, leaves: Sequence[torch.Tensor], best: Sequence[torch.Tensor],
+                     opt: torch.optim.Optimizer, meta: dict) -> None:
+    tensors = {f"leaf{i}": t.detach().cpu().contiguous() for i, t in enumerate(leaves)}
+    tensors |= {f"best{i}": t.detach().cpu().contiguous() for i, t in enumerate(best)}
+    state = opt.state_dict()
+    for i, s in state["state"].items():
+        for k, v in s.items():
+            if torch.is_tensor(v):
+                tensors[f"opt.{i}.{k}"] = v.detach().cpu().reshape(-1).clone() if v.ndim == 0 else v.detach().cpu().contiguous()
+    meta = {**meta, "param_groups": state["param_groups"]}
+    atomic_write_bytes(path, st_save(tensors, metadata={"meta": json.dumps(meta)}))
+
+
+def _load_checkpoint(path: Path, leaves: Sequence[torch.Tensor], best: list[torch.Tensor],
+                     opt: torch.optim.Optimizer) -> dict:
+    tensors = load_file(str(path))
+    with safe_open(str(path), framework="pt") as f:
+        meta = json.loads(f.metadata()["meta"])
+    with torch.no_grad():
+        for i, t in enumerate(leaves):
+            t.copy_(tensors[f"leaf{i}"].to(t))
+            best[i].copy_(tensors[f"best{i}"].to(t))
+    state = {"state": {}, "param_groups": meta["param_groups"]}
+    for key, v in tensors.items():
+        if key.startswith("opt."):
+            _, i, k = key.split(".", 2)
+            state["state"].setdefault(int(i), {})[k] = v.reshape(()) if k == "step" else v
+    opt.load_state_dict(state)
+    return meta
+
+
+def run_stage(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project: Callable[[], None],
+              steps: int, lr: float, halve_every: int | None = None, checkpoint: Path | None = None,
+              checkpoint_every: int = 25, progress: bool = True) -> StageResult:
+    """Minimise `loss_fn()["total"]` over `leaves` with Adam (β = 0.9, 0.999).
+
+    `project` clamps the leaves back into [0, 1] after each step. The best leaves seen are written
+    back at the end. A NaN/Inf loss or gradient stops the stage and keeps the last good state.
+    If `checkpoint` exists the stage resumes from it; it is rewritten atomically every
+    `checkpoint_every` steps, and on Ctrl-C before the interrupt is re-raised.
+    """
+    leaves = [t for t in leaves]
+    t0 = time.perf_counter()
+    opt = torch.optim.Adam(leaves, lr=lr, betas=(0.9, 0.999))
+    best = [t.detach().clone() for t in leaves]
+    start, history, best_loss, initial = 0, [], math.inf, math.nan
+    if checkpoint is not None and checkpoint.exists():
+        meta = _load_checkpoint(checkpoint, leaves, best, opt)
+        start, history, best_loss, initial = meta["step"], meta["history"], meta["best_loss"], meta["initial_loss"]
+    stopped = ""
+    bar = tqdm(range(start, steps + 1), desc=name, disable=not progress, leave=False, initial=start, total=steps + 1)
+    step = start
+    try:
+        for step in bar:
+            if halve_every:
+                for g in opt.param_groups:
+                    g["lr"] = lr * 0.5 ** (step // halve_every)
+            opt.zero_grad(set_to_none=True)
+            losses = loss_fn()
+            total = losses["total"]
+            value = float(total.detach())
+            if not math.isfinite(value):
+                stopped = "nan"
+                break
+            if step == 0 or math.isnan(initial):
+                initial = value
+            history.append({"step": step, "seconds": time.perf_counter() - t0,
+                            **{k: float(v.detach()) for k, v in losses.items()}})
+            if value < best_loss:
+                best_loss = value
+                for b, t in zip(best, leaves):
+                    b.copy_(t.detach())
+            bar.set_postfix(loss=f"{value:.4f}", best=f"{best_loss:.4f}")
+            if step == steps:          # the last evaluation scores the final state; no more update
+                break
+            total.backward()
+            if any(t.grad is not None and not torch.isfinite(t.grad).all() for t in leaves):
+                stopped = "nan"
+                break
+            opt.step()
+            with torch.no_grad():
+                project()
+            if checkpoint is not None and (step + 1) % checkpoint_every == 0:
+                _save_checkpoint(checkpoint, leaves, best, opt, {"step": step + 1, "history": history,
+                                                                 "best_loss": best_loss, "initial_loss": initial})
+    except KeyboardInterrupt:
+        stopped = "interrupted"
+        if checkpoint is not None:
+            _save_checkpoint(checkpoint, leaves, best, opt, {"step": step, "history": history,
+                                                             "best_loss": best_loss, "initial_loss": initial})
+        raise
+    finally:
+        bar.close()
+        if best_loss < math.inf:
+            with torch.no_grad():
+                for b, t in zip(best, leaves):
+                    t.copy_(b)
+    return StageResult(name, best_loss, initial, step, history, time.perf_counter() - t0, stopped)

@@ -1,0 +1,69 @@
+"""Fourier-coordinate synthesis: tileable sin/cos features of (x, y), gated and FiLM-modulated by w.
+
+Why it exists: on a few CPU cores the StyleGAN2 synthesis learns the generators' periodic layouts
+slowly, because it must build every frequency from a 4×4 constant by up-sampling. Here the
+integer frequencies 1…K of x and y are given (integer frequencies keep the output on the torus),
+w gates them (which frequencies and phases θ calls for) and a per-pixel MLP with FiLM modulation
+combines them; optional 3×3 circular convs at the end sharpen edges.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor, nn
+import torch.nn.functional as F
+
+from .config import NetworkConfig
+from .layers import EqualizedLinear, ModulatedConv2d, lrelu
+
+
+def fourier_features(res: int, frequencies: int) -> Tensor:
+    """[4K, res, res]: sin and cos of 2πk·x and 2πk·y at pixel centres, k = 1…K."""
+    t = (torch.arange(res, dtype=torch.float64) + 0.5) / res
+    y, x = torch.meshgrid(t, t, indexing="ij")
+    k = torch.arange(1, frequencies + 1, dtype=torch.float64)[:, None, None]
+    feats = [torch.sin(2 * math.pi * k * x), torch.cos(2 * math.pi * k * x),
+             torch.sin(2 * math.pi * k * y), torch.cos(2 * math.pi * k * y)]
+    return torch.cat(feats).float()
+
+
+class FiLMConv1x1(nn.Module):
+    """Per-pixel linear layer whose output is scaled by (1 + γ(w)) and shifted by β(w), then lrelu."""
+
+    def __init__(self, in_channels: int, out_channels: int, w_dim: int) -> None:
+        super().__init__()
+        self.linear = EqualizedLinear(in_channels, out_channels)
+        self.gamma = EqualizedLinear(w_dim, out_channels)
+        self.beta = EqualizedLinear(w_dim, out_channels)
+
+    def forward(self, x: Tensor, w: Tensor) -> Tensor:
+        weight = self.linear.weight * self.linear.weight_gain
+        y = F.conv2d(x, weight[:, :, None, None], self.linear.bias * self.linear.bias_gain)
+        return lrelu(y * (1 + self.gamma(w))[:, :, None, None] + self.beta(w)[:, :, None, None])
+
+
+class FourierSynthesis(nn.Module):
+    """w → image in the nominal range [−1, 1], built at full resolution from Fourier features."""
+
+    def __init__(self, cfg: NetworkConfig) -> None:
+        super().__init__()
+        self.register_buffer("features", fourier_features(cfg.res, cfg.frequencies), persistent=False)
+        n_feat = self.features.shape[0]
+        self.gate = EqualizedLinear(cfg.w_dim, n_feat, bias_init=1.0)
+        n_mlp = cfg.depth - cfg.refine
+        self.mlp = nn.ModuleList(FiLMConv1x1(n_feat if i == 0 else cfg.width, cfg.width, cfg.w_dim)
+                                 for i in range(n_mlp))
+        self.refine = nn.ModuleList(ModulatedConv2d(cfg.width, cfg.width, cfg.w_dim, padding=cfg.padding)
+                                    for _ in range(cfg.refine))
+        self.to_image = ModulatedConv2d(cfg.width, 1, cfg.w_dim, kernel_size=1, demodulate=False,
+                                        activation=False, padding=cfg.padding)
+
+    def forward(self, w: Tensor) -> Tensor:
+        x = self.features.unsqueeze(0) * self.gate(w)[:, :, None, None]
+        for layer in self.mlp:
+            x = layer(x, w)
+        for conv in self.refine:
+            x = conv(x, w)
+        return self.to_image(x, w)

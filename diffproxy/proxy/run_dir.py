@@ -1,0 +1,105 @@
+"""A training run's folder: its identity, checkpoints, loss log, comparison grids and best weights.
+
+RUN_DIR/run.json records what the run is (generator, parameter-space fingerprint, generator seed,
+preset, architecture, recipe, data, backbone). A folder that holds another run is refused, and so
+is one that holds this run without `resume`, so nothing is overwritten by accident.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from ..errors import CheckpointError
+from ..images import atomic_write_bytes, ensure_writable_dir
+
+IDENTITY_FILE = "run.json"
+LOG_FILE = "log.csv"
+LOG_COLUMNS = ("step", "images_seen", "wall_s", "loss", "l1", "feature", "style", "adversarial", "critic",
+               "r1", "eval_l1", "eval_ssim")
+# Differences in these keys mean another run; `data` may differ in where shards live, not in kind.
+IDENTITY_KEYS = ("generator", "fingerprint", "seed", "preset", "network", "train", "adversarial", "backbone")
+
+
+class RunDirectory:
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+
+    @property
+    def checkpoints(self) -> Path:
+        return self.root / "checkpoints"
+
+    @property
+    def grids(self) -> Path:
+        return self.root / "grids"
+
+    @property
+    def log(self) -> Path:
+        return self.root / LOG_FILE
+
+    def identity(self) -> dict[str, Any] | None:
+        p = self.root / IDENTITY_FILE
+        if not p.is_file():
+            return None
+        try:
+            return json.loads(p.read_text())
+        except json.JSONDecodeError as e:
+            raise CheckpointError(f"'{p}' is not valid JSON ({e}); it is not a usable run folder") from None
+
+    def claim(self, identity: Mapping[str, Any], resume: bool) -> bool:
+        """Take the folder for this run; True when there is an earlier part of it to resume.
+
+        Refuses a folder holding a different run, and one holding this run unless `resume`.
+        """
+        stored = self.identity()
+        if stored is None:
+            if self.root.is_dir() and any(self.root.iterdir()):
+                raise CheckpointError(f"run folder '{self.root}' is not empty and holds no {IDENTITY_FILE}; "
+                                      "choose another folder")
+            ensure_writable_dir(self.root)
+            atomic_write_bytes(self.root / IDENTITY_FILE, (json.dumps(dict(identity), indent=2) + "\n").encode())
+            return False
+        diffs = [k for k in IDENTITY_KEYS if stored.get(k) != identity.get(k)]
+        if stored.get("data", {}).get("kind") != identity.get("data", {}).get("kind"):
+            diffs.append("data")
+        if diffs:
+            detail = "; ".join(f"{k}: stored {stored.get(k)!r}, asked {identity.get(k)!r}" for k in diffs[:3])
+            raise CheckpointError(f"run folder '{self.root}' holds a different run ({detail}); "
+                                  "use another folder")
+        if not resume:
+            raise CheckpointError(f"run folder '{self.root}' already holds this run; pass --resume to continue it "
+                                  "or choose another folder")
+        return True
+
+    def append_log(self, rows: Sequence[Mapping[str, Any]]) -> None:
+        new = not self.log.is_file()
+        with self.log.open("a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=LOG_COLUMNS, extrasaction="ignore")
+            if new:
+                writer.writeheader()
+            writer.writerows(_formatted(r) for r in rows)
+
+    def truncate_log(self, step: int) -> None:
+        """Drop log rows after `step` (written after the checkpoint a resume starts from)."""
+        if not self.log.is_file():
+            return
+        with self.log.open(newline="") as f:
+            rows = [r for r in csv.DictReader(f) if int(r["step"]) <= step]
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=LOG_COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+        atomic_write_bytes(self.log, buf.getvalue().encode())
+
+    def read_log(self) -> list[dict[str, str]]:
+        if not self.log.is_file():
+            return []
+        with self.log.open(newline="") as f:
+            return list(csv.DictReader(f))
+
+
+def _formatted(row: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()}
