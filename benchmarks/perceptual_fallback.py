@@ -17,13 +17,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from dataclasses import dataclass
 from typing import Callable
 
-import numpy as np
 import torch
 from torch import Tensor
 
@@ -171,7 +169,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--candidates", default=",".join(CANDIDATES), help="comma-separated fallback backbone names")
     ap.add_argument("--targets", type=int, default=5, help="held-out targets per family")
     ap.add_argument("--starts", type=int, default=2, help="starting points per target")
-    ap.add_argument("--steps", type=int, default=150)
+    ap.add_argument("--steps", type=int, default=120)
     ap.add_argument("--lr", type=float, default=0.02, help="Adam step in normalised parameter units")
     ap.add_argument("--res", type=int, default=64)
     ap.add_argument("--feature-weight", type=float, default=1.0)

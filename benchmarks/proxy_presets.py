@@ -41,6 +41,9 @@ VARIANTS: dict[str, Preset] = {p.name: p for p in (
            L1_ONLY, "as fourier, the last layer a 3×3 modulated circular conv"),
     Preset("fourier-wide", NetworkConfig("fourier", 64, 128, frequencies=32, width=160, depth=4), L1_ONLY,
            "as fourier with 160-wide layers"),
+    Preset("fourier-fastmap", NetworkConfig("fourier", 64, 128, frequencies=32, width=96, depth=4,
+                                            mapping_lr_multiplier=1.0), L1_ONLY,
+           "as fourier with the mapping MLP at full learning rate (lr multiplier 1, not 0.01)"),
     Preset("fourier-perceptual4", NetworkConfig("fourier", 64, 128, frequencies=32, width=96, depth=4),
            replace(L1_ONLY, perceptual_every=4), "as fourier, + feature/style loss every 4th step"),
 )}

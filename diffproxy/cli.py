@@ -18,6 +18,9 @@ COMMANDS = (
     "sample",
     "render_generator",
     "dataset",
+    "dataset_index",
+    "render",
+    "optimize",
     "demo",
 )
 

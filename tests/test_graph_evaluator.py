@@ -62,7 +62,7 @@ def test_gradients_reach_every_filter_parameter_in_real_mode():
     theta = ev.parameters()
     loss_of(ev.maps(theta)).backward()
     assert len(theta.refs_f) == 14
-    zero = [f"{r.node}.{r.name}" for r, g in zip(theta.refs_f, theta.theta_f.grad) if not g != 0]
+    zero = [f"{r.node}.{r.name}" for r, g in zip(theta.refs_f, theta.theta_f.grad) if g == 0]
     assert zero == []
     assert theta.theta_g.grad is None                          # the real generator is not differentiable
 

@@ -76,9 +76,11 @@ def test_exported_materialx_validates_and_its_files_exist(tmp_path):
 
 
 def test_proxy_mode_export_records_the_mode(tmp_path):
-    export_material(load_graph(GRAPH), tmp_path / "p", res=16, mode="proxy", proxy_loader=standin_loader(res=16))
+    graph = load_graph(GRAPH)
+    export_material(graph, tmp_path / "p", res=16, mode="proxy", proxy_loader=standin_loader(res=16))
     doc = json.loads((tmp_path / "p" / "graph.json").read_text())
     assert doc["nodes"]["bricks"]["mode"] == "proxy"
+    assert graph.mode("bricks") == "real"                      # the caller's graph is left alone
 
 
 def test_failed_export_leaves_nothing_half_written(tmp_path, monkeypatch):
@@ -126,3 +128,15 @@ def test_render_command_writes_the_folder(tmp_path, capsys):
     args = parser.parse_args([str(GRAPH), "--device", "abacus", "-o", str(tmp_path / "x")])
     with pytest.raises(DiffproxyError, match="unknown device 'abacus'"):
         render_command.run(args)
+
+
+def test_cli_render_and_its_one_line_errors(tmp_path, capsys):
+    from diffproxy import cli
+    assert cli.main(["render", str(GRAPH), "--res", "16", "-o", str(tmp_path / "c")]) == 0
+    assert (tmp_path / "c" / "material.mtlx").is_file()
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"resolution": 16, "nodes": {"a": {"type": "brick", "mode": "proxy"}}, "outputs": {"height": "a"}}')
+    assert cli.main(["render", str(bad), "-o", str(tmp_path / "d")], ) == 2
+    err = capsys.readouterr().err
+    assert "diffproxy render: error:" in err and "node 'a'" in err
+    assert not (tmp_path / "d").exists()

@@ -145,6 +145,7 @@ def test_backbones_return_the_required_layers_for_gray_and_rgb(random_vgg, gabor
         assert set(REQUIRED_LAYERS) <= set(out)
         rgb = backbone(gray.expand(-1, 3, -1, -1))
         assert all(torch.equal(out[k], rgb[k]) for k in REQUIRED_LAYERS)  # gray is replicated
+        assert backbone(gray.double(), ["relu2_1"])["relu2_1"].dtype == torch.float32
     assert random_vgg(gray)["relu5_1"].shape == (2, 512, 2, 2)
 
 

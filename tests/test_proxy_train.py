@@ -10,9 +10,10 @@ import torch
 from skimage.metrics import structural_similarity
 
 from diffproxy import cli
-from diffproxy.errors import CheckpointError
+from diffproxy.data import write_dataset
+from diffproxy.errors import CheckpointError, DatasetError
 from diffproxy.proxy import NonFiniteLossError, Trainer, inversion_benchmark
-from diffproxy.proxy.batches import OnlineBatches
+from diffproxy.proxy.batches import OnlineBatches, ShardBatches, open_batches
 from diffproxy.proxy.checkpoint import list_checkpoints, load_training_checkpoint
 from diffproxy.proxy.evaluate import HELD_OUT_SEED, fidelity, held_out_set
 from diffproxy.proxy.ssim import ssim
@@ -106,6 +107,21 @@ def test_training_learns_and_writes_log_grid_and_best_weights(tmp_path):
     card = json.loads((tmp_path / "run" / "best.json").read_text())
     assert card["generator"] == STRIPES.name and card["fidelity"]["l1"] == pytest.approx(min(evals), rel=1e-4)
     assert card["samples_seen"] in (240, 480) and card["backbone"] is None
+
+
+def test_dataset_batches_cover_each_epoch_once_and_train_at_the_network_resolution(tmp_path):
+    write_dataset(tmp_path / "data", STRIPES.name, 12, res=32, shard_size=5, progress=False)
+    batches = open_batches(str(tmp_path / "data"), STRIPES.name, res=16)
+    assert isinstance(batches, ShardBatches) and batches.res == 32
+    epoch = torch.cat([batches.batch(step, 4)[0] for step in range(3)])
+    items = torch.stack([batches.dataset[i][0] for i in range(12)])
+    assert sorted(map(tuple, epoch.tolist())) == sorted(map(tuple, items.tolist()))
+    assert torch.equal(batches.batch(1, 4, rank=1, world=2)[0], batches.batch(3, 4)[0])  # rank r of step s
+    t = Trainer(str(tmp_path / "run"), batches, tiny_preset(perceptual_every=0))
+    t.train(2, eval_every=2, ckpt_every=2, progress_bar=False)
+    assert t.progress.images_seen == 8 and json.loads((tmp_path / "run" / "run.json").read_text())["data"]["kind"] == "shards"
+    with pytest.raises(DatasetError, match="holds generator '_proxytest_stripes', not 'brick'"):
+        open_batches(str(tmp_path / "data"), "brick", res=16)
 
 
 def test_held_out_set_is_disjoint_from_training_and_rendered_with_the_generator_seed():

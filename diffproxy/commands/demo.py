@@ -1,33 +1,35 @@
-"""`diffproxy demo`: the main job on bundled defaults.
-
-Until the optimiser ships, the demo renders a contact sheet of every generator's artist prior.
-"""
+"""`diffproxy demo`: the main job on bundled data — a red-brick graph fitted to a CC0 brick photo
+with the shipped proxies, in minutes on 2 CPU cores."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-from tqdm import tqdm
-
-from .. import generators
-from ..images import ensure_writable_dir, grid, save_png
+from ..errors import DiffproxyError
 
 NAME = "demo"
-HELP = "run the main job on bundled defaults and print where the results are"
+HELP = "fit the bundled brick graph to the bundled brick photo (preset fast) and print the report's path"
+
+ASSETS = Path(__file__).resolve().parent.parent / "assets"
+GRAPHS = Path(__file__).resolve().parent.parent.parent / "graphs"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("-o", "--output", default="out/demo", help="output folder (default out/demo)")
-    p.add_argument("-n", type=int, default=16, help="samples per generator")
-    p.add_argument("--res", type=int, default=128)
+    p.add_argument("-o", "--output", default="out/demo", help="run folder (default out/demo)")
+    p.add_argument("--method", choices=("ours", "match", "cmaes", "grid"), default="ours")
+    p.add_argument("--device", default="cpu")
 
 
 def run(args: argparse.Namespace) -> int:
-    out = ensure_writable_dir(args.output)
-    for name in tqdm(generators.names(), desc="contact sheets"):
-        gen = generators.get(name)
-        images = gen.render_batch(gen.space.sample(args.n, seed=0), res=args.res)
-        save_png(Path(out) / f"{name}.png", grid(list(images)))
-    print(f"contact sheets written to {out}/")
+    from ..optimize import run as optimize
+
+    graph = GRAPHS / "red_brick.json"
+    if not graph.is_file():
+        raise DiffproxyError(f"bundled graph '{graph}' not found: run the demo from a source checkout")
+    result = optimize(graph, ASSETS / "brick_photo.png", preset="fast", method=args.method,
+                      out_dir=args.output, device=args.device, force=True)
+    print(f"demo ({result.method}): feature {result.initial_loss['feature']:.4f} → {result.final_loss['feature']:.4f}, "
+          f"style {result.initial_loss['style']:.4f} → {result.final_loss['style']:.4f} in {result.seconds:.0f} s")
+    print(f"report: {Path(args.output) / 'report.html'}")
     return 0

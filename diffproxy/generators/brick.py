@@ -75,6 +75,7 @@ def alternating_cells(u: np.ndarray, n: int, middle: float) -> tuple[np.ndarray,
     If n is odd, the last cell keeps width 1, so the cells still close up on the torus. Returns
     the cell index, the offset from the cell centre and the cell width for each u, in cell units.
     """
+    u = np.where(u >= n, u - n, u)  # float32 `x % n` of a tiny negative x rounds to exactly n
     pair = np.floor(u * 0.5)
     v = u - 2.0 * pair
     second = (v >= 2.0 * middle).astype(u.dtype)

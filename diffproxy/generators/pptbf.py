@@ -134,7 +134,8 @@ class Settings:
 def image_lattice(params: Mapping[str, Any] | None) -> np.ndarray:
     """The snapped image lattice M (2×2): lattice units per image along each image axis."""
     s = Settings.of(params)
-    return snap_lattice(s.zoom, s.aspect, s.rotation, TILINGS[s.tiling].base.period)
+    tiling = TILINGS[s.tiling]
+    return snap_lattice(s.zoom, s.aspect, s.rotation, tiling.base.period, tiling.density)
 
 
 def _pixel_positions(res: int, device: torch.device) -> torch.Tensor:
@@ -160,7 +161,7 @@ class _Image:
 
 def _prepare(s: Settings, seed: int, device: torch.device) -> tuple[_Image, np.ndarray]:
     tiling = TILINGS[s.tiling]
-    m = snap_lattice(s.zoom, s.aspect, s.rotation, tiling.base.period)
+    m = snap_lattice(s.zoom, s.aspect, s.rotation, tiling.base.period, tiling.density)
     cells = build_cells(tiling, m, seed, s.jitter, device)
     footprint = (1.5 if s.window_shape == 0 else 1.0) * (0.4 if tiling.base.small_cells else 1.0)
     angle0 = radii = kernels = None
@@ -173,35 +174,40 @@ def _prepare(s: Settings, seed: int, device: torch.device) -> tuple[_Image, np.n
     return _Image(s, tiling, cells, footprint, angle0, radii, kernels, shape), m
 
 
+def _window_weights(x: torch.Tensor, kept: torch.Tensor, im: _Image) -> torch.Tensor:
+    """W_k (P, K): the radial window of every kept point plus the cellular window of the nearest."""
+    s, cells = im.s, im.cells
+    radial = radial_window(blend_norm(x[:, None] - cells.point[kept], s.window_norm), s.window_shape, im.footprint)
+    weight = (1.0 - s.window_blend) * radial
+    if im.radii is not None:
+        first = kept[:, 0]
+        cv = cellular_window(x, cells.point[first], im.angle0[first], im.radii[first], s.window_smoothness)
+        weight[:, 0] += s.window_blend * cellular_profile(cv, s.window_sigwcell)
+    return weight
+
+
 def _field_chunk(x: torch.Tensor, im: _Image) -> torch.Tensor:
     """The PPTBF field at lattice points x (P, 2)."""
     s, cells = im.s, im.cells
     rows = cells.neighbours(x, im.tiling)
-    safe = rows.clamp(min=0)
-    dist = cell_distance(x[:, None], cells.point[safe], cells.centre[safe], cells.half[safe],
+    dist = cell_distance(x[:, None], cells.point[rows], cells.centre[rows], cells.half[rows],
                          s.window_larp, s.window_norm)
-    dist = torch.where(rows >= 0, dist, torch.full_like(dist, float("inf")))
     near, order = dist.topk(min(NEAREST_POINTS, dist.shape[1]), dim=1, largest=False)
-    kept, valid = safe.gather(1, order), torch.isfinite(near)
-    if s.feature_mixture != 0:
-        ff, envelope, r, sigma, active = kernel_terms(x, kept, cells.half[kept], im.kernels, im.shape)
-        active = active & valid[..., None]
+    kept = rows.gather(1, order)  # nearest first; empty slots are FAR, so they carry no weight
     if not s.windowed:
+        ff, envelope, r, sigma, active = kernel_terms(x, kept, cells.half[kept], im.kernels, im.shape)
         value = unwindowed_feature(s.feature_mixture, ff, envelope, r, sigma, active, im.kernels.prior[kept],
                                    im.footprint, s.phase)
     else:
-        radial = radial_window(blend_norm(x[:, None] - cells.point[kept], s.window_norm), s.window_shape, im.footprint)
-        weight = (1.0 - s.window_blend) * radial
-        if im.radii is not None:
-            first = kept[:, 0]
-            cv = cellular_window(x, cells.point[first], im.angle0[first], im.radii[first], s.window_smoothness)
-            weight[:, 0] += s.window_blend * cellular_profile(cv, s.window_sigwcell)
-        weight = torch.where(valid, weight, torch.zeros_like(weight))
+        weight = _window_weights(x, kept, im)
         if s.feature_mixture == 0:
             value = weight.sum(1)
         else:
-            f = cell_features(s.feature_mixture, ff, envelope, active, im.kernels.amplitude[kept], s.jmax, s.phase)
-            value = (weight * f).sum(1)
+            used = torch.nonzero((weight > 0).any(0))  # only points with weight here need kernels
+            kept_w = kept[:, :int(used.max()) + 1 if len(used) else 1]
+            ff, envelope, _, _, active = kernel_terms(x, kept_w, cells.half[kept_w], im.kernels, im.shape)
+            f = cell_features(s.feature_mixture, ff, envelope, active, im.kernels.amplitude[kept_w], s.jmax, s.phase)
+            value = (weight[:, :kept_w.shape[1]] * f).sum(1)
         if s.window_shape == 0:
             value = value / weight.sum(1).clamp(min=1e-12)
     return value.clamp(min=0.0) - TIE_BREAK * near[:, 0]

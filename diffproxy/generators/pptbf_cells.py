@@ -5,6 +5,9 @@ and is small (hundreds to a few thousand cells), so everything per cell is compu
 gathered per pixel afterwards. Each cell is keyed by its anchor reduced modulo the image lattice,
 its slot in the block and its subdivision child; hashing that key gives a cell and its periodic
 copies the same random numbers, which makes the pattern tile.
+
+Empty slots, and one sentinel row at the end that every out-of-table lookup (row −1) lands on,
+hold a point `FAR` away, so they are never among the nearest points and need no masks.
 """
 
 from __future__ import annotations
@@ -27,17 +30,20 @@ RELAX_STEP = 0.05
 RELAX_NEIGHBOURS = 3
 JITTER_REACH = 0.9  # feature points stay within 0.9 of the half-size from the centre
 INNER_MARGIN = 2  # blocks beyond the image's own that pixels can reach (home block ± 1, then ± 1)
+FAR = 1.0e4  # where empty slots put their point: farther than any real neighbour
 
 
 @dataclass
 class CellTable:
-    """Cells of one image on the evaluation device; row r of every tensor is one cell slot."""
+    """Cells of one image on the evaluation device; row r of every tensor is one cell slot.
+
+    The N rows are the grid's slots plus the sentinel; empty slots and the sentinel are at `FAR`.
+    """
 
     grid: BlockGrid
     point: torch.Tensor  # (N, 2) feature points
     centre: torch.Tensor  # (N, 2)
     half: torch.Tensor  # (N, 2)
-    valid: torch.Tensor  # (N,) bool: slots without a cell are False
     inner: torch.Tensor  # (N,) bool: cells that can be the nearest cell of a pixel
     key: np.ndarray  # (N, 4) int64: reduced anchor, slot, subdivision child
     seed: int
@@ -49,11 +55,8 @@ class CellTable:
         return torch.as_tensor(u, dtype=torch.float32, device=self.point.device)
 
     def neighbours(self, x: torch.Tensor, tiling: TilingType) -> torch.Tensor:
-        """Table rows (P, S) of the cells near lattice points x (P, 2); −1 where there is none."""
-        rows = self.grid.slot_index(tiling.base.candidates(x, self.grid))
-        ok = rows >= 0
-        ok[ok.clone()] = self.valid[rows[ok]]
-        return torch.where(ok, rows, torch.full_like(rows, -1))
+        """Table rows (P, S) of the cells near lattice points x (P, 2) (the sentinel, −1, where none)."""
+        return self.grid.slot_index(tiling.base.candidates(x, self.grid))
 
 
 def _block_range(tiling: TilingType, m: np.ndarray, margin: int) -> tuple[np.ndarray, np.ndarray]:
@@ -101,17 +104,18 @@ def _subdivide(centre: np.ndarray, half: np.ndarray, valid: np.ndarray, key: np.
 def _relax(table: CellTable, tiling: TilingType) -> None:
     """Move feature points apart: steps of 0.05 away from their 3 nearest neighbours, kept in their cell."""
     rows = table.neighbours(table.point, tiling)
-    own = torch.arange(len(rows), device=rows.device)[:, None]
-    usable = (rows >= 0) & (rows != own)
+    other = rows != torch.arange(len(rows), device=rows.device)[:, None]
+    real = table.point[:, :1] < FAR / 2
     lo = table.centre - 0.95 * table.half
     hi = table.centre + 0.95 * table.half
     for _ in range(tiling.relaxation):
-        diff = table.point[:, None, :] - table.point[rows.clamp(min=0)]
-        dist = torch.where(usable, diff.norm(dim=-1), torch.full_like(diff[..., 0], float("inf")))
+        diff = table.point[:, None, :] - table.point[rows]
+        dist = torch.where(other, diff.norm(dim=-1), torch.full_like(diff[..., 0], FAR))
         near, order = dist.topk(min(RELAX_NEIGHBOURS, dist.shape[1]), dim=1, largest=False)
         away = diff.gather(1, order[..., None].expand(-1, -1, 2)) / near.clamp(min=1e-6)[..., None]
-        away = torch.where(torch.isfinite(near)[..., None], away, torch.zeros_like(away))
-        table.point = torch.minimum(torch.maximum(table.point + RELAX_STEP * away.sum(1), lo), hi)
+        away = torch.where((near < FAR / 2)[..., None], away, torch.zeros_like(away))
+        moved = torch.minimum(torch.maximum(table.point + RELAX_STEP * away.sum(1), lo), hi)
+        table.point = torch.where(real, moved, table.point)
 
 
 def build_cells(tiling: TilingType, m: np.ndarray, seed: int, jitter: float, device: torch.device) -> CellTable:
@@ -138,13 +142,17 @@ def build_cells(tiling: TilingType, m: np.ndarray, seed: int, jitter: float, dev
 
     in_lo, in_hi = lo + margin - INNER_MARGIN, hi - margin + INNER_MARGIN
     inner = ((bi >= in_lo[0]) & (bi <= in_hi[0]) & (bj >= in_lo[1]) & (bj <= in_hi[1])).reshape(-1)
+    inner = np.append(np.repeat(inner, slots) & valid, False)
+    valid = np.append(valid, False)[:, None]  # the sentinel row
+    point = np.where(valid, np.vstack([point, [0.0, 0.0]]), FAR)
+    centre = np.where(valid, np.vstack([centre, [0.0, 0.0]]), FAR)
+    half = np.where(valid, np.vstack([half, [1.0, 1.0]]), 1.0)
+    key = np.vstack([key, np.zeros((1, 4), np.int64)])
     grid = BlockGrid(int(lo[0]), int(lo[1]), bi.shape[1], bi.shape[0], slots,
                      {k: torch.as_tensor(v, dtype=torch.float32, device=device) for k, v in rects.extra.items()})
     f32 = dict(dtype=torch.float32, device=device)
     table = CellTable(grid, torch.as_tensor(point, **f32), torch.as_tensor(centre, **f32),
-                      torch.as_tensor(half, **f32), torch.as_tensor(valid, device=device),
-                      torch.as_tensor(np.repeat(inner, slots), device=device) & torch.as_tensor(valid, device=device),
-                      key, seed)
+                      torch.as_tensor(half, **f32), torch.as_tensor(inner, device=device), key, seed)
     if tiling.relaxation:
         _relax(table, tiling)
     return table

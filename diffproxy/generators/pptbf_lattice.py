@@ -1,7 +1,8 @@
 """The map from the image torus to PPTBF cell space, snapped so that the pattern tiles.
 
 Lattice coordinates are x = M·u for an image position u ∈ [0, 1)². One unit of lattice space is one
-regular cell, so `zoom` counts cells per image. The pattern on the image torus is periodic only if
+block of the tiling (a regular cell); M is scaled by 1/√density so that `zoom` counts cells
+across the image whatever the tiling's cell density. The pattern on the image torus is periodic only if
 the image's two periods, the columns of M, are periods of the tiling. So M is snapped to the
 nearest matrix P·K with K an integer matrix and P the tiling's period basis. The snapped M carries
 the zoom, the aspect (x stretch) and the rotation as closely as the integer lattice allows: rotation
@@ -32,20 +33,22 @@ def desired_lattice(zoom: float, aspect: float, rotation: float) -> np.ndarray:
     return zoom * rot @ np.diag([1.0 / aspect, 1.0])
 
 
-def snap_lattice(zoom: float, aspect: float, rotation: float, period: np.ndarray) -> np.ndarray:
+def snap_lattice(zoom: float, aspect: float, rotation: float, period: np.ndarray, density: float
+                 ) -> np.ndarray:
     """The image lattice M = P·K closest to the desired one (Frobenius norm), K integer, det K ≠ 0.
 
-    Ties keep the plain rounding of P⁻¹·M, so the snap is deterministic. Raises a `ParamError` when
-    zoom and aspect ask for more than `MAX_CELLS` cells per image.
+    `density` is the tiling's cells per unit area. Ties keep the plain rounding of P⁻¹·M, so the
+    snap is deterministic. Raises a `ParamError` when zoom and aspect ask for more than
+    `MAX_CELLS` cells per image.
     """
-    want = desired_lattice(zoom, aspect, rotation)
+    want = desired_lattice(zoom / np.sqrt(density), aspect, rotation)
     base = np.rint(np.linalg.solve(period, want))
     ks = base[None] + _STEPS
     dets = ks[:, 0, 0] * ks[:, 1, 1] - ks[:, 0, 1] * ks[:, 1, 0]
     err = np.linalg.norm(period[None] @ ks - want[None], axis=(1, 2))
     err[np.abs(dets) < 0.5] = np.inf
     m = period @ ks[int(np.argmin(err))]
-    cells = abs(np.linalg.det(m))
+    cells = abs(np.linalg.det(m)) * density
     if cells > MAX_CELLS:
         raise ParamError(f"parameters 'zoom' ({zoom:g}) and 'aspect' ({aspect:g}) give {cells:.0f} cells "
                          f"per image; at most {MAX_CELLS} are supported")

@@ -63,7 +63,7 @@ class BlockGrid:
     extra: dict[str, torch.Tensor]
 
     def slot_index(self, blocks: torch.Tensor) -> torch.Tensor:
-        """Table rows of every slot of `blocks` (…, Q, 2) → (…, Q·slots); −1 outside the table."""
+        """Table rows of every slot of `blocks` (…, Q, 2) → (…, Q·slots); −1 (the last row) outside."""
         bi, bj = blocks[..., 0] - self.i0, blocks[..., 1] - self.j0
         inside = (bi >= 0) & (bi < self.nbx) & (bj >= 0) & (bj < self.nby)
         first = (bj * self.nbx + bi) * self.slots
@@ -91,7 +91,16 @@ class BaseTiling:
     denominator = 1  # anchors are integers in 1/denominator lattice units
     slots = 1
     small_cells = False  # cells well under one unit: the notes shrink the footprint by 0.4
+    cells_per_unit = 1.0  # parent cells per unit of lattice area
     to_block = np.eye(2)  # linear map from lattice to block coordinates
+
+    def density(self, subdivision: float) -> float:
+        """Expected cells per unit of lattice area when parents split with probability `subdivision`.
+
+        Near-square parents split into four; `zoom` divides by √density so that it counts cells
+        across the image for every tiling.
+        """
+        return self.cells_per_unit * (1.0 + 3.0 * subdivision)
 
     def rects(self, bi: np.ndarray, bj: np.ndarray, ctx: TilingContext) -> BlockRects:
         raise NotImplementedError
@@ -223,6 +232,9 @@ class Cross(BaseTiling):
         self.slots = nx
         self.name = f"cross_{nx}"
 
+    def density(self, subdivision: float) -> float:
+        return self.nx * (1.0 + subdivision)  # strips are elongated: they split in two
+
     def rects(self, bi, bj, ctx):
         r = np.arange(self.nx)
         ii, jj = _grid(bi, bj, self.nx)
@@ -246,6 +258,7 @@ class Bisquare(BaseTiling):
     name = family = "bisquare"
     small_cells = True
     slots = 2
+    cells_per_unit = 10.0
     denominator = 5
     period = np.array([[2.0, -1.0], [1.0, 2.0]]) / 5.0
     to_block = np.array([[2.0, 1.0], [-1.0, 2.0]])  # 5·period⁻¹
@@ -306,6 +319,12 @@ class APavement(BaseTiling):
         self.count = np.array([len(c) for c in cases])
         for k, c in enumerate(cases):
             self.table[k, :len(c)] = c
+        sides = np.sort(np.concatenate(cases)[:, 2:4], axis=1)
+        self.squares = float(np.mean(sides[:, 1] <= 1.5 * sides[:, 0]) * self.count.mean())
+        self.cells_per_unit = float(self.count.mean())
+
+    def density(self, subdivision: float) -> float:
+        return self.cells_per_unit + subdivision * (self.cells_per_unit + 2.0 * self.squares)
 
     def rects(self, bi, bj, ctx):
         key = ctx.reduce(np.stack([bi, bj], -1))
@@ -331,6 +350,10 @@ class TilingType:
     @property
     def family(self) -> str:
         return self.base.family
+
+    @property
+    def density(self) -> float:
+        return self.base.density(self.subdivision)
 
 
 _REGULAR, _IRREGULAR, _IRREGULAR_X = Regular(), Irregular(), IrregularX()

@@ -16,7 +16,7 @@ import math
 
 import torch
 
-from .pptbf_cells import CellTable
+from .pptbf_cells import FAR, CellTable
 from .pptbf_tilings import TilingType
 
 SALT_START_ANGLE = 301
@@ -78,12 +78,11 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
         return radii
     p0, c0, h0 = cells.point[rows], cells.centre[rows], cells.half[rows]
     near = cells.neighbours(p0, tiling)
-    usable = (near >= 0) & (near != rows[:, None])
-    gap = torch.where(usable, (cells.point[near.clamp(min=0)] - p0[:, None]).norm(dim=-1),
-                      torch.full(near.shape, float("inf"), device=near.device))
+    gap = (cells.point[near] - p0[:, None]).norm(dim=-1)
+    gap = torch.where(near != rows[:, None], gap, torch.full_like(gap, FAR))
     gap, order = gap.topk(min(BORDER_NEIGHBOURS, gap.shape[1]), dim=1, largest=False)
-    near = near.gather(1, order).clamp(min=0)
-    ok = torch.isfinite(gap)[:, None, :]  # (C, 1, K)
+    near = near.gather(1, order)
+    ok = (gap < FAR / 2)[:, None, :]  # (C, 1, K): empty slots and the cell itself do not bound it
     pj, cj, hj = cells.point[near][:, None], cells.centre[near][:, None], cells.half[near][:, None]
 
     angle = angle0[rows][:, None] + 2 * math.pi / count * torch.arange(count, device=p0.device)

@@ -59,6 +59,10 @@ class Evaluator:
         self._cache: OrderedDict[tuple, torch.Tensor] = OrderedDict()
         self._cache_bytes = cache_bytes
 
+    def proxy(self, node_id: str) -> nn.Module:
+        """The node's proxy, loaded and checked now (a `GraphError` naming the node if it cannot be)."""
+        return self._proxy(self.graph.nodes[node_id])
+
     def parameters(self) -> GraphParameters:
         """θ = (θ_g, θ_f) initialised from the graph's current values, on this evaluator's device."""
         return GraphParameters(self.graph, self.device, self.dtype)
@@ -111,7 +115,7 @@ class Evaluator:
         metallic, height (1); a map the graph does not define takes the renderer default."""
         res = int(res or self.graph.resolution)
         values = self.outputs(theta, res, overrides)
-        batch = next(iter(values.values())).shape[0] if values else 1
+        batch = max((v.shape[0] for v in values.values()), default=1)
         out: dict[str, torch.Tensor] = {}
         for name in MAPS:
             nid = self.graph.outputs.get(name)

@@ -1,9 +1,11 @@
 """Fail early, with the estimate, when a graph evaluation would not fit in memory.
 
 The estimate counts full-resolution 3-channel images in float32: with gradients, every node's
-output and about two temporaries per node stay alive for the backward pass; without, the evaluator
-frees an output once its last consumer has run, so a few working images plus the five maps remain.
-The renderer adds about a dozen images of its own. It is deliberately on the high side.
+output and the temporaries autograd saves inside it stay alive for the backward pass; without, the
+evaluator frees an output once its last consumer has run, so the five maps, a few working images
+and the renderer's own remain. The constants are measured on the example graphs (peak RSS, CPU)
+and rounded up by about a quarter: 2048² without gradients peaks at 0.9 GiB (estimate 1.1 GiB);
+1024² forward + backward with the render at 1.0 GiB (estimate 1.3 GiB for 16 nodes).
 """
 
 from __future__ import annotations
@@ -12,8 +14,8 @@ import torch
 
 from ..errors import ResolutionError
 
-IMAGES_PER_NODE_WITH_GRAD = 3
-WORKING_IMAGES = 16
+IMAGES_PER_NODE_WITH_GRAD = 5
+WORKING_IMAGES = 24
 
 
 def estimate_bytes(n_nodes: int, res: int, batch: int = 1, grad: bool = True,

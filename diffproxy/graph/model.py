@@ -17,7 +17,6 @@ GENERATOR = "generator"
 FILTER = "filter"
 MODES = ("real", "proxy")
 MAPS = ("basecolor", "normal", "roughness", "metallic", "height")
-NORMAL_CONVENTIONS = ("directx", "opengl")
 
 
 def is_optimisable(spec: ParamSpec, kind: str) -> bool:

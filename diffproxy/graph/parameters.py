@@ -9,6 +9,7 @@ constant read from the graph.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,8 +59,7 @@ class GraphParameters:
         for name, t, refs in (("theta_g", theta_g, self.refs_g), ("theta_f", theta_f, self.refs_f)):
             if t is not None and (t.ndim not in (1, 2) or t.shape[-1] != len(refs)):
                 raise GraphError(f"{name} must have shape [{len(refs)}] or [B, {len(refs)}], got {list(t.shape)}")
-        out = object.__new__(GraphParameters)
-        out.__dict__.update(self.__dict__)
+        out = copy.copy(self)
         out.theta_g = self.theta_g if theta_g is None else theta_g
         out.theta_f = self.theta_f if theta_f is None else theta_f
         return out

@@ -31,7 +31,7 @@ def _validator() -> jsonschema.Draft202012Validator:
     return jsonschema.Draft202012Validator(schema())
 
 
-def where(path: list[Any] | tuple[Any, ...]) -> str:
+def _where(path: list[Any] | tuple[Any, ...]) -> str:
     """'node 'x', field 'params.gap'' for a JSON path inside a node, else 'field 'outputs.normal''."""
     parts = [str(p) for p in path]
     if len(parts) >= 2 and parts[0] == "nodes":
@@ -54,11 +54,11 @@ def check_structure(doc: Any, source: str) -> None:
         if extra:
             path = path + [extra[0]]
             known = ", ".join(sorted(allowed))
-            raise GraphError(f"graph '{source}': {where(path)}: unknown field (allowed here: {known})")
+            raise GraphError(f"graph '{source}': {_where(path)}: unknown field (allowed here: {known})")
     if "propertyNames" in error.schema_path:
         raise GraphError(f"graph '{source}': node id {error.instance!r} must start with a letter or '_' "
                          f"and contain only letters, digits, '_' and '-'")
     message = error.message
     if path and path[-1] == "optimize":
         message = f"expected true, false or a list of parameter names, got {error.instance!r}"
-    raise GraphError(f"graph '{source}': {where(path)}: {message}")
+    raise GraphError(f"graph '{source}': {_where(path)}: {message}")

@@ -33,6 +33,13 @@ def _summary(result, **extra: Any) -> dict[str, Any]:
             "seconds": result.seconds, "stopped": result.stopped, "history": result.history, **extra}
 
 
+def _write_back(problem: Problem, theta: GraphParameters, which: str) -> None:
+    """Store the optimised group(s) in the graph; untouched parameters keep their exact values."""
+    moved = {(r.node, r.name) for r in (theta.refs_f if which == "f" else theta.refs_f + theta.refs_g)}
+    for node, values in theta.to_raw().items():
+        problem.graph.set_params(node, {k: v for k, v in values.items() if (node, k) in moved})
+
+
 def _adam_stage(problem: Problem, run: RunDir, stage: str, mode: str, which: str, loss: str, steps: int,
                 lr: float, halve: int | None, progress: bool) -> dict[str, Any]:
     """One Adam stage: `which` is "f" (θ_f only) or "gf" (θ_g and θ_f); writes θ back to the graph."""
@@ -47,7 +54,7 @@ def _adam_stage(problem: Problem, run: RunDir, stage: str, mode: str, which: str
     fn = problem.style_loss if loss == "style" else problem.global_loss
     result = run_stage(stage, leaves, lambda: fn(theta), theta.project_, steps, lr, halve,
                        run.checkpoint(stage), problem.preset.checkpoint_every, progress)
-    theta.write_to(problem.graph)
+    _write_back(problem, theta, which)
     extra = {"skipped": stage == "stage1" and not result.best_loss < result.initial_loss}
     return _summary(result, **extra)
 

@@ -30,6 +30,7 @@ class Backbone(nn.Module, ABC):
     def __init__(self, name: str, layers: Iterable[str]) -> None:
         super().__init__()
         self.name = name
+        self.source = "built-in"  # or the weights file it was loaded from
         self.layers: tuple[str, ...] = tuple(layers)
         missing = [l for l in REQUIRED_LAYERS if l not in self.layers]
         if missing:
@@ -49,13 +50,13 @@ class Backbone(nn.Module, ABC):
         return self.extract(self.normalise(x), wanted)
 
     def normalise(self, x: Tensor) -> Tensor:
-        """[0, 1] gray or RGB → ImageNet-normalised RGB."""
+        """[0, 1] gray or RGB, any float dtype → ImageNet-normalised RGB in the backbone's dtype."""
         if not isinstance(x, Tensor) or x.dim() != 4 or x.shape[1] not in (1, 3):
             shape = tuple(x.shape) if isinstance(x, Tensor) else type(x).__name__
             raise ImageError(f"backbone '{self.name}' expects images [B, 1 or 3, H, W], got {shape}")
         if x.shape[1] == 1:
             x = x.expand(-1, 3, -1, -1)
-        return (x - self.mean.to(x.dtype)) / self.std.to(x.dtype)
+        return (x.to(self.mean.dtype) - self.mean) / self.std
 
     def check_layers(self, layers: Iterable[str]) -> tuple[str, ...]:
         """The requested layer names, or a clear error naming the unknown one."""

@@ -88,7 +88,7 @@ class GaborPyramid(Backbone):
         for level in range(levels):
             h, w = max(big_h >> level, 1), max(big_w >> level, 1)
             band = torch.fft.ifft2(crop_spectrum(spec, h, w) * gabor_spectra(h, w).to(x.device))
-            even, odd = band.real.to(x.dtype), band.imag.to(x.dtype)
+            even, odd = band.real, band.imag
             rectified = torch.cat([F.relu(even), F.relu(-even), F.relu(odd), F.relu(-odd)], dim=1)
             energy = torch.sqrt(even.square() + odd.square() + ENERGY_EPS)
             colour = F.adaptive_avg_pool2d(x, (h, w))
@@ -101,7 +101,7 @@ class GaborPyramid(Backbone):
         levels = max(int(layer[4]) for layer in layers)
         out = {}
         for level, (rectified, energy, colour) in enumerate(self._responses(x, levels), start=1):
-            gain = self.gains[level - 1].to(x.dtype)
+            gain = self.gains[level - 1]
             colour = colour * gain[2]
             out[f"relu{level}_1"] = torch.cat([rectified * gain[0], colour], dim=1)
             out[f"relu{level}_2"] = torch.cat([energy * gain[1], colour], dim=1)

@@ -15,6 +15,7 @@ import warnings
 from pathlib import Path
 from typing import Mapping
 from urllib.parse import urlparse
+from urllib.request import getproxies
 
 import torch
 from torch import Tensor
@@ -52,13 +53,17 @@ def locate_weights(path: str | os.PathLike | None = None) -> Path | None:
 
 
 def _reachable(url: str, timeout: float = PROBE_TIMEOUT_S) -> bool:
-    """Whether a TCP connection to the URL's host opens within `timeout` (DNS included)."""
-    host = urlparse(url).hostname
+    """Whether a TCP connection to the URL's host (or the HTTPS proxy) opens within `timeout`.
+
+    Run in a daemon thread so that a hanging DNS lookup cannot stall the caller either.
+    """
+    proxy = urlparse(getproxies().get("https", "")) if getproxies().get("https") else None
+    target = (proxy.hostname, proxy.port or 80) if proxy else (urlparse(url).hostname, 443)
     result: list[bool] = []
 
     def probe() -> None:
         try:
-            socket.create_connection((host, 443), timeout=timeout).close()
+            socket.create_connection(target, timeout=timeout).close()
             result.append(True)
         except OSError:
             result.append(False)

@@ -18,6 +18,8 @@ import torch.nn.functional as F
 from .config import NetworkConfig
 from .layers import EqualizedLinear, ModulatedConv2d, lrelu
 
+FILM_INIT_SCALE = 0.1
+
 
 def fourier_features(res: int, frequencies: int) -> Tensor:
     """[4K, res, res]: sin and cos of 2πk·x and 2πk·y at pixel centres, k = 1…K."""
@@ -30,13 +32,17 @@ def fourier_features(res: int, frequencies: int) -> Tensor:
 
 
 class FiLMConv1x1(nn.Module):
-    """Per-pixel linear layer whose output is scaled by (1 + γ(w)) and shifted by β(w), then lrelu."""
+    """Per-pixel linear layer whose output is scaled by (1 + γ(w)) and shifted by β(w), then lrelu.
+
+    γ and β start small (`FILM_INIT_SCALE`): at full scale the modulations compound over the
+    layers and the untrained network's output spreads over ±25 instead of about ±1.
+    """
 
     def __init__(self, in_channels: int, out_channels: int, w_dim: int) -> None:
         super().__init__()
         self.linear = EqualizedLinear(in_channels, out_channels)
-        self.gamma = EqualizedLinear(w_dim, out_channels)
-        self.beta = EqualizedLinear(w_dim, out_channels)
+        self.gamma = EqualizedLinear(w_dim, out_channels, init_scale=FILM_INIT_SCALE)
+        self.beta = EqualizedLinear(w_dim, out_channels, init_scale=FILM_INIT_SCALE)
 
     def forward(self, x: Tensor, w: Tensor) -> Tensor:
         weight = self.linear.weight * self.linear.weight_gain

@@ -66,12 +66,13 @@ class EqualizedLinear(nn.Module):
 
     The stored weight is N(0, 1)/lr_multiplier and is scaled by lr_multiplier/√fan_in at run time,
     so Adam's step size is the same for every layer and `lr_multiplier` slows this layer alone.
+    `init_scale` shrinks the initial weights without changing that learning rate.
     """
 
     def __init__(self, in_features: int, out_features: int, bias_init: float = 0.0,
-                 lr_multiplier: float = 1.0, activation: bool = False) -> None:
+                 lr_multiplier: float = 1.0, activation: bool = False, init_scale: float = 1.0) -> None:
         super().__init__()
-        self.weight = nn.Parameter(torch.randn(out_features, in_features) / lr_multiplier)
+        self.weight = nn.Parameter(torch.randn(out_features, in_features) * (init_scale / lr_multiplier))
         self.bias = nn.Parameter(torch.full((out_features,), float(bias_init) / lr_multiplier))
         self.weight_gain = lr_multiplier / math.sqrt(in_features)
         self.bias_gain = lr_multiplier

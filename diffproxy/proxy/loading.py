@@ -39,6 +39,7 @@ class FrozenProxy(nn.Module):
         self.generator: str = card["generator"]
         self.seed: int = int(card["seed"])
         self.res: int = network.res
+        self.eval()
 
     def forward(self, theta: Tensor) -> Tensor:
         if theta.ndim != 2 or theta.shape[1] != len(self.space):

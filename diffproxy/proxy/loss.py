@@ -14,7 +14,8 @@ from .config import TrainConfig
 
 
 class ReconstructionLoss(nn.Module):
-    """Pixel L1 in [0, 1] units plus the weighted perceptual terms on the steps that use them."""
+    """Pixel L1 in [0, 1] units (half the public code's L1 in [−1, 1]) plus the weighted perceptual
+    terms on the steps that use them."""
 
     def __init__(self, cfg: TrainConfig, perceptual: nn.Module | None) -> None:
         super().__init__()

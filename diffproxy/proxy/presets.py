@@ -23,7 +23,7 @@ class Preset:
 
 PRESETS: dict[str, Preset] = {p.name: p for p in (
     Preset("paper", NetworkConfig("stylegan2", res=256, w_dim=512, cbase=16384, cmax=512),
-           TrainConfig(batch=32),
+           TrainConfig(batch=32, critic_cbase=16384, critic_cmax=512),
            "the paper's StyleGAN2 proxy (public-code channel schedule), for a GPU"),
     Preset("sg2-small", NetworkConfig("stylegan2", res=64, w_dim=128, cbase=4096, cmax=128),
            TrainConfig(batch=8),

@@ -88,13 +88,13 @@ class Trainer:
                     "network": preset.network.to_json(), "train": self.cfg.to_json(),
                     "adversarial": self.adversarial, "backbone": self.backbone, "data": batches.identity(),
                     "init_seed": init_seed, "init_from": str(init_from) if init_from else None}
+        if init_from:  # before claiming the folder, so a bad source leaves nothing behind
+            self._init_from(init_from)
         resuming = self.run.claim(identity, resume) if self.ctx.is_main else resume
         distributed.barrier(self.ctx)
         latest = list_checkpoints(self.run.checkpoints)
         if resuming and latest:
             self._restore(latest[-1])
-        elif init_from:
-            self._init_from(init_from)
         self.held_out = held_out_set(self.generator.name, self.cfg.eval_n, preset.network.res, batches.seed)
         self.model = distributed.wrap(self.network, self.ctx, self.device)
         if self.adv is not None:
@@ -135,26 +135,37 @@ class Trainer:
     # -- the loop -------------------------------------------------------------------------------
     def train(self, steps: int, time_budget: float | None = None, eval_every: int = 500, ckpt_every: int = 1000,
               log_every: int = 10, progress_bar: bool = True) -> Progress:
-        """Train until step `steps` (absolute) or `time_budget` seconds of this session have passed."""
+        """Train until step `steps` (absolute) or `time_budget` seconds of this session have passed.
+
+        The CSV gets a row every `log_every` steps and at every evaluation and checkpoint, holding
+        each loss term's mean over the steps since the previous row (so rows are identical whether
+        or not the run was interrupted at a checkpoint).
+        """
         start, base_wall = time.monotonic(), self.progress.wall_s
         writer = self._tensorboard()
         pending: list[dict[str, Any]] = []
+        window: dict[str, list[float]] = {}
         bar = tqdm(total=steps, initial=self.progress.step, disable=not (progress_bar and self.ctx.is_main),
                    desc=f"train {self.generator.name}", unit="step", dynamic_ncols=True)
         try:
             while self.progress.step < steps:
                 if time_budget is not None and time.monotonic() - start >= time_budget:
                     break
-                row = self.step()
+                terms = self.step()
                 self.progress.wall_s = base_wall + time.monotonic() - start
                 bar.update(1)
-                bar.set_postfix(loss=f"{row['loss']:.4f}", l1=f"{row['l1']:.4f}", refresh=False)
+                bar.set_postfix(loss=f"{terms['loss']:.4f}", l1=f"{terms['l1']:.4f}", refresh=False)
+                for k, v in terms.items():
+                    window.setdefault(k, []).append(v)
                 s = self.progress.step
-                row.update(step=s, images_seen=self.progress.images_seen, wall_s=self.progress.wall_s)
-                if s % eval_every == 0:
-                    row.update(self._eval_row())
-                if s % log_every == 0 or s % eval_every == 0:
+                if s % log_every == 0 or s % eval_every == 0 or s % ckpt_every == 0:
+                    # one row per window: each term's mean over the steps (since the last row) that had it
+                    row = {k: sum(v) / len(v) for k, v in window.items()}
+                    row.update(step=s, images_seen=self.progress.images_seen, wall_s=self.progress.wall_s)
+                    if s % eval_every == 0:
+                        row.update(self._eval_row())
                     pending.append(row)
+                    window.clear()
                 if s % ckpt_every == 0:
                     self._flush(pending, writer)
                     self.save_checkpoint()

@@ -1,0 +1,168 @@
+"""The optimiser: stages, resume, NaN safety, baselines, targets, outputs."""
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from diffproxy.errors import DiffproxyError, ImageError
+from diffproxy.graph import load_graph
+from diffproxy.optimize import get_preset, run
+from diffproxy.optimize.stage import run_stage
+from diffproxy.optimize.target import load_target
+from diffproxy.perceptual import load_backbone
+from graph_standins import standin_loader
+
+TINY = dataclasses.replace(get_preset("fast"), res=32, scales=(32,), stage1_steps=3, stage2_steps=4,
+                           stage3_steps=3, init_samples=6, init_batch=4, checkpoint_every=2)
+
+
+@pytest.fixture(scope="module")
+def backbone():
+    return load_backbone("auto")
+
+
+@pytest.fixture(scope="module")
+def target_png(tmp_path_factory):
+    g = load_graph("graphs/red_brick.json")
+    g.set_params("bricks", {"bricks_x": 6, "bricks_y": 16})
+    from diffproxy.optimize.problem import Problem
+    img = torch.zeros(1, 3, 32, 32)
+    prob = Problem(g, img, TINY, load_backbone("auto"))
+    with torch.no_grad():
+        render = prob.render()[0].permute(1, 2, 0).numpy()
+    path = tmp_path_factory.mktemp("target") / "target.png"
+    Image.fromarray((render * 255).round().astype(np.uint8)).save(path)
+    return path
+
+
+def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, backbone):
+    out = tmp_path / "run"
+    r = run("graphs/red_brick.json", target_png, preset=TINY, method="ours", out_dir=out, backbone=backbone,
+            proxy_loader=standin_loader(32), progress=False)
+    assert list(r.stages) == ["stage1", "init_search", "stage2", "stage3"]
+    assert r.stages["init_search"]["samples"] == TINY.init_samples
+    assert r.stages["stage2"]["best_loss"] <= r.stages["stage2"]["initial_loss"]
+    assert isinstance(r.final_params["bricks"]["bricks_x"], int)
+    for f in ("graph.json", "report.html", "loss_history.csv", "result.json", "timings.json", "loss_curves.png",
+              "renders/target.png", "renders/initial.png", "renders/stage2.png", "renders/final_tiled.png",
+              "material/basecolor.png", "material/height.png", "material/material.mtlx"):
+        assert (out / f).is_file(), f
+    reloaded = load_graph(out / "graph.json")
+    assert reloaded.params("bricks") == r.graph.params("bricks")
+    html = (out / "report.html").read_text()
+    assert "after Stage II" in html and r.backbone in html
+    assert not list(out.glob("checkpoints/*.safetensors"))      # completed stages clean up
+
+
+def test_folder_with_a_run_is_refused_and_resume_skips_done_stages(tmp_path, target_png, backbone):
+    out = tmp_path / "run"
+    kw = dict(preset=TINY, method="match", out_dir=out, backbone=backbone, progress=False)
+    first = run("graphs/red_brick.json", target_png, **kw)
+    with pytest.raises(DiffproxyError, match="already holds a run"):
+        run("graphs/red_brick.json", target_png, **kw)
+    again = run("graphs/red_brick.json", target_png, resume=True, **kw)
+    assert again.final_params == first.final_params
+    with pytest.raises(DiffproxyError, match="different run"):
+        run("graphs/red_brick.json", target_png, **{**kw, "method": "grid"}, resume=True)
+    run("graphs/red_brick.json", target_png, **kw, force=True)
+
+
+def test_match_moves_only_filters(target_png, backbone):
+    r = run("graphs/red_brick.json", target_png, preset=TINY, method="match", backbone=backbone, progress=False)
+    assert r.final_params["bricks"] == r.initial_params["bricks"]
+    assert r.final_loss["style"] <= r.initial_loss["style"] + 1e-6
+    assert r.final_params["brick_color"] != r.initial_params["brick_color"]
+
+
+def test_cmaes_and_grid_baselines_run(target_png, backbone):
+    r = run("graphs/red_brick.json", target_png, preset=TINY, method="cmaes", backbone=backbone,
+            time_budget=2.0, progress=False)
+    assert r.stages["cmaes"]["evaluations"] > 0
+    assert r.stages["cmaes"]["best_loss"] <= r.stages["cmaes"]["initial_loss"]
+    g = run("graphs/red_brick.json", target_png, preset=TINY, method="grid", backbone=backbone, progress=False)
+    assert list(g.stages) == ["stage1", "grid", "stage3"]
+    assert g.stages["grid"]["best_loss"] <= g.stages["grid"]["initial_loss"]
+
+
+def test_ours_without_proxies_names_the_node_and_suggests_match(target_png, backbone):
+    def missing(name):
+        raise DiffproxyError(f"no shipped proxy '{name}'")
+
+    with pytest.raises(DiffproxyError, match="bricks.*match"):
+        run("graphs/red_brick.json", target_png, preset=TINY, method="ours", backbone=backbone,
+            proxy_loader=missing, progress=False)
+
+
+def _quadratic():
+    x = torch.tensor([0.9, 0.1], requires_grad=True)
+    target = torch.tensor([0.3, 0.6])
+    return x, (lambda: {"total": ((x - target) ** 2).sum()}), (lambda: x.clamp_(0, 1))
+
+
+def test_stage_resume_matches_uninterrupted_run(tmp_path):
+    x, loss, proj = _quadratic()
+    run_stage("s", [x], loss, proj, steps=10, lr=0.05, progress=False)
+    y, loss_y, proj_y = _quadratic()
+    ckpt = tmp_path / "c.safetensors"
+    calls = {"n": 0}
+
+    def interrupting():
+        calls["n"] += 1
+        if calls["n"] == 6:
+            raise KeyboardInterrupt
+        return loss_y()
+
+    with pytest.raises(KeyboardInterrupt):
+        run_stage("s", [y], interrupting, proj_y, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2,
+                  progress=False)
+    assert ckpt.exists()
+    z, loss_z, proj_z = _quadratic()
+    run_stage("s", [z], loss_z, proj_z, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2, progress=False)
+    torch.testing.assert_close(z, x)
+
+
+def test_nan_stops_the_stage_and_keeps_the_best(tmp_path):
+    x, loss, proj = _quadratic()
+    calls = {"n": 0}
+
+    def flaky():
+        calls["n"] += 1
+        out = loss()
+        return {"total": out["total"] * (math.nan if calls["n"] > 4 else 1.0)}
+
+    r = run_stage("s", [x], flaky, proj, steps=20, lr=0.05, progress=False)
+    assert r.stopped == "nan" and math.isfinite(r.best_loss)
+    assert torch.isfinite(x).all()
+
+
+def test_targets_of_every_kind(tmp_path):
+    rgba = tmp_path / "rgba.png"
+    Image.fromarray(np.full((40, 60, 4), 200, np.uint8)).save(rgba)
+    t = load_target(rgba, 32)
+    assert t.image.shape == (1, 3, 32, 32) and any("centre-cropped" in n for n in t.notices)
+    g16 = tmp_path / "g16.png"
+    Image.fromarray(np.full((64, 64), 40000, np.uint16)).save(g16)
+    assert load_target(g16, 32).image.mean() == pytest.approx(40000 / 65535, abs=0.01)
+    with pytest.raises(ImageError, match="much smaller"):
+        load_target(rgba, 256)
+    bad = tmp_path / "bad.png"
+    bad.write_bytes(b"not an image")
+    with pytest.raises(ImageError, match="bad.png"):
+        load_target(bad, 32)
+
+
+def test_svbrdf_folder_target_is_rendered(tmp_path):
+    Image.fromarray(np.full((32, 32, 3), 128, np.uint8)).save(tmp_path / "basecolor.png")
+    Image.fromarray(np.full((32, 32), 100, np.uint8)).save(tmp_path / "roughness.png")
+    t = load_target(tmp_path, 32)
+    assert t.image.shape == (1, 3, 32, 32) and set(t.maps) == {"basecolor", "roughness"}
+    assert 0.0 < float(t.image.mean()) < 1.0
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(ImageError, match="basecolor"):
+        load_target(empty, 32)
