@@ -5,8 +5,10 @@ against one VGG19 forward + backward at the same resolution. Prints JSON.
 
 Each part is timed on its own: the generator nodes (backward into θ_g when they are proxies), the
 filter nodes with the generator outputs as leaves (backward into θ_f and those leaves), and the
-renderer with the maps as leaves. Fixed noise sources are cached by the evaluator, as they are
-during an optimisation. `auto` uses a node's proxy when one loads and the real generator otherwise.
+renderer with the maps as leaves. Fixed noise sources, and real generator renders at an unchanged
+θ_g, are cached by the evaluator, as they are during an optimisation; a real generator's uncached
+render time is reported beside. `auto` uses a node's proxy when one loads and the real generator
+otherwise.
 The issue's target: graph + render well under half of one VGG19 forward + backward.
 """
 
@@ -93,8 +95,12 @@ def time_graph(path: Path, res: int, repeats: int, mode: str) -> dict:
 
     parts = {"generators": median_seconds(generators, repeats), "filters": median_seconds(filters, repeats),
              "renderer": median_seconds(renderer, repeats)}
+    uncached = {nid: median_seconds(lambda nid=nid: graph.nodes[nid].definition.render(
+                    graph.params(nid), res, graph.generator_seed(nid)), repeats)
+                for nid, m in modes.items() if m == "real"}
     return {"nodes": len(graph.nodes), "generator_modes": modes, "theta_g": len(theta.refs_g),
-            "theta_f": len(theta.refs_f), "seconds": parts, "total_seconds": sum(parts.values())}
+            "theta_f": len(theta.refs_f), "seconds": parts, "total_seconds": sum(parts.values()),
+            "real_render_uncached_seconds": uncached}
 
 
 def time_vgg(res: int, repeats: int) -> dict:

@@ -44,6 +44,8 @@ VARIANTS: dict[str, Preset] = {p.name: p for p in (
     Preset("fourier-fastmap", NetworkConfig("fourier", 64, 128, frequencies=32, width=96, depth=4,
                                             mapping_lr_multiplier=1.0), L1_ONLY,
            "as fourier with the mapping MLP at full learning rate (lr multiplier 1, not 0.01)"),
+    Preset("fourier-counts", NetworkConfig("fourier", 64, 128, frequencies=32, width=96, depth=4, count_harmonics=3),
+           L1_ONLY, "as fourier, + count features of the integer parameters (harmonics ½, 1, 2, 3)"),
     Preset("fourier-perceptual4", NetworkConfig("fourier", 64, 128, frequencies=32, width=96, depth=4),
            replace(L1_ONLY, perceptual_every=4), "as fourier, + feature/style loss every 4th step"),
 )}

@@ -137,3 +137,23 @@ def test_modulated_conv_is_demodulated_to_unit_weight_norm():
     expected = torch.stack([F.conv2d(F.pad(x[b:b + 1], (1, 1, 1, 1), mode="circular"), fused[b])[0]
                             for b in range(3)])
     torch.testing.assert_close(conv(x, w), expected, atol=1e-4, rtol=1e-4)
+
+
+def test_count_features_follow_the_integer_parameters():
+    from diffproxy.params import ParamSpace, ParamSpec
+    from diffproxy.proxy.network import count_inputs
+
+    space = ParamSpace((ParamSpec("rows", "int", 1, 16, 4, artist_low=2, artist_high=10),
+                        ParamSpec("gap", "float", 0.0, 1.0, 0.1),
+                        ParamSpec("fixed_count", "int", 1, 16, 3, artist_low=3, artist_high=3)))
+    assert count_inputs(space) == ((0, 2.0, 8.0),)
+    cfg = NetworkConfig("fourier", 16, 16, frequencies=4, width=16, depth=2, count_harmonics=2)
+    net = ProxyNetwork.for_space(space, cfg)
+    theta = torch.tensor([[0.125, 0.5, 0.0]], requires_grad=True)  # rows = 3
+    feats = net.synthesis.counts(theta)  # harmonics ½, 1, 2 → sin ×3 then cos ×3, along x then along y
+    assert feats.shape == (1, 12, 16, 16)
+    t = (torch.arange(16) + 0.5) / 16
+    torch.testing.assert_close(feats[0, 1, 0], torch.sin(2 * math.pi * 3 * t), atol=1e-5, rtol=0)  # 2π·1·3·x
+    torch.testing.assert_close(feats[0, 6 + 2, :, 0], torch.sin(2 * math.pi * 6 * t), atol=1e-5, rtol=0)  # y, h=2
+    net(theta, clamp=False).square().mean().backward()
+    assert theta.grad[0, 0].abs() > 0, "the count gets a gradient through its features"

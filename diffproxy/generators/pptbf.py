@@ -29,20 +29,22 @@ import torch
 from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator, check_resolution
-from .pptbf_cells import CellTable, build_cells
+from .pptbf_cells import CellTable, build_cells, take
 from .pptbf_distortion import distort
 from .pptbf_feature import MIXTURES, FeatureShape, Kernels, build_kernels, cell_features, kernel_terms, \
     unwindowed_feature
 from .pptbf_lattice import snap_lattice
 from .pptbf_threshold import coverage_mask, display_remap, quantile_cut
-from .pptbf_tilings import TILINGS, TilingType
+from .pptbf_tilings import CANDIDATE_BLOCKS, TILINGS, TilingType
 from .pptbf_window import (border_radii, blend_norm, cell_distance, cellular_profile, cellular_window,
                            radial_window, start_angles)
 
 WINDOW_SHAPES = ("normalised_gaussian", "gaussian", "triangular", "rectangular")
 NEAREST_POINTS = 18
+WEIGHT_FLOOR = 1e-3  # window weights below this are dropped with their kernels
 TIE_BREAK = 1e-3  # orders plateaus of equal field by distance to the nearest point, so quantiles are exact
-CHUNK_BUDGET = 1 << 21  # elements of the largest per-chunk tensor (pixels × points × kernels)
+# elements of the largest per-chunk tensor (pixels × points × kernels): cache-sized on CPU
+CHUNK_BUDGET = {"cpu": 1 << 17, "cuda": 1 << 23}
 
 
 def _spec(name, kind, low, high, default, artist_low=None, artist_high=None, doc="", **kw) -> ParamSpec:
@@ -169,19 +171,22 @@ def _prepare(s: Settings, seed: int, device: torch.device) -> tuple[_Image, np.n
         angle0 = start_angles(cells)
         radii = border_radii(cells, tiling, angle0, s.window_arity, s.window_larp, s.window_norm)
     if s.feature_mixture != 0:
-        kernels = build_kernels(cells, s.jmin, s.jmax, s.winfeatcorrel, s.orientation, s.sigcos, s.sigcosvar)
-    shape = FeatureShape(s.feature_aniso, s.feature_norm, s.frequency, s.thickness, s.curvature, footprint)
+        kernels = build_kernels(cells, s.jmin, s.jmax, s.winfeatcorrel, s.orientation, s.sigcos, s.sigcosvar,
+                                s.feature_aniso)
+    shape = FeatureShape(s.feature_norm, s.frequency, s.thickness, s.curvature, footprint)
     return _Image(s, tiling, cells, footprint, angle0, radii, kernels, shape), m
 
 
 def _window_weights(x: torch.Tensor, kept: torch.Tensor, im: _Image) -> torch.Tensor:
     """W_k (P, K): the radial window of every kept point plus the cellular window of the nearest."""
     s, cells = im.s, im.cells
-    radial = radial_window(blend_norm(x[:, None] - cells.point[kept], s.window_norm), s.window_shape, im.footprint)
+    rel = x[:, None] - take(cells.point, kept)
+    radial = radial_window(blend_norm(rel[..., 0], rel[..., 1], s.window_norm), s.window_shape, im.footprint)
     weight = (1.0 - s.window_blend) * radial
     if im.radii is not None:
         first = kept[:, 0]
-        cv = cellular_window(x, cells.point[first], im.angle0[first], im.radii[first], s.window_smoothness)
+        cv = cellular_window(x, take(cells.point, first), take(im.angle0, first), take(im.radii, first),
+                             s.window_smoothness)
         weight[:, 0] += s.window_blend * cellular_profile(cv, s.window_sigwcell)
     return weight
 
@@ -190,23 +195,25 @@ def _field_chunk(x: torch.Tensor, im: _Image) -> torch.Tensor:
     """The PPTBF field at lattice points x (P, 2)."""
     s, cells = im.s, im.cells
     rows = cells.neighbours(x, im.tiling)
-    dist = cell_distance(x[:, None], cells.point[rows], cells.centre[rows], cells.half[rows],
+    dist = cell_distance(x[:, None], take(cells.point, rows), take(cells.centre, rows), take(cells.half, rows),
                          s.window_larp, s.window_norm)
     near, order = dist.topk(min(NEAREST_POINTS, dist.shape[1]), dim=1, largest=False)
     kept = rows.gather(1, order)  # nearest first; empty slots are FAR, so they carry no weight
     if not s.windowed:
-        ff, envelope, r, sigma, active = kernel_terms(x, kept, cells.half[kept], im.kernels, im.shape)
-        value = unwindowed_feature(s.feature_mixture, ff, envelope, r, sigma, active, im.kernels.prior[kept],
+        ff, envelope, r, sigma = kernel_terms(x, kept, im.kernels, im.shape)
+        value = unwindowed_feature(s.feature_mixture, ff, envelope, r, sigma, im.kernels.gather("prior", kept),
                                    im.footprint, s.phase)
     else:
         weight = _window_weights(x, kept, im)
         if s.feature_mixture == 0:
             value = weight.sum(1)
         else:
+            weight = torch.where(weight < WEIGHT_FLOOR, torch.zeros_like(weight), weight)
             used = torch.nonzero((weight > 0).any(0))  # only points with weight here need kernels
             kept_w = kept[:, :int(used.max()) + 1 if len(used) else 1]
-            ff, envelope, _, _, active = kernel_terms(x, kept_w, cells.half[kept_w], im.kernels, im.shape)
-            f = cell_features(s.feature_mixture, ff, envelope, active, im.kernels.amplitude[kept_w], s.jmax, s.phase)
+            ff, envelope, _, _ = kernel_terms(x, kept_w, im.kernels, im.shape)
+            amplitude = im.kernels.gather("amplitude", kept_w) if s.feature_mixture == 1 else None
+            f = cell_features(s.feature_mixture, ff, envelope, amplitude, s.jmax, s.phase)
             value = (weight[:, :kept_w.shape[1]] * f).sum(1)
         if s.window_shape == 0:
             value = value / weight.sum(1).clamp(min=1e-12)
@@ -224,8 +231,8 @@ def raw_field(params: Mapping[str, Any] | None, res: int, seed: int = 0, device:
                 s.distortion_frequency, s.zoom, int(seed))
     x = u @ torch.as_tensor(m.T, dtype=torch.float32, device=device)
     kernels = max(s.jmin, s.jmax, 1) if s.feature_mixture else 1
-    slots = len(TILINGS[s.tiling].base.candidates(x[:1], im.cells.grid)[0]) * im.cells.grid.slots
-    chunk = max(256, CHUNK_BUDGET // max(NEAREST_POINTS * kernels, slots))
+    slots = CANDIDATE_BLOCKS * im.cells.grid.slots
+    chunk = max(256, CHUNK_BUDGET.get(device.type, CHUNK_BUDGET["cpu"]) // max(NEAREST_POINTS * kernels, slots))
     out = torch.empty(res * res, device=device)
     for start in range(0, res * res, chunk):
         out[start:start + chunk] = _field_chunk(x[start:start + chunk], im)

@@ -6,8 +6,8 @@ gathered per pixel afterwards. Each cell is keyed by its anchor reduced modulo t
 its slot in the block and its subdivision child; hashing that key gives a cell and its periodic
 copies the same random numbers, which makes the pattern tile.
 
-Empty slots, and one sentinel row at the end that every out-of-table lookup (row −1) lands on,
-hold a point `FAR` away, so they are never among the nearest points and need no masks.
+Empty slots, and one sentinel row at the end that every out-of-table lookup lands on, hold a point
+`FAR` away, so they are never among the nearest points and need no masks.
 """
 
 from __future__ import annotations
@@ -57,6 +57,11 @@ class CellTable:
     def neighbours(self, x: torch.Tensor, tiling: TilingType) -> torch.Tensor:
         """Table rows (P, S) of the cells near lattice points x (P, 2) (the sentinel, −1, where none)."""
         return self.grid.slot_index(tiling.base.candidates(x, self.grid))
+
+
+def take(table: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+    """table[rows] for a (N, …) table and integer rows of any shape (index_select: several times faster)."""
+    return table.index_select(0, rows.flatten()).view(*rows.shape, *table.shape[1:])
 
 
 def _block_range(tiling: TilingType, m: np.ndarray, margin: int) -> tuple[np.ndarray, np.ndarray]:
@@ -109,7 +114,7 @@ def _relax(table: CellTable, tiling: TilingType) -> None:
     lo = table.centre - 0.95 * table.half
     hi = table.centre + 0.95 * table.half
     for _ in range(tiling.relaxation):
-        diff = table.point[:, None, :] - table.point[rows]
+        diff = table.point[:, None, :] - take(table.point, rows)
         dist = torch.where(other, diff.norm(dim=-1), torch.full_like(diff[..., 0], FAR))
         near, order = dist.topk(min(RELAX_NEIGHBOURS, dist.shape[1]), dim=1, largest=False)
         away = diff.gather(1, order[..., None].expand(-1, -1, 2)) / near.clamp(min=1e-6)[..., None]

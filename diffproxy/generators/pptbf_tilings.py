@@ -26,6 +26,7 @@ SALT_BOUNDARY = 103
 SALT_CASE = 104
 BOUNDARY_SHIFT = 0.2  # each grid line moves by up to ±0.2, so widths vary within 1 ± 0.4
 OFFSETS = torch.tensor([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], dtype=torch.int64)
+CANDIDATE_BLOCKS = len(OFFSETS)  # every tiling gathers a 3×3 block neighbourhood
 
 
 @dataclass(frozen=True)
@@ -63,13 +64,18 @@ class BlockGrid:
     extra: dict[str, torch.Tensor]
 
     def slot_index(self, blocks: torch.Tensor) -> torch.Tensor:
-        """Table rows of every slot of `blocks` (…, Q, 2) → (…, Q·slots); −1 (the last row) outside."""
+        """Table rows of every slot of `blocks` (…, Q, 2) → (…, Q·slots); the sentinel row outside."""
         bi, bj = blocks[..., 0] - self.i0, blocks[..., 1] - self.j0
         inside = (bi >= 0) & (bi < self.nbx) & (bj >= 0) & (bj < self.nby)
         first = (bj * self.nbx + bi) * self.slots
         rows = first[..., None] + torch.arange(self.slots, device=blocks.device)
-        rows = torch.where(inside[..., None], rows, torch.full_like(rows, -1))
+        rows = torch.where(inside[..., None], rows, torch.full_like(rows, self.sentinel))
         return rows.flatten(-2)
+
+    @property
+    def sentinel(self) -> int:
+        """The row after the grid's slots: an empty cell that stands for everything outside."""
+        return self.nbx * self.nby * self.slots
 
 
 def _grid(bi: np.ndarray, bj: np.ndarray, slots: int) -> tuple[np.ndarray, np.ndarray]:

@@ -16,7 +16,7 @@ import math
 
 import torch
 
-from .pptbf_cells import FAR, CellTable
+from .pptbf_cells import FAR, CellTable, take
 from .pptbf_tilings import TilingType
 
 SALT_START_ANGLE = 301
@@ -27,22 +27,27 @@ BISECTION_STEPS = 10
 EPS = 1e-6
 
 
-def blend_norm(v: torch.Tensor, n: float) -> torch.Tensor:
-    """‖v‖ over the last axis (size 2) in the PPTBF norm: L_n up to 2, then blended towards L∞.
+def power(a: torch.Tensor, p: float) -> torch.Tensor:
+    """a^p for a ≥ 0 as exp(p·log a): several times faster than `pow` on CPU, and 0^p = 0."""
+    return torch.exp(torch.log(a) * p)
+
+
+def blend_norm(vx: torch.Tensor, vy: torch.Tensor, n: float) -> torch.Tensor:
+    """‖(vx, vy)‖ in the PPTBF norm: L_n up to n = 2, then blended towards L∞.
 
     For n > 2 the notes use (n − 2)·L∞ + (3 − n)·L_n, so n = 3 is L∞.
     """
-    a = v.abs()
+    ax, ay = vx.abs(), vy.abs()
     if n == 2.0:
-        ln = torch.hypot(a[..., 0], a[..., 1])
+        ln = torch.sqrt(ax * ax + ay * ay)
     elif n == 1.0:
-        ln = a[..., 0] + a[..., 1]
+        ln = ax + ay
     else:
         p = max(n, MIN_NORM)
-        ln = (a[..., 0] ** p + a[..., 1] ** p) ** (1.0 / p)
+        ln = power(power(ax, p) + power(ay, p), 1.0 / p)
     if n <= 2.0:
         return ln
-    return (n - 2.0) * a.amax(-1) + (3.0 - n) * ln
+    return (n - 2.0) * torch.maximum(ax, ay) + (3.0 - n) * ln
 
 
 def cell_distance(x: torch.Tensor, p: torch.Tensor, centre: torch.Tensor, half: torch.Tensor,
@@ -53,7 +58,7 @@ def cell_distance(x: torch.Tensor, p: torch.Tensor, centre: torch.Tensor, half: 
     rectangles of the tiling and λ = 0 the (L_n) Voronoi cells of the points.
     """
     diff = x - p
-    dist = blend_norm(diff, norm)
+    dist = blend_norm(diff[..., 0], diff[..., 1], norm)
     if larp == 0.0:
         return dist
     room = torch.where(diff >= 0, centre + half - p, p - centre + half).clamp(min=EPS)
@@ -78,12 +83,12 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
         return radii
     p0, c0, h0 = cells.point[rows], cells.centre[rows], cells.half[rows]
     near = cells.neighbours(p0, tiling)
-    gap = (cells.point[near] - p0[:, None]).norm(dim=-1)
+    gap = (take(cells.point, near) - p0[:, None]).norm(dim=-1)
     gap = torch.where(near != rows[:, None], gap, torch.full_like(gap, FAR))
     gap, order = gap.topk(min(BORDER_NEIGHBOURS, gap.shape[1]), dim=1, largest=False)
     near = near.gather(1, order)
     ok = (gap < FAR / 2)[:, None, :]  # (C, 1, K): empty slots and the cell itself do not bound it
-    pj, cj, hj = cells.point[near][:, None], cells.centre[near][:, None], cells.half[near][:, None]
+    pj, cj, hj = (take(t, near)[:, None] for t in (cells.point, cells.centre, cells.half))
 
     angle = angle0[rows][:, None] + 2 * math.pi / count * torch.arange(count, device=p0.device)
     ray = torch.stack([torch.cos(angle), torch.sin(angle)], -1)  # (C, V, 2)

@@ -92,6 +92,7 @@ class Evaluator:
                 for src in self.graph.nodes[nid].inputs.values():
                     uses[src] += 1
         values: dict[str, torch.Tensor] = {}
+        totals: list[tuple[str, torch.Tensor]] = []      # one sum per node: NaN/Inf survive a sum
         for nid in self.graph.order:
             if nid not in needed:
                 continue
@@ -104,9 +105,13 @@ class Evaluator:
                 out = self._fixed_source(node, res)
             else:
                 out = self._filter(node, values, theta, res, batch)
-            values[nid] = self._checked(node, out, res, batch, overridden=nid in overrides)
+            values[nid] = self._checked(node, out, res, batch)
+            if self.check_finite:
+                totals.append((nid, out.detach().sum()))
             if not torch.is_grad_enabled():
                 self._release(node, values, uses, wanted, overrides)
+        if totals:
+            self._check_finite(totals, overrides)
         return {nid: values[nid] for nid in values if nid in wanted}
 
     def maps(self, theta: GraphParameters | None = None, res: int | None = None,
@@ -237,15 +242,23 @@ class Evaluator:
         self._cache.move_to_end(key)
         return self._cache[key]
 
-    def _checked(self, node: Node, out: Any, res: int, batch: int, overridden: bool) -> torch.Tensor:
-        what = f"node '{node.id}' ({node.type})" + (" override" if overridden else "")
+    @staticmethod
+    def _checked(node: Node, out: Any, res: int, batch: int) -> torch.Tensor:
         if not (torch.is_tensor(out) and out.ndim == 4 and out.shape[1] in (1, 3)
                 and tuple(out.shape[-2:]) == (res, res) and out.shape[0] in (1, batch)):
             shape = list(out.shape) if torch.is_tensor(out) else type(out).__name__
-            raise GraphError(f"{what} gave {shape}, expected an image [{batch} or 1, 1 or 3, {res}, {res}]")
-        if self.check_finite and not bool(torch.isfinite(out).all()):
-            raise GraphError(f"{what} produced NaN or Inf values from finite inputs and parameters")
+            raise GraphError(f"node '{node.id}' ({node.type}) gave {shape}, expected an image "
+                             f"[{batch} or 1, 1 or 3, {res}, {res}]")
         return out
+
+    def _check_finite(self, totals: list[tuple[str, torch.Tensor]], overrides: Mapping[str, torch.Tensor]) -> None:
+        """Name the first node, in evaluation order, whose output holds NaN or Inf (one sync in all)."""
+        bad = ~torch.isfinite(torch.stack([t for _, t in totals]))
+        if bool(bad.any()):
+            nid = totals[int(bad.nonzero()[0])][0]
+            node = self.graph.nodes[nid]
+            what = f"node '{nid}' ({node.type})" + (" override" if nid in overrides else "")
+            raise GraphError(f"{what} produced NaN or Inf values from finite inputs and parameters")
 
     @staticmethod
     def _release(node: Node, values: dict[str, torch.Tensor], uses: dict[str, int], keep: set[str],

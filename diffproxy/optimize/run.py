@@ -117,7 +117,7 @@ def _check_proxies(problem: Problem, method: str) -> None:
     for nid in dict.fromkeys(r.node for r in theta.refs_g):
         problem.graph.set_mode(nid, "proxy")
         try:
-            problem.evaluator._proxy(problem.graph.nodes[nid])
+            problem.evaluator.proxy(nid)
         except DiffproxyError as e:
             raise DiffproxyError(f"{e} (or run with method 'match', which needs no proxies)") from None
 

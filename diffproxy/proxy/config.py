@@ -27,7 +27,8 @@ class NetworkConfig:
     `mapping_lr_multiplier`) and `padding`. `stylegan2` uses `cbase`/`cmax`
     (channels at resolution r = min(cbase / r, cmax)). `fourier` uses `frequencies` (integer
     frequencies 1…K per axis), `width` and `depth` (layers at full resolution), of which the last
-    `refine` are 3×3 modulated convs instead of per-pixel FiLM layers.
+    `refine` are 3×3 modulated convs instead of per-pixel FiLM layers; `count_harmonics` > 0
+    adds count features of the integer parameters (see `fourier.CountFeatures`).
     """
 
     arch: str
@@ -42,6 +43,7 @@ class NetworkConfig:
     width: int = 0
     depth: int = 0
     refine: int = 0
+    count_harmonics: int = 0
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHITECTURES:

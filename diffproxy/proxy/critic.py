@@ -58,9 +58,13 @@ class AdversarialTerm:
         self.judge = wrap(self.critic)
 
     def generator_loss(self, fake: Tensor, theta: Tensor) -> Tensor:
-        """softplus(−D(fake, θ)): the non-saturating loss the proxy minimises."""
+        """softplus(−D(fake, θ)): the non-saturating loss the proxy minimises.
+
+        Runs the bare critic with frozen weights: only the proxy needs this gradient (and its own
+        DDP wrapper averages it), so the critic's DDP wrapper stays out of it.
+        """
         self.critic.requires_grad_(False)
-        loss = F.softplus(-self.judge(fake, theta)).mean()
+        loss = F.softplus(-self.critic(fake, theta)).mean()
         self.critic.requires_grad_(True)
         return loss
 

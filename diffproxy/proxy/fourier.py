@@ -5,11 +5,18 @@ slowly, because it must build every frequency from a 4×4 constant by up-samplin
 integer frequencies 1…K of x and y are given (integer frequencies keep the output on the torus),
 w gates them (which frequencies and phases θ calls for) and a per-pixel MLP with FiLM modulation
 combines them; optional 3×3 circular convs at the end sharpen edges.
+
+With `count_harmonics` = M > 0 the network also gets *count features*: for every integer parameter
+n of the space (a count of bricks, tiles, stripes…), sin/cos(2π·h·n(θ)·x) and (…·y) for the
+harmonics h ∈ {½, 1, …, M}. At the integer counts the generator renders they are integer (or, for
+h = ½, half-integer: alternate rows) frequencies, so the layout the count implies is given rather
+than learnt; between integers they vary smoothly, which is what an optimiser's gradient needs.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import torch
 from torch import Tensor, nn
@@ -50,24 +57,54 @@ class FiLMConv1x1(nn.Module):
         return lrelu(y * (1 + self.gamma(w))[:, :, None, None] + self.beta(w)[:, :, None, None])
 
 
-class FourierSynthesis(nn.Module):
-    """w → image in the nominal range [−1, 1], built at full resolution from Fourier features."""
+class CountFeatures(nn.Module):
+    """θ → [B, 4·N·H, R, R]: sin and cos of 2π·h·n(θ)·x and of 2π·h·n(θ)·y, n the raw counts."""
 
-    def __init__(self, cfg: NetworkConfig) -> None:
+    def __init__(self, res: int, counts: Sequence[tuple[int, float, float]], harmonics: int) -> None:
+        super().__init__()
+        self.register_buffer("index", torch.tensor([i for i, _, _ in counts], dtype=torch.long), persistent=False)
+        self.register_buffer("low", torch.tensor([lo for _, lo, _ in counts], dtype=torch.float32), persistent=False)
+        self.register_buffer("span", torch.tensor([sp for _, _, sp in counts], dtype=torch.float32), persistent=False)
+        self.register_buffer("harmonics", torch.tensor([0.5] + list(range(1, harmonics + 1)), dtype=torch.float32),
+                             persistent=False)
+        self.register_buffer("t", (torch.arange(res, dtype=torch.float32) + 0.5) / res, persistent=False)
+        self.channels = 4 * len(counts) * len(self.harmonics)
+
+    def forward(self, theta: Tensor) -> Tensor:
+        n = self.low + self.span * theta[:, self.index]                              # [B, N]
+        phase = 2 * math.pi * (n[:, :, None] * self.harmonics)[..., None] * self.t  # [B, N, H, R]
+        waves = torch.cat([torch.sin(phase), torch.cos(phase)], dim=1).flatten(1, 2)  # [B, 2NH, R]
+        r = self.t.shape[0]
+        along_x = waves[:, :, None, :].expand(-1, -1, r, -1)
+        along_y = waves[:, :, :, None].expand(-1, -1, -1, r)
+        return torch.cat([along_x, along_y], dim=1)
+
+
+class FourierSynthesis(nn.Module):
+    """(w, θ) → image in the nominal range [−1, 1], built at full resolution from Fourier features.
+
+    `counts` lists (input index, raw low, raw span) of the integer parameters, for count features.
+    """
+
+    def __init__(self, cfg: NetworkConfig, counts: Sequence[tuple[int, float, float]] = ()) -> None:
         super().__init__()
         self.register_buffer("features", fourier_features(cfg.res, cfg.frequencies), persistent=False)
+        self.counts = CountFeatures(cfg.res, counts, cfg.count_harmonics) if cfg.count_harmonics and counts else None
         n_feat = self.features.shape[0]
+        n_in = n_feat + (self.counts.channels if self.counts is not None else 0)
         self.gate = EqualizedLinear(cfg.w_dim, n_feat, bias_init=1.0)
         n_mlp = cfg.depth - cfg.refine
-        self.mlp = nn.ModuleList(FiLMConv1x1(n_feat if i == 0 else cfg.width, cfg.width, cfg.w_dim)
+        self.mlp = nn.ModuleList(FiLMConv1x1(n_in if i == 0 else cfg.width, cfg.width, cfg.w_dim)
                                  for i in range(n_mlp))
         self.refine = nn.ModuleList(ModulatedConv2d(cfg.width, cfg.width, cfg.w_dim, padding=cfg.padding)
                                     for _ in range(cfg.refine))
         self.to_image = ModulatedConv2d(cfg.width, 1, cfg.w_dim, kernel_size=1, demodulate=False,
                                         activation=False, padding=cfg.padding)
 
-    def forward(self, w: Tensor) -> Tensor:
+    def forward(self, w: Tensor, theta: Tensor) -> Tensor:
         x = self.features.unsqueeze(0) * self.gate(w)[:, :, None, None]
+        if self.counts is not None:
+            x = torch.cat([x, self.counts(theta)], dim=1)
         for layer in self.mlp:
             x = layer(x, w)
         for conv in self.refine:

@@ -73,7 +73,7 @@ def resolve(name_or_path: str | os.PathLike) -> Path:
 def network_from_weights(tensors: Mapping[str, Tensor], card: Mapping[str, Any], where: str,
                          space: ParamSpace) -> ProxyNetwork:
     """Rebuild the architecture named in the card and load its weights (strictly)."""
-    network = ProxyNetwork(len(space), card_network(card, where))
+    network = ProxyNetwork.for_space(space, card_network(card, where))
     load_network_state(network, tensors, where)
     return network
 

@@ -48,7 +48,8 @@ class StyleGANSynthesis(nn.Module):
             SynthesisBlock(chans[max(i - 1, 0)], c, cfg.w_dim, first=i == 0, padding=cfg.padding)
             for i, c in enumerate(chans))
 
-    def forward(self, w: Tensor) -> Tensor:
+    def forward(self, w: Tensor, theta: Tensor | None = None) -> Tensor:
+        """`theta` is unused: the paper's synthesis sees θ only through w."""
         x = self.const.unsqueeze(0).expand(w.shape[0], -1, -1, -1)
         img = None
         for block in self.blocks:

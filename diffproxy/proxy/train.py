@@ -76,7 +76,7 @@ class Trainer:
         self.keep = keep_checkpoints
 
         torch.manual_seed(init_seed)
-        self.network = ProxyNetwork(len(self.space), preset.network).to(self.device)
+        self.network = ProxyNetwork.for_space(self.space, preset.network).to(self.device)
         self.optimizer = torch.optim.Adam(self.network.parameters(), lr=self.cfg.lr,
                                           betas=(self.cfg.beta1, self.cfg.beta2), eps=1e-8)
         self.adv = AdversarialTerm(len(self.space), preset.network.res, self.cfg, self.device) if self.adversarial else None

@@ -1,0 +1,191 @@
+"""The PPTBF generator: quantile coverage, the 18 tilings, lattice snapping, windows, masks, batching."""
+
+import numpy as np
+import pytest
+import torch
+from scipy import ndimage
+
+from diffproxy import generators
+from diffproxy.errors import ParamError
+from diffproxy.generators import pptbf
+from diffproxy.generators.pptbf_cells import build_cells
+from diffproxy.generators.pptbf_tilings import PAVEMENT_CASES, TILINGS, pavement_tiles
+from diffproxy.generators.pptbf_window import border_radii, start_angles
+
+GEN = generators.get("pptbf")
+# cells made visible: window only, cellular, points at the cell centres, a blob per cell
+CELLS = dict(feature_mixture=0, window_blend=1.0, jitter=0.0, window_larp=0.0, window_smoothness=0.0,
+             threshold=0.3, distortion_amplitude=0.0)
+
+
+def periodic_components(mask: np.ndarray) -> int:
+    """Connected components of a mask on the torus (4-connectivity), merging across the borders."""
+    labels, n = ndimage.label(mask)
+    parent = list(range(n + 1))
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for a, b in ((labels[:, 0], labels[:, -1]), (labels[0], labels[-1])):
+        for i, j in zip(a, b):
+            if i and j:
+                parent[find(i)] = find(j)
+    return len({find(i) for i in range(1, n + 1)})
+
+
+def test_registered_with_window_shape_and_mixture_fixed_for_the_proxy():
+    assert isinstance(GEN, pptbf.PPTBFGenerator)
+    for name in ("window_shape", "feature_mixture"):
+        spec = GEN.space[name]
+        assert spec.kind == "choice" and spec.is_fixed and spec.artist_low == 1
+    assert len(TILINGS) == 18
+
+
+@pytest.mark.parametrize("threshold", [0.15, 0.5, 0.85])
+def test_threshold_sets_the_foreground_fraction(threshold):
+    for p in GEN.space.sample(3, seed=5):
+        mask = GEN.render({**p, "threshold": threshold}, 96)
+        assert abs((mask > 0.5).mean() - threshold) < 0.03, p
+        assert abs(mask.mean() - threshold) < 0.03, p
+
+
+def test_antialiased_mask_is_the_binary_mask_plus_contour_coverage():
+    p = GEN.space.sample(1, seed=3)[0]
+    hard = pptbf.pptbf_mask(p, 80, antialias=False)
+    soft = pptbf.pptbf_mask(p, 80)
+    assert hard.dtype == torch.float32 and set(hard.unique().tolist()) <= {0.0, 1.0}
+    assert torch.equal(soft > 0.5, hard > 0.5)
+    fractional = ((soft > 0) & (soft < 1)).float().mean()
+    assert 0.0 < fractional < 0.3
+
+
+def test_field_is_a_soft_target_whose_quantile_is_the_mask():
+    p = GEN.space.sample(1, seed=8)[0]
+    field = pptbf.pptbf_field(p, 64)
+    assert field.shape == (64, 64) and 0.0 <= field.min() and field.max() <= 1.0 and field.std() > 0.05
+    cut = field.flatten().kthvalue(round((1 - p["threshold"]) * 64 * 64)).values
+    assert torch.equal(field > cut, pptbf.pptbf_mask(p, 64, antialias=False) > 0.5)
+
+
+@pytest.mark.parametrize("index", range(len(TILINGS)))
+def test_every_tiling_renders_cells_and_a_non_degenerate_mask(index):
+    cells = GEN.render({**CELLS, "tiling": index, "zoom": 5}, 64) > 0.5
+    assert periodic_components(cells) >= 4, TILINGS[index].base.name
+    mask = GEN.render({"tiling": index, "zoom": 5}, 64)
+    assert 0.2 < (mask > 0.5).mean() < 0.8 and mask.std() > 0.3
+    assert np.abs(mask - GEN.render({"tiling": index, "zoom": 5}, 64, seed=1)).mean() > 0.05
+
+
+@pytest.mark.parametrize("zoom, aspect", [(3, 1.0), (5, 1.0), (8, 1.0), (8, 2.0)])
+def test_cell_count_follows_zoom_and_aspect(zoom, aspect):
+    mask = GEN.render({**CELLS, "tiling": 0, "zoom": zoom, "aspect": aspect}, 96) > 0.5
+    assert periodic_components(mask) == round(zoom) * round(zoom / aspect)
+
+
+@pytest.mark.parametrize("index", [0, 4, 5, 6, 8, 10, 12, 14])
+def test_every_tiling_has_zoom_squared_cells(index):
+    """zoom counts cells across the image whatever the tiling's cell size (up to the lattice snap)."""
+    p = {**CELLS, "tiling": index, "zoom": 6}
+    expected = abs(np.linalg.det(pptbf.image_lattice(p))) * TILINGS[index].density
+    assert periodic_components(GEN.render(p, 128) > 0.5) == round(expected)
+    assert 0.6 * 36 <= expected <= 1.6 * 36
+
+
+@pytest.mark.parametrize("index", range(len(TILINGS)))
+def test_lattice_is_whole_periods_of_the_tiling(index):
+    period = TILINGS[index].base.period
+    for zoom, rotation, aspect in ((1.7, 0.0, 1.0), (6.3, 0.1, 1.7), (12.8, 0.125, 3.0), (4.0, 1.3, 0.5)):
+        m = pptbf.image_lattice({"tiling": index, "zoom": zoom, "rotation": rotation, "aspect": aspect})
+        k = np.linalg.solve(period, m)
+        assert np.allclose(k, np.round(k), atol=1e-9) and abs(np.linalg.det(k)) >= 1
+
+
+def test_snapped_lattice_keeps_zoom_rotation_and_aspect_when_there_is_room():
+    m = pptbf.image_lattice({"tiling": 0, "zoom": 12, "rotation": 0.1, "aspect": 1.5})
+    column_y = m[:, 1]  # the image's y axis: zoom cells along a direction rotated by −α
+    assert abs(np.hypot(*column_y) - 12) < 0.6
+    assert abs(np.arctan2(column_y[0], column_y[1]) - 0.1 * np.pi) < 0.06
+    assert abs(np.hypot(*m[:, 0]) - 8) < 0.6
+
+
+@pytest.mark.parametrize("family", sorted({t.family for t in TILINGS}))
+def test_tiles_on_the_torus_when_rotated_stretched_and_distorted(family):
+    index = next(i for i, t in enumerate(TILINGS) if t.family == family)
+    p = {"tiling": index, "zoom": 6, "rotation": 0.1, "aspect": 1.4, "distortion_amplitude": 0.05,
+         "distortion_gain": 0.5, "distortion_frequency": 1.5}
+    img = GEN.render(p, 96).astype(np.float64)
+    for a in (img, img.T):
+        interior = np.abs(np.diff(a, axis=1)).mean()
+        assert np.abs(a[:, 0] - a[:, -1]).mean() <= 1.5 * interior + 0.01
+
+
+def test_closed_form_border_matches_the_bisection():
+    """Voronoi borders in closed form (larp 0, L2) equal the general search run on the same cells."""
+    tiling = TILINGS[0]
+    cells = build_cells(tiling, np.diag([5.0, 5.0]), seed=3, jitter=0.8, device=torch.device("cpu"))
+    angle0 = start_angles(cells)
+    closed = border_radii(cells, tiling, angle0, 4.0, 0.0, 2.0)
+    searched = border_radii(cells, tiling, angle0, 4.0, 1e-9, 2.0)
+    inner = cells.inner
+    assert closed[inner].min() > 0.05
+    assert (closed[inner] - searched[inner]).abs().max() < 5e-3
+
+
+def test_window_smoothness_rounds_cells_inwards():
+    """Chamfered and rounded borders cut the polygon's corners, so the foreground can only shrink."""
+    base = {**CELLS, "threshold": 0.9, "window_arity": 2.0, "jitter": 0.6}
+    areas = [(pptbf.raw_field({**base, "window_smoothness": s}, 64) > 1e-3).float().mean() for s in (0.0, 1.0, 2.0)]
+    assert areas[0] > areas[1] > areas[2]
+
+
+@pytest.mark.parametrize("mixture", range(5))
+@pytest.mark.parametrize("shape", range(4))
+def test_every_mixture_and_window_shape_renders(mixture, shape):
+    p = {"feature_mixture": mixture, "window_shape": shape, "frequency": 2, "threshold": 0.4}
+    field = pptbf.raw_field(p, 48)
+    assert torch.isfinite(field).all()
+    assert abs((GEN.render(p, 48) > 0.5).mean() - 0.4) < 0.03
+
+
+def test_deterministic_and_seeded():
+    p = GEN.space.sample(1, seed=21)[0]
+    a = GEN.render(p, 64, seed=4)
+    np.testing.assert_array_equal(a, GEN.render(p, 64, seed=4))
+    assert np.abs(a - GEN.render(p, 64, seed=5)).mean() > 0.05
+
+
+def test_batch_equals_single_across_tilings_and_mixtures():
+    ps = [{**p, "feature_mixture": i % 5} for i, p in enumerate(GEN.space.sample(5, seed=13))]
+    batch = GEN.render_batch(ps, 48, seed=2)
+    assert batch.shape == (5, 48, 48) and batch.dtype == np.float32
+    for b, p in zip(batch, ps):
+        np.testing.assert_array_equal(b, GEN.render(p, 48, seed=2))
+
+
+def test_runs_on_cpu_as_torch():
+    masks = pptbf.pptbf_masks(GEN.space.sample(2, seed=1), 32, device="cpu")
+    assert masks.shape == (2, 32, 32) and masks.device.type == "cpu" and masks.dtype == torch.float32
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_cuda_matches_cpu():
+    for p in GEN.space.sample(3, seed=17):
+        cpu = pptbf.pptbf_mask(p, 64, device="cpu", antialias=False)
+        gpu = pptbf.pptbf_mask(p, 64, device="cuda", antialias=False).cpu()
+        assert (cpu != gpu).float().mean() < 0.002
+
+
+def test_too_many_cells_names_zoom_and_aspect():
+    with pytest.raises(ParamError, match="zoom"):
+        GEN.render({"zoom": 64.0, "aspect": 0.05}, 32)
+
+
+def test_pavement_cases_partition_the_block():
+    for case in PAVEMENT_CASES:
+        tiles = pavement_tiles(case)
+        assert (tiles[:, 2] * tiles[:, 3]).sum() == 16 and len(tiles) <= 8
+    with pytest.raises(ValueError, match="not a rectangle"):
+        pavement_tiles(("AABA", "CCCC", "DDDD", "EEEE"))
