@@ -19,6 +19,7 @@ from dataclasses import replace
 
 import torch
 
+from diffproxy import generators
 from diffproxy.proxy import PRESETS, ProxyNetwork, Trainer
 from diffproxy.proxy.batches import OnlineBatches
 from diffproxy.proxy.network import count_parameters
@@ -46,18 +47,18 @@ def training_steps(generator: str, perceptual_every: int, steps: int, perceptual
     return wall, cpu, preset.train.batch
 
 
-def proxy_call(preset_name: str, repeats: int) -> dict:
+def proxy_call(preset_name: str, space, repeats: int) -> dict:
     """θ → image → scalar, backward to θ only (frozen weights), as the optimiser calls it."""
     cfg = PRESETS[preset_name].network
-    net = ProxyNetwork(10, cfg).eval().requires_grad_(False)
-    theta = torch.rand(1, 10, requires_grad=True)
+    net = ProxyNetwork.for_space(space, cfg).eval().requires_grad_(False)
+    theta = torch.rand(1, len(space), requires_grad=True)
 
     def call():
         theta.grad = None
         net(theta).mean().backward()
 
     wall, cpu = timed(call, repeats)
-    return {"res": cfg.res, "arch": cfg.arch, "parameters_p10": count_parameters(net),
+    return {"res": cfg.res, "arch": cfg.arch, "parameters": count_parameters(net),
             "fwd_bwd_wall_ms": round(1e3 * wall, 1), "fwd_bwd_cpu_ms": round(1e3 * cpu, 1)}
 
 
@@ -94,7 +95,8 @@ def main() -> None:
                        "wall": throughput(with_p[0], without_p[0]),
                        "cpu_time": throughput(with_p[1], without_p[1]),
                        "note": "cpu_time divides by process CPU seconds (all threads summed)"},
-        "proxy_call_batch1": {name: proxy_call(name, args.repeats) for name in PRESETS},
+        "proxy_call_batch1": {name: proxy_call(name, generators.get(args.generator).space, args.repeats)
+                              for name in PRESETS},
         "command": "python benchmarks/proxy_speed.py --threads "
                    f"{args.threads} --steps {args.steps} --generator {args.generator}",
     }

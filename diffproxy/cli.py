@@ -19,6 +19,8 @@ COMMANDS = (
     "render_generator",
     "dataset",
     "dataset_index",
+    "train",
+    "proxy_eval",
     "render",
     "optimize",
     "demo",

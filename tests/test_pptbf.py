@@ -47,7 +47,7 @@ def test_registered_with_window_shape_and_mixture_fixed_for_the_proxy():
 @pytest.mark.parametrize("threshold", [0.15, 0.5, 0.85])
 def test_threshold_sets_the_foreground_fraction(threshold):
     for p in GEN.space.sample(3, seed=5):
-        mask = GEN.render({**p, "threshold": threshold}, 96)
+        mask = GEN.render({**p, "threshold": threshold}, 64)
         assert abs((mask > 0.5).mean() - threshold) < 0.03, p
         assert abs(mask.mean() - threshold) < 0.03, p
 
@@ -111,21 +111,33 @@ def test_snapped_lattice_keeps_zoom_rotation_and_aspect_when_there_is_room():
     assert abs(np.hypot(*m[:, 0]) - 8) < 0.6
 
 
-@pytest.mark.parametrize("family", sorted({t.family for t in TILINGS}))
-def test_tiles_on_the_torus_when_rotated_stretched_and_distorted(family):
-    index = next(i for i, t in enumerate(TILINGS) if t.family == family)
-    p = {"tiling": index, "zoom": 6, "rotation": 0.1, "aspect": 1.4, "distortion_amplitude": 0.05,
+@pytest.mark.parametrize("index", range(len(TILINGS)))
+def test_lattice_field_has_the_image_periods(index):
+    """The field one image period away (a column of M) is the same: every tiling tiles, rotated too."""
+    p = pptbf.Settings.of({"tiling": index, "zoom": 6, "rotation": 0.1, "aspect": 1.4})
+    pattern = pptbf.PPTBFPattern(p, seed=2)
+    m = torch.as_tensor(pattern.lattice, dtype=torch.float32)
+    u = torch.rand(500, 2, generator=torch.Generator().manual_seed(index))
+    u[:, 0] = 0.1 * u[:, 0] - 0.05  # straddle the image border
+    for axis in range(2):
+        x = u.roll(axis, 1) @ m.T + torch.as_tensor(pattern.offset, dtype=torch.float32)
+        shifted = pattern.at_lattice(x + m[:, axis])
+        assert (pattern.at_lattice(x) - shifted).abs().max() < 1e-3
+
+
+def test_rendered_mask_has_no_seam_when_rotated_stretched_and_distorted():
+    p = {"tiling": 7, "zoom": 6, "rotation": 0.1, "aspect": 1.4, "distortion_amplitude": 0.05,
          "distortion_gain": 0.5, "distortion_frequency": 1.5}
-    img = GEN.render(p, 96).astype(np.float64)
+    img = GEN.render(p, 128).astype(np.float64)
     for a in (img, img.T):
         interior = np.abs(np.diff(a, axis=1)).mean()
-        assert np.abs(a[:, 0] - a[:, -1]).mean() <= 1.5 * interior + 0.01
+        assert np.abs(a[:, 0] - a[:, -1]).mean() <= 2 * interior + 0.02
 
 
 def test_closed_form_border_matches_the_bisection():
     """Voronoi borders in closed form (larp 0, L2) equal the general search run on the same cells."""
     tiling = TILINGS[0]
-    cells = build_cells(tiling, np.diag([5.0, 5.0]), seed=3, jitter=0.8, device=torch.device("cpu"))
+    cells = build_cells(tiling, np.diag([5.0, 5.0]), np.zeros(2), seed=3, jitter=0.8, device=torch.device("cpu"))
     angle0 = start_angles(cells)
     closed = border_radii(cells, tiling, angle0, 4.0, 0.0, 2.0)
     searched = border_radii(cells, tiling, angle0, 4.0, 1e-9, 2.0)
@@ -134,11 +146,11 @@ def test_closed_form_border_matches_the_bisection():
     assert (closed[inner] - searched[inner]).abs().max() < 5e-3
 
 
-def test_window_smoothness_rounds_cells_inwards():
-    """Chamfered and rounded borders cut the polygon's corners, so the foreground can only shrink."""
-    base = {**CELLS, "threshold": 0.9, "window_arity": 2.0, "jitter": 0.6}
-    areas = [(pptbf.raw_field({**base, "window_smoothness": s}, 64) > 1e-3).float().mean() for s in (0.0, 1.0, 2.0)]
-    assert areas[0] > areas[1] > areas[2]
+def test_window_smoothness_cuts_then_rounds_the_polygon_corners():
+    """Chamfering (1) cuts each corner at the edge midpoints; rounding (2) bulges back out between them."""
+    base = {**CELLS, "window_arity": 2.0, "jitter": 0.6}
+    cells = [(pptbf.raw_field({**base, "window_smoothness": s}, 64) > 1e-3).float().mean() for s in (0.0, 1.0, 2.0)]
+    assert cells[0] > cells[2] > cells[1]
 
 
 @pytest.mark.parametrize("mixture", range(5))

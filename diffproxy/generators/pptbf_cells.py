@@ -64,9 +64,10 @@ def take(table: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
     return table.index_select(0, rows.flatten()).view(*rows.shape, *table.shape[1:])
 
 
-def _block_range(tiling: TilingType, m: np.ndarray, margin: int) -> tuple[np.ndarray, np.ndarray]:
-    """Lowest and highest block index reached by the image parallelogram M·[0, 1]², ± margin."""
-    corners = tiling.base.to_block @ m @ np.array([[0.0, 1.0, 0.0, 1.0], [0.0, 0.0, 1.0, 1.0]])
+def _block_range(tiling: TilingType, m: np.ndarray, offset: np.ndarray, margin: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lowest and highest block index reached by the image parallelogram M·[0, 1]² + offset, ± margin."""
+    corners = m @ np.array([[0.0, 1.0, 0.0, 1.0], [0.0, 0.0, 1.0, 1.0]]) + offset[:, None]
+    corners = tiling.base.to_block @ corners
     return np.floor(corners.min(axis=1)).astype(np.int64) - margin, np.floor(corners.max(axis=1)).astype(np.int64) + margin
 
 
@@ -123,13 +124,14 @@ def _relax(table: CellTable, tiling: TilingType) -> None:
         table.point = torch.where(real, moved, table.point)
 
 
-def build_cells(tiling: TilingType, m: np.ndarray, seed: int, jitter: float, device: torch.device) -> CellTable:
-    """The cell table of one image with image lattice `m` (2×2, lattice units per image)."""
+def build_cells(tiling: TilingType, m: np.ndarray, offset: np.ndarray, seed: int, jitter: float,
+                device: torch.device) -> CellTable:
+    """The cell table of one image whose pixels u map to lattice points M·u + offset."""
     base = tiling.base
     lattice = integer_lattice(m, base.denominator)
     ctx = TilingContext(seed, lattice, axis_periods(lattice))
     margin = INNER_MARGIN + 2 + tiling.relaxation
-    lo, hi = _block_range(tiling, m, margin)
+    lo, hi = _block_range(tiling, m, offset, margin)
     bi, bj = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="xy")
     rects = base.rects(bi, bj, ctx)
     slots = base.slots

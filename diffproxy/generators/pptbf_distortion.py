@@ -38,14 +38,12 @@ def value_noise(u: torch.Tensor, cells: int, seed: int, salt: int) -> torch.Tens
 
 
 def distort(u: torch.Tensor, amplitude: float, gain: float, frequency: float, zoom: float, seed: int) -> torch.Tensor:
-    """Image positions u (P, 2) after turbulence, wrapped back onto the torus [0, 1)²."""
-    if amplitude == 0.0:
-        return u
+    """Image positions u (P, 2) after turbulence, wrapped onto the torus [0, 1)²."""
     shift = torch.zeros_like(u)
     for octave in range(OCTAVES):
         weight = amplitude * gain ** octave
         if weight == 0.0:
-            continue
+            break
         cells = int(round(frequency * zoom * 2.0 ** (octave - 1)))
         for axis in range(2):
             shift[:, axis] += weight * value_noise(u, cells, seed, 2 * octave + axis)

@@ -21,8 +21,10 @@ import math
 import numpy as np
 
 from ..errors import ParamError
+from .hashing import hash_uniform
 
 MAX_CELLS = 4096
+SALT_OFFSET = 601
 _STEPS = np.array(list(itertools.product((0, -1, 1), repeat=4)), dtype=np.float64).reshape(-1, 2, 2)
 
 
@@ -53,6 +55,12 @@ def snap_lattice(zoom: float, aspect: float, rotation: float, period: np.ndarray
         raise ParamError(f"parameters 'zoom' ({zoom:g}) and 'aspect' ({aspect:g}) give {cells:.0f} cells "
                          f"per image; at most {MAX_CELLS} are supported")
     return m
+
+
+def lattice_offset(seed: int) -> np.ndarray:
+    """A translation in [0, 1)² lattice units, drawn from the seed, so no cell border lines up
+    with the image border (a pattern that tiles has no preferred origin)."""
+    return hash_uniform(seed, SALT_OFFSET, np.arange(2))
 
 
 def integer_lattice(m: np.ndarray, denominator: int) -> np.ndarray:

@@ -1,0 +1,123 @@
+"""One PPTBF pattern, prepared for evaluation at any point: cell table, cell polygons, kernels.
+
+PPTBF(x) = Σ_k W_k(x)·F_k(x) over the `NEAREST_POINTS` feature points nearest to x under the cell
+distance. The cell table (`pptbf_cells`) holds every cell the image can reach; a point gathers the
+cells of its 3×3 neighbouring blocks, sorts them, and evaluates the windows (`pptbf_window`) and
+kernels (`pptbf_feature`) of the nearest. Points are processed in chunks sized to the device.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from .pptbf_cells import build_cells, take
+from .pptbf_distortion import distort
+from .pptbf_feature import FeatureShape, build_kernels, cell_features, kernel_terms, unwindowed_feature
+from .pptbf_lattice import lattice_offset, snap_lattice
+from .pptbf_space import Settings
+from .pptbf_tilings import CANDIDATE_BLOCKS, TILINGS
+from .pptbf_window import (blend_norm, border_radii, cell_distance, cellular_profile, cellular_window,
+                           radial_window, start_angles)
+
+NEAREST_POINTS = 18
+WEIGHT_FLOOR = 1e-3  # window weights below this are dropped with their kernels
+TIE_BREAK = 1e-3  # orders plateaus of equal field by distance to the nearest point, so quantiles are exact
+# elements of the largest per-chunk tensor (pixels × points × kernels): cache-sized on CPU
+CHUNK_BUDGET = {"cpu": 1 << 17, "cuda": 1 << 23}
+
+
+def snapped_lattice(s: Settings) -> np.ndarray:
+    """The image lattice M (2×2) of these settings: lattice units (tiling blocks) per image axis."""
+    tiling = TILINGS[s.tiling]
+    return snap_lattice(s.zoom, s.aspect, s.rotation, tiling.base.period, tiling.density)
+
+
+class PPTBFPattern:
+    """The PPTBF of one parameter set and seed on `device`, ready to evaluate anywhere.
+
+    Image positions u map to lattice points x = M·u' + offset, u' the turbulence-displaced u
+    wrapped onto the torus; M is the snapped image lattice (whole periods, so the pattern tiles).
+    """
+
+    def __init__(self, settings: Settings, seed: int = 0, device: str | torch.device = "cpu"):
+        s = self.settings = settings
+        self.seed = int(seed)
+        self.device = torch.device(device)
+        self.tiling = TILINGS[s.tiling]
+        self.lattice = snapped_lattice(s)
+        self.offset = lattice_offset(self.seed)
+        self.cells = build_cells(self.tiling, self.lattice, self.offset, self.seed, s.jitter, self.device)
+        self.footprint = (1.5 if s.window_shape == 0 else 1.0) * (0.4 if self.tiling.base.small_cells else 1.0)
+        self.angle0 = self.radii = self.kernels = None
+        if s.windowed and s.window_blend > 0:
+            self.angle0 = start_angles(self.cells)
+            self.radii = border_radii(self.cells, self.tiling, self.angle0, s.window_arity, s.window_larp,
+                                      s.window_norm)
+        if s.feature_mixture != 0:
+            self.kernels = build_kernels(self.cells, s.jmin, s.jmax, s.winfeatcorrel, s.orientation, s.sigcos,
+                                         s.sigcosvar, s.feature_aniso)
+        self.shape = FeatureShape(s.feature_norm, s.frequency, s.thickness, s.curvature, self.footprint)
+        kernels = max(s.jmin, s.jmax, 1) if s.feature_mixture else 1
+        budget = CHUNK_BUDGET.get(self.device.type, CHUNK_BUDGET["cpu"])
+        self.chunk = max(256, budget // max(NEAREST_POINTS * kernels, CANDIDATE_BLOCKS * self.cells.grid.slots))
+
+    def grid(self, res: int) -> torch.Tensor:
+        """The field at the pixel centres of a res × res image (row 0 on top)."""
+        t = (torch.arange(res, dtype=torch.float32, device=self.device) + 0.5) / res
+        y, x = torch.meshgrid(t, t, indexing="ij")
+        return self.at_image(torch.stack([x.flatten(), y.flatten()], -1)).view(res, res)
+
+    def at_image(self, u: torch.Tensor) -> torch.Tensor:
+        """The field (P,) at image positions u (P, 2); the pattern has period 1 on both axes."""
+        s = self.settings
+        u = distort(u, s.distortion_amplitude, s.distortion_gain, s.distortion_frequency, s.zoom, self.seed)
+        f32 = dict(dtype=torch.float32, device=self.device)
+        return self.at_lattice(u @ torch.as_tensor(self.lattice.T, **f32) + torch.as_tensor(self.offset, **f32))
+
+    def at_lattice(self, x: torch.Tensor) -> torch.Tensor:
+        """The field (P,) at lattice points x (P, 2) inside the image's parallelogram (± a block)."""
+        out = torch.empty(len(x), device=self.device)
+        for start in range(0, len(x), self.chunk):
+            out[start:start + self.chunk] = self._chunk(x[start:start + self.chunk])
+        return out
+
+    def _window_weights(self, x: torch.Tensor, kept: torch.Tensor) -> torch.Tensor:
+        """W_k (P, K): the radial window of every kept point plus the cellular window of the nearest."""
+        s, cells = self.settings, self.cells
+        rel = x[:, None] - take(cells.point, kept)
+        radial = radial_window(blend_norm(rel[..., 0], rel[..., 1], s.window_norm), s.window_shape, self.footprint)
+        weight = (1.0 - s.window_blend) * radial
+        if self.radii is not None:
+            first = kept[:, 0]
+            cv = cellular_window(x, take(cells.point, first), take(self.angle0, first), take(self.radii, first),
+                                 s.window_smoothness)
+            weight[:, 0] += s.window_blend * cellular_profile(cv, s.window_sigwcell)
+        return weight
+
+    def _chunk(self, x: torch.Tensor) -> torch.Tensor:
+        s, cells = self.settings, self.cells
+        rows = cells.neighbours(x, self.tiling)
+        dist = cell_distance(x[:, None], take(cells.point, rows), take(cells.centre, rows), take(cells.half, rows),
+                             s.window_larp, s.window_norm)
+        near, order = dist.topk(min(NEAREST_POINTS, dist.shape[1]), dim=1, largest=False)
+        kept = rows.gather(1, order)  # nearest first; empty slots are FAR, so they carry no weight
+        if not s.windowed:
+            ff, envelope, r, sigma = kernel_terms(x, kept, self.kernels, self.shape)
+            value = unwindowed_feature(s.feature_mixture, ff, envelope, r, sigma, self.kernels.gather("prior", kept),
+                                       self.footprint, s.phase)
+        else:
+            weight = self._window_weights(x, kept)
+            if s.feature_mixture == 0:
+                value = weight.sum(1)
+            else:
+                weight = torch.where(weight < WEIGHT_FLOOR, torch.zeros_like(weight), weight)
+                used = torch.nonzero((weight > 0).any(0))  # only points with weight here need kernels
+                kept_w = kept[:, :int(used.max()) + 1 if len(used) else 1]
+                ff, envelope, _, _ = kernel_terms(x, kept_w, self.kernels, self.shape)
+                amplitude = self.kernels.gather("amplitude", kept_w) if s.feature_mixture == 1 else None
+                f = cell_features(s.feature_mixture, ff, envelope, amplitude, s.jmax, s.phase)
+                value = (weight[:, :kept_w.shape[1]] * f).sum(1)
+            if s.window_shape == 0:
+                value = value / weight.sum(1).clamp(min=1e-12)
+        return value.clamp(min=0.0) - TIE_BREAK * near[:, 0]
