@@ -4,7 +4,9 @@
 
 Every sample draws all parameters from the artist (proxy) prior, then takes its tiling from the
 family's indices in turn, so a sheet shows the family across the whole proxy sub-space. Writes
-`pptbf_<family>.png` and prints JSON with the files and the mean coverage of each sheet.
+`pptbf_<family>.png`, plus `pptbf_semiproctex.png` (the five structures fitted to real textures in
+`SEMIPROCTEX_EXAMPLES`: masks above their display fields, at twice the resolution), and prints
+JSON with the files and the mean coverage of each sheet.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from diffproxy import generators
+from diffproxy.generators.pptbf import SEMIPROCTEX_EXAMPLES, from_semiproctex, pptbf_field
 from diffproxy.generators.pptbf_tilings import TILINGS
 from diffproxy.images import grid, save_png
 
@@ -43,6 +46,11 @@ def main() -> None:
         path = save_png(Path(args.out) / f"pptbf_{family}.png", grid(list(masks), cols=8))
         report["sheets"][family] = {"file": str(path), "tilings": sorted({p["tiling"] for p in params}),
                                     "mean_coverage": round(float(np.mean(masks)), 3)}
+    fitted = [from_semiproctex(*SEMIPROCTEX_EXAMPLES[name]) for name in SEMIPROCTEX_EXAMPLES]
+    masks = [gen.render(p, 2 * args.res, seed=args.seed) for p in fitted]
+    fields = [pptbf_field(p, 2 * args.res, seed=args.seed).numpy() for p in fitted]
+    path = save_png(Path(args.out) / "pptbf_semiproctex.png", grid(masks + fields, cols=len(fitted)))
+    report["sheets"]["semiproctex"] = {"file": str(path), "structures": list(SEMIPROCTEX_EXAMPLES)}
     print(json.dumps(report, indent=2))
 
 

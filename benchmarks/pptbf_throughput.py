@@ -42,9 +42,11 @@ def measure(device: str, res: int, n: int) -> dict[str, Any]:
     for family in dict.fromkeys(t.family for t in TILINGS):
         indices = [i for i, t in enumerate(TILINGS) if t.family == family]
         subset = [{**p, "tiling": indices[k % len(indices)]} for k, p in enumerate(params[:8])]
-        families[family] = round(len(subset) / timed(gen, subset, res)[0], 2)
+        family_wall, family_cpu = timed(gen, subset, res)
+        families[family] = round(len(subset) / (family_wall if gen.device.type == "cuda" else family_cpu), 2)
+    rate = "images_per_s_by_family" if gen.device.type == "cuda" else "images_per_cpu_s_by_family"
     return {"images_per_s": round(n / wall, 2), "images_per_cpu_s": round(n / cpu, 2),
-            "ms_per_image": round(1000 * wall / n, 1), "images_per_s_by_family": families, "images_timed": n}
+            "ms_per_image": round(1000 * wall / n, 1), rate: families, "images_timed": n}
 
 
 def main() -> None:

@@ -134,7 +134,7 @@ def test_rendered_mask_has_no_seam_when_rotated_stretched_and_distorted():
         assert np.abs(a[:, 0] - a[:, -1]).mean() <= 2 * interior + 0.02
 
 
-def test_closed_form_border_matches_the_bisection():
+def test_closed_form_border_matches_the_marching_search():
     """Voronoi borders in closed form (larp 0, L2) equal the general search run on the same cells."""
     tiling = TILINGS[0]
     cells = build_cells(tiling, np.diag([5.0, 5.0]), np.zeros(2), seed=3, jitter=0.8, device=torch.device("cpu"))
@@ -193,6 +193,22 @@ def test_cuda_matches_cpu():
 def test_too_many_cells_names_zoom_and_aspect():
     with pytest.raises(ParamError, match="zoom"):
         GEN.render({"zoom": 64.0, "aspect": 0.05}, 32)
+
+
+@pytest.mark.parametrize("name", sorted(pptbf.SEMIPROCTEX_EXAMPLES))
+def test_fitted_semiproctex_structures_load_and_render(name):
+    threshold, values = pptbf.SEMIPROCTEX_EXAMPLES[name]
+    p = pptbf.from_semiproctex(threshold, values)
+    assert p["tiling"] == int(values[0]) and p["threshold"] == threshold
+    mask = GEN.render(p, 64)
+    assert abs((mask > 0.5).mean() - threshold) < 0.03 and mask.std() > 0.2
+
+
+def test_semiproctex_zoom_keeps_blocks_per_image():
+    p = pptbf.from_semiproctex(0.5, pptbf.SEMIPROCTEX_EXAMPLES["bricks"][1])
+    assert abs(p["zoom"] - 400 / 92) < 1e-9  # irregular-X: one cell per block
+    with pytest.raises(ParamError, match="28 values"):
+        pptbf.from_semiproctex(0.5, [1.0, 2.0])
 
 
 def test_pavement_cases_partition_the_block():

@@ -29,12 +29,12 @@ import torch
 from ..params import Params
 from . import register
 from .base import Generator, check_resolution
-from .pptbf_pattern import PPTBFPattern, snapped_lattice
-from .pptbf_space import SPACE, Settings
+from .pptbf_pattern import PPTBFPattern, one_cpu_thread, snapped_lattice
+from .pptbf_space import SEMIPROCTEX_EXAMPLES, SPACE, Settings, from_semiproctex
 from .pptbf_threshold import coverage_mask, display_remap, quantile_cut
 
-__all__ = ["SPACE", "PPTBFGenerator", "PPTBFPattern", "Settings", "image_lattice", "pptbf_field", "pptbf_mask",
-           "pptbf_masks", "raw_field"]
+__all__ = ["SEMIPROCTEX_EXAMPLES", "SPACE", "PPTBFGenerator", "PPTBFPattern", "Settings", "from_semiproctex",
+           "image_lattice", "pptbf_field", "pptbf_mask", "pptbf_masks", "raw_field"]
 
 
 def image_lattice(params: Mapping[str, Any] | None) -> np.ndarray:
@@ -60,8 +60,9 @@ def pptbf_field(params: Mapping[str, Any] | None, res: int, seed: int = 0, devic
 def pptbf_mask(params: Mapping[str, Any] | None, res: int, seed: int = 0, device: str | torch.device = "cpu",
                antialias: bool = True) -> torch.Tensor:
     """The structure mask (res, res): binary, or with anti-aliased contour pixels (`mask > 0.5` is binary)."""
-    field = raw_field(params, res, seed, device)
-    return coverage_mask(field, quantile_cut(field, Settings.of(params).threshold), antialias)
+    with one_cpu_thread(torch.device(device)):
+        field = raw_field(params, res, seed, device)
+        return coverage_mask(field, quantile_cut(field, Settings.of(params).threshold), antialias)
 
 
 def pptbf_masks(params: Sequence[Mapping[str, Any]], res: int, seed: int = 0, device: str | torch.device = "cpu",
@@ -74,7 +75,8 @@ def pptbf_masks(params: Sequence[Mapping[str, Any]], res: int, seed: int = 0, de
     res = check_resolution(res)
     if not len(params):
         return torch.zeros(0, res, res, device=device)
-    return torch.stack([pptbf_mask(p, res, seed, device, antialias) for p in params])
+    with one_cpu_thread(torch.device(device)):
+        return torch.stack([pptbf_mask(p, res, seed, device, antialias) for p in params])
 
 
 class PPTBFGenerator(Generator):

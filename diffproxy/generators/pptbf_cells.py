@@ -55,7 +55,7 @@ class CellTable:
         return torch.as_tensor(u, dtype=torch.float32, device=self.point.device)
 
     def neighbours(self, x: torch.Tensor, tiling: TilingType) -> torch.Tensor:
-        """Table rows (P, S) of the cells near lattice points x (P, 2) (the sentinel, −1, where none)."""
+        """Table rows (P, S) of the cells of the 3×3 blocks around lattice points x (P, 2)."""
         return self.grid.slot_index(tiling.base.candidates(x, self.grid))
 
 
@@ -64,11 +64,13 @@ def take(table: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
     return table.index_select(0, rows.flatten()).view(*rows.shape, *table.shape[1:])
 
 
-def _block_range(tiling: TilingType, m: np.ndarray, offset: np.ndarray, margin: int) -> tuple[np.ndarray, np.ndarray]:
+def _block_range(tiling: TilingType, m: np.ndarray, offset: np.ndarray, margin: int
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """Lowest and highest block index reached by the image parallelogram M·[0, 1]² + offset, ± margin."""
     corners = m @ np.array([[0.0, 1.0, 0.0, 1.0], [0.0, 0.0, 1.0, 1.0]]) + offset[:, None]
     corners = tiling.base.to_block @ corners
-    return np.floor(corners.min(axis=1)).astype(np.int64) - margin, np.floor(corners.max(axis=1)).astype(np.int64) + margin
+    lo, hi = np.floor(corners.min(axis=1)).astype(np.int64), np.floor(corners.max(axis=1)).astype(np.int64)
+    return lo - margin, hi + margin
 
 
 def _subdivide(centre: np.ndarray, half: np.ndarray, valid: np.ndarray, key: np.ndarray, seed: int,

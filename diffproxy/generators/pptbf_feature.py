@@ -22,8 +22,6 @@ SALT_KERNEL = 402
 KERNEL_DRAWS = 6
 CENTRE_REACH = 0.99
 MIXTURES = ("window_only", "random_sign_sum", "positive_sum", "bombing", "max")
-
-
 INACTIVE_OFFSET = 1.0e4  # kernels a cell does not have map every x this far: zero envelope
 
 
@@ -34,7 +32,7 @@ class Kernels:
     Kernel i of a cell maps a lattice point x to δ = S·R(θᵢ)·(x − μᵢ)/d, with d the cell's
     half-size and S = diag(1, 2^−aniso), stored as the affine map δ = A·x + b so that a pixel
     needs one gather per quantity and no trigonometry. Kernels beyond the cell's count have b so
-    large that their envelope is 0.
+    large (and σ > 0) that their envelope is 0.
     """
 
     a00: torch.Tensor
@@ -81,9 +79,9 @@ def build_kernels(cells: CellTable, jmin: int, jmax: int, pull: float, orientati
     missing = torch.arange(size, device=u.device) >= count
     b0 = torch.where(missing, INACTIVE_OFFSET, -(a00 * centre[..., 0] + a01 * centre[..., 1]))
     b1 = -(a10 * centre[..., 0] + a11 * centre[..., 1])
+    sigma = torch.where(missing, 1.0, sigcos * (1 + u[..., 3] * sigcos_var))  # > 0, so missing ones vanish
     v = 2 * u[..., 5] - 1
-    return Kernels(a00, a01, b0, a10, a11, b1, sigcos * (1 + u[..., 3] * sigcos_var), u[..., 4].contiguous(),
-                   torch.sign(v) * (0.25 + 0.75 * v.abs()))
+    return Kernels(a00, a01, b0, a10, a11, b1, sigma, u[..., 4].contiguous(), torch.sign(v) * (0.25 + 0.75 * v.abs()))
 
 
 def kernel_terms(x: torch.Tensor, rows: torch.Tensor, kernels: Kernels, shape: FeatureShape

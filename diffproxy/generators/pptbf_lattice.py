@@ -58,8 +58,9 @@ def snap_lattice(zoom: float, aspect: float, rotation: float, period: np.ndarray
 
 
 def lattice_offset(seed: int) -> np.ndarray:
-    """A translation in [0, 1)² lattice units, drawn from the seed, so no cell border lines up
-    with the image border (a pattern that tiles has no preferred origin)."""
+    """The lattice point at the image origin, in [0, 1)², drawn from the seed: a pattern on the torus
+    has no preferred origin, and block borders (which cell edges follow) should not line up with
+    the image border."""
     return hash_uniform(seed, SALT_OFFSET, np.arange(2))
 
 

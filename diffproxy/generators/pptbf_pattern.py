@@ -8,6 +8,9 @@ kernels (`pptbf_feature`) of the nearest. Points are processed in chunks sized t
 
 from __future__ import annotations
 
+import contextlib
+from typing import Iterator
+
 import numpy as np
 import torch
 
@@ -27,6 +30,26 @@ TIE_BREAK = 1e-3  # orders plateaus of equal field by distance to the nearest po
 CHUNK_BUDGET = {"cpu": 1 << 17, "cuda": 1 << 23}
 
 
+@contextlib.contextmanager
+def one_cpu_thread(device: torch.device) -> Iterator[None]:
+    """Run the block with one intra-op torch thread when it works on the CPU.
+
+    PPTBF evaluates many small tensors, where handing work between threads costs more than it
+    gives, and on a shared machine spinning threads slow a render down several times over.
+    Parallelism belongs to the caller (dataset worker processes) or to the GPU. Nested blocks
+    do not touch the setting again.
+    """
+    before = torch.get_num_threads()
+    if device.type != "cpu" or before == 1:
+        yield
+        return
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def snapped_lattice(s: Settings) -> np.ndarray:
     """The image lattice M (2×2) of these settings: lattice units (tiling blocks) per image axis."""
     tiling = TILINGS[s.tiling]
@@ -41,9 +64,13 @@ class PPTBFPattern:
     """
 
     def __init__(self, settings: Settings, seed: int = 0, device: str | torch.device = "cpu"):
-        s = self.settings = settings
-        self.seed = int(seed)
         self.device = torch.device(device)
+        with one_cpu_thread(self.device):
+            self._prepare(settings, int(seed))
+
+    def _prepare(self, settings: Settings, seed: int) -> None:
+        s = self.settings = settings
+        self.seed = seed
         self.tiling = TILINGS[s.tiling]
         self.lattice = snapped_lattice(s)
         self.offset = lattice_offset(self.seed)
@@ -71,15 +98,17 @@ class PPTBFPattern:
     def at_image(self, u: torch.Tensor) -> torch.Tensor:
         """The field (P,) at image positions u (P, 2); the pattern has period 1 on both axes."""
         s = self.settings
-        u = distort(u, s.distortion_amplitude, s.distortion_gain, s.distortion_frequency, s.zoom, self.seed)
-        f32 = dict(dtype=torch.float32, device=self.device)
-        return self.at_lattice(u @ torch.as_tensor(self.lattice.T, **f32) + torch.as_tensor(self.offset, **f32))
+        with one_cpu_thread(self.device):
+            u = distort(u, s.distortion_amplitude, s.distortion_gain, s.distortion_frequency, s.zoom, self.seed)
+            f32 = dict(dtype=torch.float32, device=self.device)
+            return self.at_lattice(u @ torch.as_tensor(self.lattice.T, **f32) + torch.as_tensor(self.offset, **f32))
 
     def at_lattice(self, x: torch.Tensor) -> torch.Tensor:
         """The field (P,) at lattice points x (P, 2) inside the image's parallelogram (± a block)."""
         out = torch.empty(len(x), device=self.device)
-        for start in range(0, len(x), self.chunk):
-            out[start:start + self.chunk] = self._chunk(x[start:start + self.chunk])
+        with one_cpu_thread(self.device):
+            for start in range(0, len(x), self.chunk):
+                out[start:start + self.chunk] = self._chunk(x[start:start + self.chunk])
         return out
 
     def _window_weights(self, x: torch.Tensor, kept: torch.Tensor) -> torch.Tensor:

@@ -11,14 +11,17 @@ stripes at high zoom fold into sub-pixel detail).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
-from ..params import ParamSpace, ParamSpec
+from ..errors import ParamError
+from ..params import ParamSpace, ParamSpec, Params
 from .pptbf_feature import MIXTURES
 from .pptbf_tilings import TILINGS
 
 WINDOW_SHAPES = ("normalised_gaussian", "gaussian", "triangular", "rectangular")
+SEMIPROCTEX_WIDTH = 400  # the image width that the `resolution` (pixels per cell) of semiproctex files refers to
 
 
 def _spec(name, kind, low, high, default, artist_low=None, artist_high=None, doc="", **kw) -> ParamSpec:
@@ -103,3 +106,40 @@ class Settings:
     def windowed(self) -> bool:
         """Modes 0–2 weight features by the window; bombing (3) and max (4) ignore it."""
         return self.feature_mixture <= 2
+
+# Structures fitted to real textures, from the semiproctex matching database (§6.6 of the notes):
+# threshold, then the 28 values in table order. Realistic mask-fitting targets.
+SEMIPROCTEX_EXAMPLES: dict[str, tuple[float, tuple[float, ...]]] = {
+    name: (threshold, tuple(float(v) for v in values.split()))
+    for name, threshold, values in (
+        ("bricks", 0.716, "8 0.735 92 0 2.727 0.005 0.692 1.538 1 5.487 0.786 2 0.564 1 0.7 2 2 0 5 5 8 0.171 0.2 1 "
+                          "0 0.419 0 0"),
+        ("stones", 0.618, "0 0.855 67 0 1.082 0.019 0.831 0.676 1 3.352 0 2 2 1 0.7 1 2 1 5 2 3 2.254 0.324 0 0 "
+                          "1.091 0 0.390"),
+        ("animal_skin", 0.382, "6 1 20 0.444 0.936 0.015 0.469 0.796 1 2.615 0 2 2 1 0.7 2 2 0 5 3 9 0.256 0.128 1 "
+                               "0 0.846 0 0.009"),
+        ("metal_scratches", 0.121, "5 1 26 0.158 2.113 0.011 0 2.982 0 5.719 0 2 0 0 0.5 1 2 0 5 0 12 10 1 2 1 "
+                                   "0.089 0.789 0.351"),
+        ("cracked_asphalt", 0.737, "6 0 49 0.974 1.632 0.019 0.581 4 1 3.846 0.128 2 2 1 0.7 0 2 0.53 0 0 0 1 0.2 "
+                                   "0 0 0.113 0 0.492"),
+    )
+}
+
+
+def from_semiproctex(threshold: float, values: Sequence[float]) -> Params:
+    """The parameters of a semiproctex structure file: its threshold, then its 28 values in table order.
+
+    The file's resolution R (pixels per cell unit at `SEMIPROCTEX_WIDTH`) becomes the zoom that gives
+    the same blocks per image; the other values carry over unchanged and are validated.
+    """
+    names = SPACE.names[1:]
+    if len(values) != len(names):
+        raise ParamError(f"a semiproctex structure has {len(names)} values after the threshold, got {len(values)}")
+    params: dict[str, Any] = {"threshold": float(threshold)}
+    for spec, value in zip(SPACE.specs[1:], values):
+        params[spec.name] = int(round(value)) if spec.kind in ("int", "choice") else float(value)
+    resolution = params["zoom"]
+    if resolution <= 0:
+        raise ParamError(f"parameter 'zoom': semiproctex resolution must be positive, got {resolution}")
+    params["zoom"] = SEMIPROCTEX_WIDTH / resolution * math.sqrt(TILINGS[params["tiling"]].density)
+    return SPACE.validate(params)

@@ -12,6 +12,7 @@ probability and the number of relaxation steps.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -38,6 +39,7 @@ class TilingContext:
     axis_periods: tuple[int, int]
 
     def reduce(self, anchor: np.ndarray) -> np.ndarray:
+        """Anchors (…, 2) reduced modulo the image lattice: the same for a cell and its copies."""
         return reduce_anchor(anchor, self.lattice)
 
 
@@ -88,7 +90,7 @@ def _floor(x: torch.Tensor) -> torch.Tensor:
     return torch.floor(x).to(torch.int64)
 
 
-class BaseTiling:
+class BaseTiling(ABC):
     """A base tiling: geometry on a block grid plus the per-point candidate blocks."""
 
     name: str = ""
@@ -108,8 +110,9 @@ class BaseTiling:
         """
         return self.cells_per_unit * (1.0 + 3.0 * subdivision)
 
+    @abstractmethod
     def rects(self, bi: np.ndarray, bj: np.ndarray, ctx: TilingContext) -> BlockRects:
-        raise NotImplementedError
+        """The parent rectangles of blocks (bi, bj), int arrays of shape (nby, nbx) (a meshgrid)."""
 
     def home(self, x: torch.Tensor, grid: BlockGrid) -> torch.Tensor:
         """The block (…, 2) whose 3×3 neighbourhood holds the rectangles near x."""

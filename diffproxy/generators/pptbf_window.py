@@ -4,8 +4,9 @@ The cellular window of a pixel's nearest cell is cv = 1 − ‖x − p₀‖ / b
 the feature point p₀ to the cell border along the ray p₀ → x. The border is approximated by a
 polygon with 2^round(arity) vertices at a random start angle (capped at `MAX_VERTICES`, which is
 within 0.5 % of the true border). The vertex radii depend only on the cell, so they are computed
-once per cell: in closed form for Voronoi cells (larp 0, norm 2), otherwise by bisection along
-each vertex ray on "is p₀ still the nearest point under the cell distance". Per pixel, the ray is
+once per cell: in closed form for Voronoi cells (larp 0, norm 2), otherwise by marching along each
+vertex ray to the first step where p₀ is no longer the nearest point under the cell distance and
+bisecting that step (the shader's search, vectorised). Per pixel, the ray is
 intersected with the polygon edge (linear cell), the chord between edge midpoints (chamfered) or
 the quadratic Bézier through the midpoints around the vertex (rounded), lerped by smoothness.
 """
@@ -23,7 +24,8 @@ SALT_START_ANGLE = 301
 MAX_VERTICES = 32
 MIN_NORM = 0.5  # L_n for n below this is too degenerate to be a distance
 BORDER_NEIGHBOURS = 24
-BISECTION_STEPS = 10
+MARCH_STEPS = 8
+BISECTION_STEPS = 7
 EPS = 1e-6
 
 
@@ -66,6 +68,7 @@ def cell_distance(x: torch.Tensor, p: torch.Tensor, centre: torch.Tensor, half: 
 
 
 def vertex_count(arity: float) -> int:
+    """Vertices of the cell polygon: 2^round(arity), at least 4, capped at `MAX_VERTICES`."""
     return min(2 ** max(int(round(arity)), 2), MAX_VERTICES)
 
 
@@ -83,11 +86,14 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
         return radii
     p0, c0, h0 = cells.point[rows], cells.centre[rows], cells.half[rows]
     near = cells.neighbours(p0, tiling)
-    gap = (take(cells.point, near) - p0[:, None]).norm(dim=-1)
-    gap = torch.where(near != rows[:, None], gap, torch.full_like(gap, FAR))
-    gap, order = gap.topk(min(BORDER_NEIGHBOURS, gap.shape[1]), dim=1, largest=False)
+    # the cells that can bound this one: rectangles touching or close to its own, then near points
+    apart = ((take(cells.centre, near) - c0[:, None]).abs() - take(cells.half, near) - h0[:, None]).clamp(min=0)
+    score = apart.norm(dim=-1) + 0.1 * (take(cells.point, near) - p0[:, None]).norm(dim=-1)
+    score = torch.where(near != rows[:, None], score, torch.full_like(score, FAR))
+    score, order = score.topk(min(BORDER_NEIGHBOURS, score.shape[1]), dim=1, largest=False)
     near = near.gather(1, order)
-    ok = (gap < FAR / 2)[:, None, :]  # (C, 1, K): empty slots and the cell itself do not bound it
+    gap = (take(cells.point, near) - p0[:, None]).norm(dim=-1)
+    ok = (score < FAR / 2)[:, None, :]  # (C, 1, K): empty slots and the cell itself do not bound it
     pj, cj, hj = (take(t, near)[:, None] for t in (cells.point, cells.centre, cells.half))
 
     angle = angle0[rows][:, None] + 2 * math.pi / count * torch.arange(count, device=p0.device)
@@ -101,19 +107,25 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
         return radii
 
     def inside(t: torch.Tensor) -> torch.Tensor:
-        y = p0[:, None, :] + t[..., None] * ray  # (C, V, 2)
-        own = cell_distance(y, p0[:, None], c0[:, None], h0[:, None], larp, norm)
-        other = cell_distance(y[:, :, None], pj, cj, hj, larp, norm)
-        other = torch.where(ok, other, torch.full_like(other, float("inf")))
+        """Is p0 + t·ray (t: (C, V, …)) still nearer to p0 than to every neighbour?"""
+        y = p0[:, None, None, :] + t[..., None] * ray[:, :, None, :]  # (C, V, M, 2)
+        own = cell_distance(y, p0[:, None, None], c0[:, None, None], h0[:, None, None], larp, norm)
+        other = cell_distance(y[..., None, :], pj[:, :, None], cj[:, :, None], hj[:, :, None], larp, norm)
+        other = torch.where(ok[:, :, None], other, torch.full_like(other, float("inf")))
         return own <= other.amin(-1)
 
-    lo, hi = torch.zeros_like(reach), reach.clone()
-    closed = ~inside(hi)
+    # march out to the first step outside (the cell may reappear beyond a neighbour, so no plain
+    # bisection over [0, reach]), then bisect that step
+    steps = reach[..., None] * torch.arange(1, MARCH_STEPS + 1, device=p0.device) / MARCH_STEPS
+    outside = ~inside(steps)
+    first = torch.where(outside.any(-1), outside.to(torch.int8).argmax(-1), MARCH_STEPS)
+    hi = reach * (first + 1).clamp(max=MARCH_STEPS) / MARCH_STEPS
+    lo = reach * first / MARCH_STEPS
     for _ in range(BISECTION_STEPS):
         mid = 0.5 * (lo + hi)
-        keep = inside(mid)
+        keep = inside(mid[..., None])[..., 0]
         lo, hi = torch.where(keep, mid, lo), torch.where(keep, hi, mid)
-    radii[rows] = torch.where(closed, lo, reach)
+    radii[rows] = lo
     return radii
 
 

@@ -8,7 +8,10 @@ weights as trained, 2×2 average pooling as MATch/DiffMat use for texture statis
 
 from __future__ import annotations
 
+from functools import partial
+
 from torch import Tensor, nn
+from torch.nn.utils import skip_init
 
 from ..errors import ImageError
 from .backbone import Backbone
@@ -45,14 +48,19 @@ def feature_shapes() -> dict[str, tuple[int, ...]]:
     return shapes
 
 
-def vgg19_features(pooling: str = "max") -> nn.Sequential:
-    """The 37-module trunk (conv3×3-ReLU blocks and 2×2 pools), uninitialised weights."""
+def vgg19_features(pooling: str = "max", initialise: bool = True) -> nn.Sequential:
+    """The 37-module trunk (conv3×3-ReLU blocks and 2×2 pools).
+
+    `initialise=False` skips PyTorch's default init (20 M weights) for callers that overwrite
+    every weight anyway; the values are then undefined until they do.
+    """
     if pooling not in POOLINGS:
         raise ValueError(f"pooling must be one of {POOLINGS}, got {pooling!r}")
     modules: list[nn.Module] = []
     for name, c_in, c_out in LAYOUT:
         if name.startswith("conv"):
-            modules.append(nn.Conv2d(c_in, c_out, kernel_size=3, padding=1))
+            make = nn.Conv2d if initialise else partial(skip_init, nn.Conv2d)
+            modules.append(make(c_in, c_out, kernel_size=3, padding=1))
         elif name.startswith("relu"):
             modules.append(nn.ReLU())
         else:
@@ -61,12 +69,15 @@ def vgg19_features(pooling: str = "max") -> nn.Sequential:
 
 
 class VGG19Backbone(Backbone):
-    """VGG19 trunk returning the named ReLU and pooling outputs; runs only as deep as asked."""
+    """VGG19 trunk returning the named ReLU and pooling outputs; runs only as deep as asked.
+
+    Built empty: its creators (`load_backbone`, `random_vgg19`) fill every weight.
+    """
 
     def __init__(self, name: str, pooling: str = "max") -> None:
         super().__init__(name, OUTPUT_LAYERS)
         self.pooling = pooling
-        self.features = vgg19_features(pooling)
+        self.features = vgg19_features(pooling, initialise=False)
 
     def extract(self, x: Tensor, layers: tuple[str, ...]) -> dict[str, Tensor]:
         wanted = {LAYER_INDEX[l]: l for l in layers}

@@ -24,11 +24,14 @@ RESTART_SEED = 2 ** 41 + 3  # also disjoint from training seeds, and from the he
 
 
 def matching_loss(image: Tensor, target: Tensor, perceptual: nn.Module | None, feature_weight: float = 10.0,
-                  style_weight: float = 1.0) -> Tensor:
-    """Per-sample L1 + feature + style loss against a target of batch 1 (broadcast): shape [B]."""
+                  style_weight: float = 1.0, target_features: Any = None) -> Tensor:
+    """Per-sample L1 + feature + style loss against a target of batch 1 (broadcast): shape [B].
+
+    `target_features` (from `PerceptualLoss.features(target)`) saves recomputing the target's side.
+    """
     loss = (image - target).abs().mean(dim=(1, 2, 3))
     if perceptual is not None:
-        p = perceptual(image, target, reduction="none")
+        p = perceptual(image, target if target_features is None else target_features, reduction="none")
         loss = loss + feature_weight * p["feature"] + style_weight * p["style"]
     return loss
 
@@ -42,9 +45,10 @@ def invert(proxy: nn.Module, target: Tensor, perceptual: nn.Module | None, resta
     free = torch.tensor([not s.is_fixed for s in space], dtype=torch.bool, device=device)
     theta = torch.from_numpy(space.normalize(space.sample(restarts, seed=seed))).float().to(device).requires_grad_(True)
     opt = torch.optim.Adam([theta], lr=lr)
+    features = perceptual.features(target) if hasattr(perceptual, "features") else None
     for _ in range(steps):
         opt.zero_grad(set_to_none=True)
-        matching_loss(proxy(theta), target, perceptual).sum().backward()
+        matching_loss(proxy(theta), target, perceptual, target_features=features).sum().backward()
         theta.grad[:, ~free] = 0
         opt.step()
         with torch.no_grad():
@@ -53,7 +57,7 @@ def invert(proxy: nn.Module, target: Tensor, perceptual: nn.Module | None, resta
     real = torch.from_numpy(gen.render_batch(space.denormalize(theta.double().numpy()), proxy.res,
                                              seed=proxy.seed)).unsqueeze(1).to(device)
     with torch.no_grad():
-        best = int(matching_loss(real, target, perceptual).argmin())
+        best = int(matching_loss(real, target, perceptual, target_features=features).argmin())
     return theta[best]
 
 

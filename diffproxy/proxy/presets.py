@@ -3,7 +3,8 @@
 `paper` is the published StyleGAN2 configuration (256², cbase 16384, cmax 512, w_dim 512:
 23,712,327 + 512·P parameters). `sg2-small` is the same architecture scaled down to 64² for CPU
 comparison. `cpu` is the variant that learned fastest in the equal-budget comparison recorded in
-docs/proxy_presets.json (benchmarks/proxy_presets.py reproduces it).
+docs/proxy_presets.json (benchmarks/proxy_presets.py reproduces it): a Fourier-coordinate
+network whose integer parameters also feed count features (fourier.CountFeatures).
 """
 
 from __future__ import annotations
@@ -28,9 +29,10 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
     Preset("sg2-small", NetworkConfig("stylegan2", res=64, w_dim=128, cbase=4096, cmax=128),
            TrainConfig(batch=8),
            "the paper's architecture scaled to 64² and 128 channels, to compare on a CPU"),
-    Preset("cpu", NetworkConfig("fourier", res=64, w_dim=128, frequencies=32, width=96, depth=4, refine=1),
+    Preset("cpu", NetworkConfig("fourier", res=64, w_dim=128, frequencies=32, width=96, depth=4, count_harmonics=3),
            TrainConfig(batch=8, perceptual_every=4),
-           "Fourier-coordinate network at 64², the fastest learner on 2 CPU cores"),
+           "Fourier network with count features at 64²: the fastest learner on 2 CPU cores "
+           "(docs/proxy_presets.md)"),
 )}
 
 

@@ -21,7 +21,7 @@ from torch import Tensor, nn
 from tqdm import tqdm
 
 from .. import generators
-from ..errors import DiffproxyError
+from ..errors import CheckpointError, DiffproxyError
 from ..images import atomic_write_bytes, save_png
 from . import distributed
 from .batches import TrainingBatches
@@ -137,17 +137,15 @@ class Trainer:
               log_every: int = 10, progress_bar: bool = True) -> Progress:
         """Train until step `steps` (absolute) or `time_budget` seconds of this session have passed.
 
-        The CSV gets a row every `log_every` steps and at every evaluation and checkpoint, holding
-        each loss term's mean over the steps since the previous row (so rows are identical whether
-        or not the run was interrupted at a checkpoint).
+        The CSV gets a row every `log_every` steps, at every evaluation and checkpoint, and at the
+        end, holding each loss term's mean over the steps since the previous row (so a run resumed
+        from a checkpoint logs the same rows as an uninterrupted one).
         """
         start, base_wall = time.monotonic(), self.progress.wall_s
         writer = self._tensorboard()
-        pending: list[dict[str, Any]] = []
         window: dict[str, list[float]] = {}
-        bar = tqdm(total=steps, initial=self.progress.step, disable=not (progress_bar and self.ctx.is_main),
-                   desc=f"train {self.generator.name}", unit="step", dynamic_ncols=True)
-        try:
+        with tqdm(total=steps, initial=self.progress.step, disable=not (progress_bar and self.ctx.is_main),
+                  desc=f"train {self.generator.name}", unit="step", dynamic_ncols=True) as bar:
             while self.progress.step < steps:
                 if time_budget is not None and time.monotonic() - start >= time_budget:
                     break
@@ -159,36 +157,33 @@ class Trainer:
                     window.setdefault(k, []).append(v)
                 s = self.progress.step
                 if s % log_every == 0 or s % eval_every == 0 or s % ckpt_every == 0:
-                    # one row per window: each term's mean over the steps (since the last row) that had it
-                    row = {k: sum(v) / len(v) for k, v in window.items()}
-                    row.update(step=s, images_seen=self.progress.images_seen, wall_s=self.progress.wall_s)
-                    if s % eval_every == 0:
-                        row.update(self._eval_row())
-                    pending.append(row)
-                    window.clear()
+                    self._log(window, s % eval_every == 0, writer)
                 if s % ckpt_every == 0:
-                    self._flush(pending, writer)
                     self.save_checkpoint()
-        finally:
-            bar.close()
-            self._flush(pending, writer)
-        if not self.progress.last_eval or self.progress.last_eval.get("step") != self.progress.step:
-            self._flush([{"step": self.progress.step, "images_seen": self.progress.images_seen,
-                          "wall_s": self.progress.wall_s, **self._eval_row()}], writer)
+        if window or not self.progress.last_eval or self.progress.last_eval.get("step") != self.progress.step:
+            self._log(window, True, writer)
         self.save_checkpoint()
         if writer is not None:
             writer.close()
         return self.progress
 
-    def _flush(self, rows: list[dict[str, Any]], writer: Any) -> None:
-        if self.ctx.is_main and rows:
-            self.run.append_log(rows)
-            if writer is not None:
-                for r in rows:
-                    for k, v in r.items():
-                        if k not in ("step", "images_seen") and isinstance(v, float):
-                            writer.add_scalar(k, v, r["images_seen"])
-        rows.clear()
+    def _log(self, window: dict[str, list[float]], evaluate: bool, writer: Any) -> None:
+        """Write one CSV row: each term's mean over the steps since the last row (then cleared).
+
+        Rows are written at once; those past the last checkpoint are dropped on resume.
+        """
+        row: dict[str, Any] = {k: sum(v) / len(v) for k, v in window.items()}
+        row.update(step=self.progress.step, images_seen=self.progress.images_seen, wall_s=self.progress.wall_s)
+        window.clear()
+        if evaluate:
+            row.update(self._eval_row())
+        if not self.ctx.is_main:
+            return
+        self.run.append_log([row])
+        if writer is not None:
+            for k, v in row.items():
+                if k not in ("step", "images_seen") and isinstance(v, float):
+                    writer.add_scalar(k, v, row["images_seen"])
 
     def _tensorboard(self) -> Any:
         if not self.ctx.is_main:
@@ -272,8 +267,8 @@ class Trainer:
         tensors, card = read_weights(path)
         space = card_space(card, str(path))
         if space.fingerprint() != self.space.fingerprint():
-            raise DiffproxyError(f"--init-from '{path}' is a proxy of another parameter space "
-                                 f"({card.get('generator')}, {space.fingerprint()})")
+            raise CheckpointError(f"--init-from '{path}' is a proxy of another parameter space "
+                                  f"({card.get('generator')}, {space.fingerprint()})")
         load_network_state(self.network, tensors, str(path))
 
 
