@@ -123,6 +123,7 @@ def test_unknown_names_and_misplaced_weights_are_param_errors(tmp_path):
         load_backbone("vgg16")
     with pytest.raises(ParamError, match="weights file"):
         load_backbone("gabor-pyramid", weights=tmp_path / "x.pth")
+    assert load_backbone("fallback").name == FALLBACK
 
 
 # ---- backbones ----
@@ -162,6 +163,8 @@ def test_bad_inputs_name_the_problem(random_vgg):
         random_vgg(torch.rand(1, 3, 8, 8), ["relu5_1"])
     with pytest.raises(ParamError, match="no layer 'relu9_9'"):
         PerceptualLoss(random_vgg, feature_layers=("relu9_9",))
+    with pytest.raises(ParamError, match="at least one"):
+        PerceptualLoss(random_vgg, feature_layers=(), style_layers=())
 
 
 # ---- Gram and losses ----

@@ -42,8 +42,8 @@ def load_backbone(name: str = "auto", weights: str | os.PathLike | None = None,
 
     "auto": the ImageNet VGG19 when its weights are found (the `weights` path, $DIFFPROXY_VGG19_WEIGHTS,
     the torch hub cache) or can be downloaded, else the measured offline fallback (`FALLBACK`).
-    "vgg19-imagenet" / "vgg19-imagenet-avgpool": those weights or a `CheckpointError`. Any
-    fallback name ("vgg19-random-avgpool-seed0", "gabor-pyramid", …) builds that fallback.
+    "vgg19-imagenet" / "vgg19-imagenet-avgpool": those weights or a `CheckpointError`. "fallback"
+    or any fallback name ("vgg19-random-avgpool-seed0", "gabor-pyramid", …) builds that fallback.
     """
     if name == "auto" or name in IMAGENET_POOLING:
         found = _imagenet_state(weights)

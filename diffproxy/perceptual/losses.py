@@ -57,6 +57,8 @@ class PerceptualLoss(nn.Module):
         self.feature_layers = backbone.check_layers(feature_layers)
         self.style_layers = backbone.check_layers(style_layers)
         self.layers = tuple(dict.fromkeys(self.feature_layers + self.style_layers))
+        if not self.layers:
+            raise ParamError("a PerceptualLoss needs at least one feature or style layer")
         self.feature_weights = self._weights(feature_weights, self.feature_layers, "feature")
         self.style_weights = self._weights(style_weights, self.style_layers, "style")
         self.scales = tuple(float(s) for s in scales)
