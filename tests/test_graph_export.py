@@ -135,7 +135,7 @@ def test_cli_render_and_its_one_line_errors(tmp_path, capsys):
     assert cli.main(["render", str(GRAPH), "--res", "16", "-o", str(tmp_path / "c")]) == 0
     assert (tmp_path / "c" / "material.mtlx").is_file()
     bad = tmp_path / "bad.json"
-    bad.write_text('{"resolution": 16, "nodes": {"a": {"type": "brick", "mode": "proxy"}}, "outputs": {"height": "a"}}')
+    bad.write_text('{"resolution": 16, "nodes": {"a": {"type": "brick", "mode": "proxy", "seed": 12345}}, "outputs": {"height": "a"}}')
     assert cli.main(["render", str(bad), "-o", str(tmp_path / "d")], ) == 2
     err = capsys.readouterr().err
     assert "diffproxy render: error:" in err and "node 'a'" in err
