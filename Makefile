@@ -19,7 +19,7 @@ demo: $(STAMP)
 	$(BIN)/diffproxy demo -o out/demo
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest
 
 clean:
 	rm -rf $(VENV) out runs
