@@ -32,8 +32,7 @@ import numpy as np
 from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
-from .hashing import hash_uniform
-from .tile import random_factor
+from .hashing import hash_uniform, random_factor
 
 #: Arc radius in group units: a quarter circle whose chord is one column (½) wide.
 ARC_RADIUS = math.sqrt(2.0) / 4.0

@@ -17,6 +17,7 @@ from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
 from .hashing import hash_uniform
+from .shapes import ramp_integral
 
 SALT_LUMINANCE = 1
 SALT_SLOPE = 2
@@ -52,21 +53,6 @@ SPACE = ParamSpace((
     ParamSpec("slope", "float", 0.0, 1.0, 0.0, mean=0.1, std=0.15, artist_low=0.0, artist_high=0.5,
               doc="depth of a per-brick linear ramp in a random direction"),
 ))
-
-
-def ramp_integral(u: np.ndarray, smoothness: float = 0.0) -> np.ndarray:
-    """∫ ramp from −∞ to u, for the ramp rising from 0 at u = 0 to 1 at u = 1 (0 before, 1 after).
-
-    The ramp is linear at smoothness 0 and a smoothstep at 1. Differences of this integral give
-    the ramp box-filtered over a pixel footprint in closed form, which is exact anti-aliasing.
-    """
-    c = np.clip(u, 0.0, 1.0)
-    area = c * c
-    if smoothness:
-        area *= 0.5 + smoothness * (c - 0.5 * c * c - 0.5)
-    else:
-        area *= 0.5
-    return area + np.maximum(u - 1.0, 0.0)
 
 
 def alternating_cells(u: np.ndarray, n: int, middle: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -33,3 +33,9 @@ def hash_u64(seed: int, *keys: np.ndarray | int) -> np.ndarray:
 def hash_uniform(seed: int, *keys: np.ndarray | int) -> np.ndarray:
     """Uniform float64 in [0, 1) for each key tuple; identical keys give identical values."""
     return (hash_u64(seed, *keys) >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))
+
+
+def random_factor(u: np.ndarray, amount: float) -> np.ndarray:
+    """lerp(1, u, amount): DiffMat's way of turning a uniform u into a multiplicative randomness
+    (1 when `amount` is 0, u itself when it is 1)."""
+    return 1.0 - amount * (1.0 - u)

@@ -1,4 +1,4 @@
-"""Closed-form tile shapes evaluated at tile-local coordinates g ∈ [−1, 1]² (0 outside)."""
+"""Closed-form tile shapes at tile-local coordinates g ∈ [−1, 1]² (0 outside), and edge-profile integrals."""
 
 from __future__ import annotations
 
@@ -24,3 +24,18 @@ def _cubic_band(a: np.ndarray, var: float | np.ndarray) -> np.ndarray:
 def brick(gx: np.ndarray, gy: np.ndarray, var: float | np.ndarray) -> np.ndarray:
     """The Tile Generator's Brick pattern: a square with a bevel band of width `var` on each axis."""
     return _cubic_band(np.abs(gx), var) * _cubic_band(np.abs(gy), var)
+
+
+def ramp_integral(u: np.ndarray, smoothness: float = 0.0) -> np.ndarray:
+    """∫ ramp from −∞ to u, for the ramp rising from 0 at u = 0 to 1 at u = 1 (0 before, 1 after).
+
+    The ramp is linear at smoothness 0 and a smoothstep at 1. Differences of this integral give
+    the ramp box-filtered over a pixel footprint in closed form, which is exact anti-aliasing.
+    """
+    c = np.clip(u, 0.0, 1.0)
+    area = c * c
+    if smoothness:
+        area *= 0.5 + smoothness * (c - 0.5 * c * c - 0.5)
+    else:
+        area *= 0.5
+    return area + np.maximum(u - 1.0, 0.0)

@@ -13,7 +13,7 @@ import numpy as np
 from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
-from .brick import ramp_integral
+from .shapes import ramp_integral
 
 SPACE = ParamSpace((
     ParamSpec("stripes", "int", 1, 100, 10, mean=12, std=8, artist_low=2, artist_high=40,

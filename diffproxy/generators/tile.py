@@ -19,7 +19,7 @@ import numpy as np
 from ..params import ParamSpace, ParamSpec, Params
 from . import register, shapes
 from .base import Generator
-from .hashing import hash_uniform
+from .hashing import hash_uniform, random_factor
 
 #: Salts of the per-tile random attributes (one independent uniform per attribute and tile).
 SALT_JITTER_X, SALT_JITTER_Y, SALT_SCALE, SALT_ROTATION, SALT_LUMINANCE, SALT_MASK = range(1, 7)
@@ -62,12 +62,6 @@ def _brick_specs() -> tuple[ParamSpec, ...]:
         ParamSpec("interstice_y", "float", 0.0, 1.0, 0.0, mean=0.03, std=0.08, artist_low=0.0, artist_high=0.5,
                   doc="gap between tiles along y, as a fraction of the cell"),
     )
-
-
-def random_factor(u: np.ndarray, amount: float) -> np.ndarray:
-    """lerp(1, u, amount): DiffMat's way of turning a uniform u into a multiplicative randomness
-    (1 when `amount` is 0, u itself when it is 1)."""
-    return 1.0 - amount * (1.0 - u)
 
 
 @dataclass(frozen=True)
