@@ -7,37 +7,17 @@ node types and `get(name)` returns one.
 
 from __future__ import annotations
 
-import pkgutil
-from importlib import import_module
-
-from ..errors import GraphError
-from .registry import _REGISTRY, FilterDef, register
-
-_LOADED = False
-
-
-def _load() -> None:
-    """Import every module of this package once; family modules register their nodes."""
-    global _LOADED
-    if not _LOADED:
-        for info in pkgutil.iter_modules(__path__):
-            import_module(f"{__name__}.{info.name}")
-        _LOADED = True
+from .registry import REGISTRY, FilterDef, register
 
 
 def names() -> list[str]:
     """Registered node types, sorted."""
-    _load()
-    return sorted(_REGISTRY)
+    return REGISTRY.names()
 
 
 def get(name: str) -> FilterDef:
     """The node type called `name`, or a `GraphError` listing the known ones."""
-    _load()
-    try:
-        return _REGISTRY[name]
-    except KeyError:
-        raise GraphError(f"unknown filter '{name}' (known: {', '.join(sorted(_REGISTRY))})") from None
+    return REGISTRY.get(name)
 
 
 __all__ = ["FilterDef", "get", "names", "register"]

@@ -9,6 +9,7 @@ parameters as Python values (choices as indices into their names).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import torch
@@ -16,6 +17,7 @@ from torch import Tensor
 
 from ..errors import GraphError
 from ..params import ParamSpace, ParamSpec
+from ..registry import Registry
 
 FilterFn = Callable[[dict[str, Tensor], dict[str, Any], int], Tensor]
 
@@ -81,15 +83,12 @@ class FilterDef:
         return out
 
 
-_REGISTRY: dict[str, FilterDef] = {}
+REGISTRY: Registry[FilterDef] = Registry("diffproxy.filters", [str(Path(__file__).parent)], "filter", GraphError)
 
 
 def register(fdef: FilterDef) -> FilterDef:
     """Add a node type (called by each family module at import)."""
-    if fdef.name in _REGISTRY and _REGISTRY[fdef.name] is not fdef:
-        raise ValueError(f"filter '{fdef.name}' registered twice")
-    _REGISTRY[fdef.name] = fdef
-    return fdef
+    return REGISTRY.register(fdef.name, fdef)
 
 
 # -- parameter declaration shorthands (keyword names as in ParamSpec) --------------------------------
