@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shutil
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -99,6 +101,8 @@ def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | Op
     rundir.set(status=status)
     if out_dir is not None:
         write_outputs(result, problem, target, initial_graph, renders)
+    else:
+        shutil.rmtree(folder, ignore_errors=True)   # checkpoints of a folder-less run are not kept
     if status == "interrupted":
         raise KeyboardInterrupt
     return result
@@ -123,6 +127,4 @@ def _check_proxies(problem: Problem, method: str) -> None:
 
 
 def _tmpdir() -> str:
-    import tempfile
-
     return tempfile.mkdtemp(prefix="diffproxy-run-")
