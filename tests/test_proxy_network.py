@@ -157,3 +157,24 @@ def test_count_features_follow_the_integer_parameters():
     torch.testing.assert_close(feats[0, 6 + 2, :, 0], torch.sin(2 * math.pi * 6 * t), atol=1e-5, rtol=0)  # y, h=2
     net(theta, clamp=False).square().mean().backward()
     assert theta.grad[0, 0].abs() > 0, "the count gets a gradient through its features"
+
+
+def test_count_pairs_give_the_skewed_waves_of_two_counts():
+    from diffproxy.params import ParamSpace, ParamSpec
+
+    space = ParamSpace((ParamSpec("stripes", "int", 0, 8, 1), ParamSpec("shift", "int", 0, 8, 1)))
+    cfg = NetworkConfig("fourier", 16, 16, frequencies=4, width=16, depth=2, count_harmonics=1, count_pairs=True)
+    net = ProxyNetwork.for_space(space, cfg)
+    theta = torch.tensor([[0.375, 0.25]], requires_grad=True)  # stripes = 3, shift = 2
+    feats = net.synthesis.counts(theta)
+    # 2 counts × harmonics (½, 1): 16 separable channels, then 2 ordered pairs × 2 signs × 2 harmonics × sin/cos
+    assert feats.shape == (1, 16 + 16, 16, 16)
+    t = (torch.arange(16) + 0.5) / 16
+    y, x = t[:, None], t[None, :]
+    # pair (stripes, shift), sign −1, harmonic 1: combo 1, harmonic index 1 → sin channel 16 + 1·2 + 1
+    torch.testing.assert_close(feats[0, 16 + 3], torch.sin(2 * math.pi * (3 * y - 2 * x)), atol=1e-5, rtol=0)
+    torch.testing.assert_close(feats[0, 16 + 8 + 3], torch.cos(2 * math.pi * (3 * y - 2 * x)), atol=1e-5, rtol=0)
+    net(theta, clamp=False).square().mean().backward()
+    assert (theta.grad[0].abs() > 0).all()
+    plain = NetworkConfig("fourier", 16, 16, frequencies=4, width=16, depth=2, count_harmonics=1)
+    assert ProxyNetwork.for_space(space, plain).synthesis.counts(theta).shape[1] == 16, "pairs are opt-in"

@@ -12,7 +12,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("graph", help="material graph JSON")
     p.add_argument("target", help="target photo (any size; centre-cropped and resized) or a folder of maps")
     p.add_argument("-o", "--output", required=True, help="run folder (checkpoints, results, report.html)")
-    p.add_argument("--preset", choices=("fast", "paper"), default="fast")
+    p.add_argument("--preset", default="fast", help="fast (default, minutes on a CPU), quick (64², for benchmarks) "
+                   "or paper (the published schedule)")
     p.add_argument("--method", choices=("ours", "match", "cmaes", "grid"), default="ours")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu", help="cpu or cuda")

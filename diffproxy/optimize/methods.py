@@ -103,7 +103,7 @@ def cmaes(problem: Problem, run: RunDir, seed: int, progress: bool, time_budget:
           **_: Any) -> list[tuple[str, Callable]]:
     import cma
 
-    budget = float(time_budget or (60.0 if problem.preset.name == "fast" else 900.0))
+    budget = float(time_budget or problem.preset.cmaes_seconds)
 
     def stage() -> dict[str, Any]:
         _set_generator_mode(problem, "real")
@@ -137,7 +137,7 @@ def cmaes(problem: Problem, run: RunDir, seed: int, progress: bool, time_budget:
 
 def grid(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> list[tuple[str, Callable]]:
     p = problem.preset
-    sweeps, values = (2, 11) if p.name == "fast" else (5, 101)
+    sweeps, values = p.grid_sweeps, p.grid_values
 
     def search() -> dict[str, Any]:
         _set_generator_mode(problem, "real")

@@ -1,4 +1,4 @@
-"""Optimisation presets: the paper's schedule and a fast CPU one."""
+"""Optimisation presets: the paper's schedule, a fast CPU one and a quick one for benchmarks."""
 
 from __future__ import annotations
 
@@ -28,6 +28,9 @@ class OptimizePreset:
     halve_every: int = 200
     style_weight: float = 0.05      # Stage II: feature + α·style
     checkpoint_every: int = 25
+    cmaes_seconds: float = 900.0    # the gradient-free baseline's default time budget
+    grid_sweeps: int = 5            # coordinate-descent grid baseline: sweeps over θ_g …
+    grid_values: int = 101          # … and values tried per continuous parameter
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -40,7 +43,12 @@ PRESETS = {
     # finest detail and some robustness against local minima for minutes on 2 CPU cores.
     "fast": OptimizePreset("fast", res=128, scales=(128, 64), stage1_steps=40, stage2_steps=150,
                            stage3_steps=40, init_samples=100, init_batch=25, halve_every=50,
-                           checkpoint_every=10),
+                           checkpoint_every=10, cmaes_seconds=60.0, grid_sweeps=2, grid_values=11),
+    # Quick: the CPU proxies' own resolution (64²) at one scale, for benchmarks over many targets;
+    # about 5× cheaper per step than fast, at the price of everything finer than 64² pixels.
+    "quick": OptimizePreset("quick", res=64, scales=(64,), stage1_steps=30, stage2_steps=100,
+                            stage3_steps=30, init_samples=100, init_batch=25, halve_every=40,
+                            checkpoint_every=10, cmaes_seconds=30.0, grid_sweeps=2, grid_values=11),
 }
 
 

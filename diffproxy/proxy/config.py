@@ -28,7 +28,8 @@ class NetworkConfig:
     (channels at resolution r = min(cbase / r, cmax)). `fourier` uses `frequencies` (integer
     frequencies 1…K per axis), `width` and `depth` (layers at full resolution), of which the last
     `refine` are 3×3 modulated convs instead of per-pixel FiLM layers; `count_harmonics` > 0
-    adds count features of the integer parameters (see `fourier.CountFeatures`).
+    adds count features of the integer parameters and `count_pairs` their pairwise skewed waves (see
+    `fourier.CountFeatures`).
     """
 
     arch: str
@@ -44,6 +45,7 @@ class NetworkConfig:
     depth: int = 0
     refine: int = 0
     count_harmonics: int = 0
+    count_pairs: bool = False
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHITECTURES:

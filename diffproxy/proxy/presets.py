@@ -4,7 +4,8 @@
 23,712,327 + 512·P parameters). `sg2-small` is the same architecture scaled down to 64² for CPU
 comparison. `cpu` is the variant that learned fastest in the equal-budget comparison recorded in
 docs/proxy_presets.json (benchmarks/proxy_presets.py reproduces it): a Fourier-coordinate
-network whose integer parameters also feed count features (fourier.CountFeatures).
+network whose integer parameters also feed count features (fourier.CountFeatures), alone and in
+pairs (skewed layouts such as stripes; proxies shipped before the pairs existed load without them).
 """
 
 from __future__ import annotations
@@ -29,7 +30,8 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
     Preset("sg2-small", NetworkConfig("stylegan2", res=64, w_dim=128, cbase=4096, cmax=128),
            TrainConfig(batch=8),
            "the paper's architecture scaled to 64² and 128 channels, to compare on a CPU"),
-    Preset("cpu", NetworkConfig("fourier", res=64, w_dim=128, frequencies=32, width=96, depth=4, count_harmonics=3),
+    Preset("cpu", NetworkConfig("fourier", res=64, w_dim=128, frequencies=32, width=96, depth=4,
+                                count_harmonics=3, count_pairs=True),
            TrainConfig(batch=8, perceptual_every=4),
            "Fourier network with count features at 64²: the fastest learner on 2 CPU cores "
            "(docs/proxy_presets.md)"),
