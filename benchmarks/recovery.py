@@ -3,6 +3,10 @@ graphs' defaults by each method. Prints JSON (one record per graph × target × 
 
     python benchmarks/recovery.py [--graphs red_brick paving_stones ...] [--targets 5] [--preset fast]
                                   [--methods ours match cmaes] [--out out/recovery] [--photos]
+    python benchmarks/recovery.py --merge part1.json part2.json [--grid docs/images/recovery.png]
+
+`--merge` summarises the records of earlier runs (e.g. graphs split over two processes) instead of
+running; `--grid` writes target | initial | one column per method (final renders) for every record.
 
 A target samples every optimisable parameter of the graph (generators and filters) from its artist
 prior (fixed seeds), renders it with the real generators, and the method starts from the graph's
@@ -26,13 +30,14 @@ import torch
 
 from diffproxy.export import render_maps
 from diffproxy.graph import Evaluator, load_graph
-from diffproxy.images import load_image, save_png
+from diffproxy.images import grid, load_image, save_png
 from diffproxy.optimize import get_preset, run
 from diffproxy.optimize.target import Target, load_target
 from diffproxy.perceptual import load_backbone
 
 ROOT = Path(__file__).resolve().parent.parent
-GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs")
+GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
+          "flagstones")
 
 
 def synthetic_target(graph_name: str, index: int, res: int) -> tuple[Target, dict]:
@@ -65,18 +70,8 @@ def ints_exact(result, truth: dict) -> float | None:
     return hits / total if total else None
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--graphs", nargs="+", default=list(GRAPHS))
-    ap.add_argument("--targets", type=int, default=5)
-    ap.add_argument("--preset", default="fast")
-    ap.add_argument("--methods", nargs="+", default=["ours", "match", "cmaes"])
-    ap.add_argument("--out", default=str(ROOT / "out" / "recovery"))
-    ap.add_argument("--photos", action="store_true")
-    ap.add_argument("--threads", type=int, default=2)
-    args = ap.parse_args(argv)
-    torch.set_num_threads(args.threads)
-    warnings.simplefilter("ignore", UserWarning)
+def run_jobs(args: argparse.Namespace) -> list[dict]:
+    """Run every method on every target; one record per (graph, target, method)."""
     preset = get_preset(args.preset)
     backbone = load_backbone("auto")
     records = []
@@ -95,8 +90,8 @@ def main(argv=None) -> int:
             target, truth = load_target(which, preset.res), {}
         ours_seconds = None
         for method in args.methods:
-            out = Path(args.out) / graph_name / str(Path(str(which)).stem) / method
             t0 = time.perf_counter()
+            out = record_dir(Path(args.out), {"graph": graph_name, "target": target.source, "method": method})
             r = run(ROOT / "graphs" / f"{graph_name}.json", target, preset=preset, method=method, out_dir=out,
                     force=True, backbone=backbone, progress=False,
                     time_budget=ours_seconds if method == "cmaes" else None)
@@ -106,11 +101,41 @@ def main(argv=None) -> int:
             rec = {"graph": graph_name, "target": target.source, "method": method, "seconds": seconds,
                    "feature": r.final_loss["feature"], "style": r.final_loss["style"],
                    "initial_feature": r.initial_loss["feature"], "initial_style": r.initial_loss["style"],
-                   "ints_exact": ints_exact(r, truth) if truth else None, "backbone": r.backbone}
+                   "ints_exact": ints_exact(r, truth) if truth else None, "backbone": r.backbone,
+                   "preset": preset.name}
             records.append(rec)
             print(json.dumps(rec), file=sys.stderr, flush=True)
-    summary = {}
-    for method in args.methods:
+    return records
+
+
+def cmaes_time_ratio(root: Path, records: list[dict]) -> list[dict]:
+    """Per target: when CMA-ES first reached ours' final Stage II loss (feature + α·style, real
+    generators), as a multiple of ours' wall time; None when it never did within its budget."""
+    out = []
+    by_target: dict = {}
+    for r in records:
+        by_target.setdefault((r["graph"], r["target"]), {})[r["method"]] = r
+    for (graph, target), rs in by_target.items():
+        if "ours" not in rs or "cmaes" not in rs:
+            continue
+        alpha = get_preset(rs["ours"].get("preset", "fast")).style_weight
+        goal = rs["ours"]["feature"] + alpha * rs["ours"]["style"]
+        result = json.loads((record_dir(root, rs["cmaes"]) / "result.json").read_text())
+        history = result["stages"]["cmaes"]["history"]
+        reached = next((h["seconds"] for h in history if h["total"] <= goal), None)
+        out.append({"graph": graph, "target": target, "ours_seconds": rs["ours"]["seconds"],
+                    "cmaes_budget": rs["cmaes"]["seconds"], "ours_total": goal,
+                    "cmaes_total": history[-1]["total"] if history else None,
+                    "cmaes_seconds_to_reach_ours": reached,
+                    "ratio": reached / rs["ours"]["seconds"] if reached is not None else None})
+    return out
+
+
+def summarize(records: list[dict]) -> dict:
+    """Means per method over the synthetic targets, and ours/match ratios (overall and per graph)."""
+    methods = list(dict.fromkeys(r["method"] for r in records))
+    summary: dict = {}
+    for method in methods:
         rs = [r for r in records if r["method"] == method and r["target"].startswith("synthetic")]
         ints = [r["ints_exact"] for r in rs if r["ints_exact"] is not None]
         if rs:
@@ -120,7 +145,76 @@ def main(argv=None) -> int:
                                "seconds": float(np.mean([r["seconds"] for r in rs])), "n": len(rs)}
     if "ours" in summary and "match" in summary:
         summary["ours_over_match"] = {k: summary["ours"][k] / summary["match"][k] for k in ("feature", "style")}
-    print(json.dumps({"preset": preset.name, "records": records, "summary": summary}, indent=2))
+    per_graph = {}
+    for g in dict.fromkeys(r["graph"] for r in records):
+        row = {}
+        for method in methods:
+            rs = [r for r in records if r["graph"] == g and r["method"] == method
+                  and r["target"].startswith("synthetic")]
+            ints = [r["ints_exact"] for r in rs if r["ints_exact"] is not None]
+            if rs:
+                row[method] = {"feature": float(np.mean([r["feature"] for r in rs])),
+                               "style": float(np.mean([r["style"] for r in rs])),
+                               "ints_exact": float(np.mean(ints)) if ints else None, "n": len(rs)}
+        per_graph[g] = row
+    summary["per_graph"] = per_graph
+    return summary
+
+
+def record_dir(root: Path, record: dict) -> Path:
+    """The run folder of a record: ROOT/graph/target index (or photo name)/method."""
+    source = record["target"]
+    which = source.rsplit(":", 1)[-1] if source.startswith("synthetic:") else Path(source).stem
+    return root / record["graph"] / which / record["method"]
+
+
+def write_grid(records: list[dict], root: Path, path: Path) -> None:
+    """One row per target: target | initial | each method's final render (64² renders upscaled ×2)."""
+    methods = list(dict.fromkeys(r["method"] for r in records))
+    rows: dict = {}
+    for r in records:
+        rows.setdefault((r["graph"], r["target"]), {})[r["method"]] = record_dir(root, r)
+    images = []
+    for (_graph, _target), outs in rows.items():
+        first = outs[methods[0]] / "renders"
+        cells = [first / "target.png", first / "initial.png"] + [outs[m] / "renders" / "final.png" for m in methods]
+        for cell in cells:
+            im = load_image(cell)
+            im = im[..., :3] if im.ndim == 3 else im
+            images.append(im.repeat(2, 0).repeat(2, 1) if im.shape[0] <= 64 else im)
+    save_png(path, grid(images, cols=2 + len(methods)))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--graphs", nargs="+", default=list(GRAPHS))
+    ap.add_argument("--targets", type=int, default=5)
+    ap.add_argument("--preset", default="fast")
+    ap.add_argument("--methods", nargs="+", default=["ours", "match", "cmaes"])
+    ap.add_argument("--out", default=str(ROOT / "out" / "recovery"))
+    ap.add_argument("--photos", action="store_true")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--merge", nargs="+", metavar="JSON", help="summarise earlier outputs instead of running")
+    ap.add_argument("--grid", metavar="PNG", help="write the render grid of every record")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    warnings.simplefilter("ignore", UserWarning)
+    if args.merge:
+        records = [r for f in args.merge for r in json.loads(Path(f).read_text())["records"]]
+    else:
+        records = run_jobs(args)
+    if args.grid:
+        write_grid(records, Path(args.out), Path(args.grid))
+    presets = sorted({r.get("preset", args.preset) for r in records})
+    summary = summarize(records)
+    ratios = cmaes_time_ratio(Path(args.out), records)
+    if ratios:
+        summary["cmaes_vs_ours"] = {
+            "targets": len(ratios),
+            "ours_better_at_equal_time": sum(r["ours_total"] < r["cmaes_total"] for r in ratios),
+            "cmaes_reached_ours": sum(r["ratio"] is not None for r in ratios),
+            "per_target": ratios}
+    print(json.dumps({"preset": ",".join(presets), "records": records, "summary": summary}, indent=2))
     return 0
 
 

@@ -163,7 +163,7 @@ def test_count_pairs_give_the_skewed_waves_of_two_counts():
     from diffproxy.params import ParamSpace, ParamSpec
 
     space = ParamSpace((ParamSpec("stripes", "int", 0, 8, 1), ParamSpec("shift", "int", 0, 8, 1)))
-    cfg = NetworkConfig("fourier", 16, 16, frequencies=4, width=16, depth=2, count_harmonics=1, count_pairs=True)
+    cfg = NetworkConfig("fourier", 16, 16, frequencies=4, width=16, depth=2, count_harmonics=1, count_pairs="equal")
     net = ProxyNetwork.for_space(space, cfg)
     theta = torch.tensor([[0.375, 0.25]], requires_grad=True)  # stripes = 3, shift = 2
     feats = net.synthesis.counts(theta)
@@ -178,3 +178,12 @@ def test_count_pairs_give_the_skewed_waves_of_two_counts():
     assert (theta.grad[0].abs() > 0).all()
     plain = NetworkConfig("fourier", 16, 16, frequencies=4, width=16, depth=2, count_harmonics=1)
     assert ProxyNetwork.for_space(space, plain).synthesis.counts(theta).shape[1] == 16, "pairs are opt-in"
+    assert NetworkConfig.from_json({**cfg.to_json(), "count_pairs": True}).count_pairs == "equal", "old configs"
+    mixed = ProxyNetwork.for_space(space, NetworkConfig("fourier", 16, 16, frequencies=4, width=16, depth=2,
+                                                        count_harmonics=1, count_pairs="mixed"))
+    feats = mixed.synthesis.counts(theta)
+    assert feats.shape[1] == 16 + 2 * 2 * 2 * 2 * 2, "ordered pairs × signs × (h, h') × sin/cos"
+    # pair (stripes, shift), sign +1, h = ½ on y and 1 on x: the 2nd combo → a staggered wave
+    torch.testing.assert_close(feats[0, 16 + 1], torch.sin(2 * math.pi * (1.5 * y + 2 * x)), atol=1e-5, rtol=0)
+    with pytest.raises(ProxyConfigError, match="count_pairs"):
+        NetworkConfig("fourier", 16, 16, frequencies=4, width=16, depth=2, count_pairs="all")

@@ -13,6 +13,7 @@ from ..errors import DiffproxyError
 from .layers import PADDING_MODES
 
 ARCHITECTURES = ("stylegan2", "fourier")
+COUNT_PAIRS = ("none", "equal", "mixed")
 
 
 class ProxyConfigError(DiffproxyError, ValueError):
@@ -28,8 +29,9 @@ class NetworkConfig:
     (channels at resolution r = min(cbase / r, cmax)). `fourier` uses `frequencies` (integer
     frequencies 1…K per axis), `width` and `depth` (layers at full resolution), of which the last
     `refine` are 3×3 modulated convs instead of per-pixel FiLM layers; `count_harmonics` > 0
-    adds count features of the integer parameters and `count_pairs` their pairwise skewed waves (see
-    `fourier.CountFeatures`).
+    adds count features of the integer parameters and `count_pairs` ("none", "equal" or "mixed"
+    harmonics) their pairwise skewed waves (see `fourier.CountFeatures`; configs written when it was a
+    bool read true as "equal").
     """
 
     arch: str
@@ -45,7 +47,7 @@ class NetworkConfig:
     depth: int = 0
     refine: int = 0
     count_harmonics: int = 0
-    count_pairs: bool = False
+    count_pairs: str = "none"
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHITECTURES:
@@ -58,6 +60,10 @@ class NetworkConfig:
         for name in needed + ("w_dim", "mapping_layers"):
             if getattr(self, name) < 1:
                 raise ProxyConfigError(f"network {name} must be ≥ 1 for arch '{self.arch}'")
+        if isinstance(self.count_pairs, bool):
+            object.__setattr__(self, "count_pairs", "equal" if self.count_pairs else "none")
+        if self.count_pairs not in COUNT_PAIRS:
+            raise ProxyConfigError(f"network count_pairs must be one of {COUNT_PAIRS}, got '{self.count_pairs}'")
         if self.arch == "fourier" and not 0 <= self.refine < self.depth:
             raise ProxyConfigError(f"network refine must be in [0, depth), got {self.refine}")
 

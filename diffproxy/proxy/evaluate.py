@@ -1,4 +1,5 @@
-"""Fidelity of a proxy against its real generator on held-out parameters: mean L1, SSIM, a grid.
+"""Fidelity of a proxy against its real generator on held-out parameters: mean L1, SSIM, a grid,
+and for mask generators the IoU of the binary masks.
 
 Held-out θ are drawn from the artist prior with their own sampling seed (training batches and
 dataset shards use 64-bit hashes of their sampling seed and index, which meet it with
@@ -55,6 +56,14 @@ def fidelity(fake: Tensor, real: Tensor) -> dict[str, float]:
             "ssim_std": float(s.std()) if len(s) > 1 else 0.0, "n": len(l1)}
 
 
+def mask_iou(a: Tensor, b: Tensor) -> Tensor:
+    """Per-sample IoU [B] of the binary masks `a > 0.5` and `b > 0.5` ([B, ...]); 1 where both are empty."""
+    a, b = (a > 0.5).flatten(1), (b > 0.5).flatten(1)
+    union = (a | b).sum(1).float()
+    inter = (a & b).sum(1).float()
+    return torch.where(union > 0, inter / union.clamp(min=1.0), torch.ones_like(union))
+
+
 def comparison_grid(real: Tensor, fake: Tensor, pairs: int = 16, per_row: int = 4) -> np.ndarray:
     """real | proxy pairs side by side, `per_row` pairs to a row, as an RGB array for `save_png`."""
     k = min(pairs, len(real))
@@ -68,4 +77,6 @@ def evaluate_proxy(proxy: torch.nn.Module, n: int = 256, sample_seed: int = HELD
     fake = predict(proxy, held.theta, next(proxy.parameters()).device)
     figures = {"generator": proxy.generator, "sample_seed": sample_seed, "res": proxy.res,
                "backbone": proxy.card.get("backbone"), **fidelity(fake, held.images)}
+    if generators.get(proxy.generator).mask:
+        figures["iou"] = float(mask_iou(fake, held.images).mean())
     return figures, comparison_grid(held.images, fake)

@@ -11,9 +11,11 @@ n of the space (a count of bricks, tiles, stripes…), sin/cos(2π·h·n(θ)·x)
 harmonics h ∈ {½, 1, …, M}. At the integer counts the generator renders they are integer (or, for
 h = ½, half-integer: alternate rows) frequencies, so the layout the count implies is given rather
 than learnt; between integers they vary smoothly, which is what an optimiser's gradient needs.
-With `count_pairs` the layout of two counts together is given too: sin/cos(2π·h·(n_i·y ± n_j·x))
-for every ordered pair of integer parameters. Skewed patterns need it (stripes: phase N·y − shift·x),
-since a per-pixel MLP only approximates the product of separate x and y waves.
+With `count_pairs` the layout of two counts together is given too: sin/cos(2π·(h·n_i·y ± h'·n_j·x))
+for every ordered pair of integer parameters, with h' = h ("equal") or every pair of harmonics
+("mixed"). Skewed patterns need it (stripes: phase N·y − shift·x), and so do staggered ones (brick
+rows alternate their joints: half-frequency y waves times whole-frequency x waves), since a per-pixel
+MLP only approximates the product of separate x and y waves.
 """
 
 from __future__ import annotations
@@ -63,12 +65,13 @@ class FiLMConv1x1(nn.Module):
 class CountFeatures(nn.Module):
     """θ → [B, C, R, R]: sin and cos of 2π·h·n(θ)·x and of 2π·h·n(θ)·y, n the raw counts.
 
-    With `pairs`, also sin and cos of 2π·h·(n_i·y + σ·n_j·x) for ordered pairs i ≠ j and σ = ±1
-    (the swapped pair gives the remaining combinations up to sign).
+    `pairs` "equal" adds sin and cos of 2π·h·(n_i·y + σ·n_j·x) for ordered pairs i ≠ j and σ = ±1
+    (the swapped pair gives the remaining combinations up to sign); "mixed" adds 2π·(h·n_i·y + σ·h'·n_j·x)
+    for every pair of harmonics (h, h').
     """
 
     def __init__(self, res: int, counts: Sequence[tuple[int, float, float]], harmonics: int,
-                 pairs: bool = False) -> None:
+                 pairs: str = "none") -> None:
         super().__init__()
         self.register_buffer("index", torch.tensor([i for i, _, _ in counts], dtype=torch.long), persistent=False)
         self.register_buffer("low", torch.tensor([lo for _, lo, _ in counts], dtype=torch.float32), persistent=False)
@@ -76,13 +79,16 @@ class CountFeatures(nn.Module):
         self.register_buffer("harmonics", torch.tensor([0.5] + list(range(1, harmonics + 1)), dtype=torch.float32),
                              persistent=False)
         self.register_buffer("t", (torch.arange(res, dtype=torch.float32) + 0.5) / res, persistent=False)
-        combos = [(i, j, s) for i in range(len(counts)) for j in range(len(counts)) if pairs and i != j
-                  for s in (1.0, -1.0)]
+        levels = [0.5] + list(range(1, harmonics + 1))
+        combos = [(i, j, s, hi, hj) for i in range(len(counts)) for j in range(len(counts)) if i != j
+                  for s in (1.0, -1.0) for hi in levels for hj in levels
+                  if pairs == "mixed" or (pairs == "equal" and hi == hj)]
         self.register_buffer("pair_i", torch.tensor([c[0] for c in combos], dtype=torch.long), persistent=False)
         self.register_buffer("pair_j", torch.tensor([c[1] for c in combos], dtype=torch.long), persistent=False)
-        self.register_buffer("pair_sign", torch.tensor([c[2] for c in combos], dtype=torch.float32),
+        self.register_buffer("pair_y", torch.tensor([c[3] for c in combos], dtype=torch.float32), persistent=False)
+        self.register_buffer("pair_x", torch.tensor([c[2] * c[4] for c in combos], dtype=torch.float32),
                              persistent=False)
-        self.channels = (4 * len(counts) + 2 * len(combos)) * len(self.harmonics)
+        self.channels = 4 * len(counts) * len(self.harmonics) + 2 * len(combos)
 
     def forward(self, theta: Tensor) -> Tensor:
         n = self.low + self.span * theta[:, self.index]                              # [B, N]
@@ -93,10 +99,10 @@ class CountFeatures(nn.Module):
         along_y = waves[:, :, :, None].expand(-1, -1, -1, r)
         if not len(self.pair_i):
             return torch.cat([along_x, along_y], dim=1)
-        a = (n[:, self.pair_i, None] * self.harmonics)[..., None, None]                   # [B, Q, H, 1, 1]
-        b = (n[:, self.pair_j, None] * self.pair_sign[:, None] * self.harmonics)[..., None, None]
-        plane = 2 * math.pi * (a * self.t[:, None] + b * self.t[None, :])                # [B, Q, H, R, R]
-        skewed = torch.cat([torch.sin(plane), torch.cos(plane)], dim=1).flatten(1, 2)
+        a = (n[:, self.pair_i] * self.pair_y)[..., None, None]                            # [B, Q, 1, 1]
+        b = (n[:, self.pair_j] * self.pair_x)[..., None, None]
+        plane = 2 * math.pi * (a * self.t[:, None] + b * self.t[None, :])                # [B, Q, R, R]
+        skewed = torch.cat([torch.sin(plane), torch.cos(plane)], dim=1)
         return torch.cat([along_x, along_y, skewed], dim=1)
 
 

@@ -31,7 +31,7 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
            TrainConfig(batch=8),
            "the paper's architecture scaled to 64² and 128 channels, to compare on a CPU"),
     Preset("cpu", NetworkConfig("fourier", res=64, w_dim=128, frequencies=32, width=96, depth=4,
-                                count_harmonics=3, count_pairs=True),
+                                count_harmonics=3, count_pairs="mixed"),
            TrainConfig(batch=8, perceptual_every=4),
            "Fourier network with count features at 64²: the fastest learner on 2 CPU cores "
            "(docs/proxy_presets.md)"),
