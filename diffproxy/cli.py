@@ -23,6 +23,7 @@ COMMANDS = (
     "proxy_eval",
     "render",
     "optimize",
+    "fit_mask",
     "demo",
 )
 

@@ -32,14 +32,16 @@ def pixel_centres(res: int) -> tuple[np.ndarray, np.ndarray]:
 class Generator(ABC):
     """A non-differentiable pattern generator, G(θ) → grayscale image in [0, 1].
 
-    Subclasses set `name`, `space` and `stochastic` (True when a proxy needs the adversarial term)
-    and implement `_render` on already validated parameters. The pattern lives on the torus, sizes
+    Subclasses set `name`, `space`, `stochastic` (True when a proxy needs the adversarial term) and
+    `mask` (True when `image > 0.5` is a binary structure mask, so fidelity also reports IoU) and
+    implement `_render` on already validated parameters. The pattern lives on the torus, sizes
     are fractions of the image, and per-tile randomness comes from a hash of the tile index.
     """
 
     name: str
     space: ParamSpace
     stochastic: bool = False
+    mask: bool = False
     description: str = ""
 
     def render(self, params: Mapping[str, Any] | None = None, res: int = 256, seed: int = 0) -> np.ndarray:

@@ -85,6 +85,7 @@ class PPTBFGenerator(Generator):
     name = "pptbf"
     space = SPACE
     stochastic = False
+    mask = True
     description = "PPTBF (Guehl et al. 2020) structure mask: 18 tilings, cellular/radial windows, Gabor features"
 
     def __init__(self, device: str | torch.device = "cpu"):

@@ -1,0 +1,139 @@
+"""Mask fitting with a PPTBF: the proxy against CMA-ES and Powell on the real PPTBF (issue #6).
+
+    .venv/bin/python benchmarks/mask_fitting.py [--n 10] [--res 128] [--budget 120]
+        [--methods proxy,cmaes,powell] [--masks a.png b.png] [--no-photo] [--out out/mask_fitting]
+
+Targets: `--n` masks rendered by the real PPTBF at `--res`² from held-out artist-prior parameters
+(fixed sampling seed, generator seed 0), the bundled brick photo segmented by Otsu's threshold
+(bricks = foreground) unless `--no-photo`, and any `--masks` files. Every method gets the same
+time budget, seed, backbone and loss. Prints JSON: per target and averaged, each method's final
+real loss, IoU, coverage error, seconds and real evaluations, and the speed-up "CMA-ES seconds /
+seconds the proxy method needed to reach CMA-ES's final loss" (null where it never did; Hu et al.
+report 40×). The proxy method's real loss is known only where it renders (its best init candidates,
+every `real_every` Adam steps, the end), so its time to reach a loss is an upper bound. With `--out`, each fit's folder and `contact.png` (one row per target: target, then
+each method's fitted mask in `--methods` order) are written there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from diffproxy import generators
+from diffproxy.images import grid, load_image, save_png
+from diffproxy.maskfit import METHODS, fit_mask, load_mask, mask_target, time_to_reach
+from diffproxy.perceptual import PerceptualLoss, load_backbone
+from diffproxy.proxy.evaluate import HELD_OUT_SEED
+
+PHOTO = Path(__file__).resolve().parent.parent / "diffproxy" / "assets" / "brick_photo.png"
+FIGURES = ("loss", "iou", "coverage_error", "seconds", "evaluations")
+PROXY_CARD_FIELDS = ("preset", "res", "steps", "samples_seen", "wall_time_s", "backbone", "fidelity")
+
+
+def otsu(gray: np.ndarray) -> float:
+    """Otsu's threshold of a [0, 1] image: the cut maximising the between-class variance."""
+    hist, edges = np.histogram(gray, bins=256, range=(0.0, 1.0))
+    p = hist / hist.sum()
+    w = np.cumsum(p)
+    mu = np.cumsum(p * (edges[:-1] + edges[1:]) / 2)
+    between = (mu[-1] * w - mu) ** 2 / np.maximum(w * (1 - w), 1e-12)
+    return float(edges[1:][int(np.argmax(between))])
+
+
+def targets(args: argparse.Namespace) -> list[tuple[str, dict, object]]:
+    """(name, description, MaskTarget) for every target of the run."""
+    gen = generators.get("pptbf")
+    out = []
+    for i, params in enumerate(gen.space.sample(args.n, seed=HELD_OUT_SEED)):
+        mask = gen.render(params, args.res, seed=0)
+        out.append((f"pptbf_{i:02d}", {"kind": "pptbf held-out", "params": params},
+                    mask_target(mask, f"pptbf_{i:02d}", args.res)))
+    if not args.no_photo:
+        gray = load_image(PHOTO, "L")
+        out.append(("brick_photo_otsu", {"kind": "segmented photo", "source": str(PHOTO)},
+                    mask_target(gray < otsu(gray), "brick_photo_otsu", args.res)))
+    for path in args.masks:
+        out.append((Path(path).stem, {"kind": "file", "source": path}, load_mask(path, args.res)))
+    return out
+
+
+def speedup(fits: dict) -> dict:
+    """CMA-ES's whole run time over the time the proxy method took to match its final loss."""
+    if "proxy" not in fits or "cmaes" not in fits:
+        return {}
+    goal, cma_seconds = fits["cmaes"].loss, fits["cmaes"].seconds
+    reach = time_to_reach(fits["proxy"].history, goal)
+    return {"cmaes_final_loss": goal, "cmaes_seconds": cma_seconds,
+            "cmaes_seconds_to_its_final_loss": time_to_reach(fits["cmaes"].history, goal),
+            "proxy_seconds_to_cmaes_final_loss": reach if math.isfinite(reach) else None,
+            "ratio": cma_seconds / max(reach, 1e-9) if math.isfinite(reach) else None}
+
+
+def warm_up(proxy: torch.nn.Module | None, perceptual: PerceptualLoss, res: int) -> None:
+    """First calls pay one-off costs (kernel selection, lazy imports) that no method should be timed on."""
+    with torch.no_grad():
+        perceptual(torch.rand(2, 1, res, res), torch.rand(1, 1, res, res))
+        if proxy is not None:
+            perceptual(proxy(torch.rand(2, len(proxy.space))), torch.rand(1, 1, proxy.res, proxy.res))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=10, help="held-out PPTBF targets (default 10)")
+    ap.add_argument("--res", type=int, default=128, help="target and working resolution (default 128)")
+    ap.add_argument("--budget", type=float, default=120.0, help="seconds per method and target (default 120)")
+    ap.add_argument("--methods", default="proxy,cmaes,powell", help="comma-separated, from " + ",".join(METHODS))
+    ap.add_argument("--masks", nargs="*", default=[], help="real mask files to fit as well")
+    ap.add_argument("--no-photo", action="store_true", help="skip the segmented bundled brick photo")
+    ap.add_argument("--proxy", default="pptbf", help="proxy name or path for the proxy method (default pptbf)")
+    ap.add_argument("--backbone", default="auto", help="perceptual backbone (default auto)")
+    ap.add_argument("--seed", type=int, default=0, help="search seed of every method")
+    ap.add_argument("--out", help="folder for each fit's outputs and contact.png")
+    args = ap.parse_args()
+    methods = [m for m in args.methods.split(",") if m]
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        sys.exit(f"unknown methods {unknown}; known: {', '.join(METHODS)}")
+
+    from diffproxy.proxy import load
+
+    proxy = load(args.proxy) if "proxy" in methods else None
+    perceptual = PerceptualLoss(load_backbone(args.backbone))
+    warm_up(proxy, perceptual, args.res)
+    rows, sheet = [], []
+    for name, info, target in targets(args):
+        fits = {m: fit_mask(target, out_dir=Path(args.out) / name / m if args.out else None, method=m,
+                            time_budget=args.budget, seed=args.seed, proxy=proxy, perceptual=perceptual,
+                            progress=False, max_res=args.res, force=True) for m in methods}
+        rows.append({"name": name, **info, "coverage": target.coverage,
+                     "methods": {m: {**{k: getattr(f, k) for k in FIGURES}, "stopped": f.stopped,
+                                     "params": f.params} for m, f in fits.items()},
+                     "speedup": speedup(fits)})
+        sheet += [target.mask[0, 0].numpy()] + [fits[m].fitted for m in methods]
+        print(f"{name}: " + ", ".join(f"{m} loss {f.loss:.4f} IoU {f.iou:.3f}" for m, f in fits.items()),
+              file=sys.stderr)
+
+    ratios = [r["speedup"]["ratio"] for r in rows if r["speedup"].get("ratio") is not None]
+    result = {
+        "res": args.res, "budget_seconds": args.budget, "methods": methods, "seed": args.seed,
+        "target_sample_seed": HELD_OUT_SEED, "render_seed": 0, "backbone": perceptual.backbone_name,
+        "proxy": None if proxy is None else {k: proxy.card.get(k) for k in PROXY_CARD_FIELDS},
+        "mean": {m: {k: float(np.mean([r["methods"][m][k] for r in rows])) for k in FIGURES} for m in methods},
+        "speedup": {"targets_reached": len(ratios), "targets": len(rows),
+                    "median_ratio": float(np.median(ratios)) if ratios else None,
+                    "geometric_mean_ratio": float(np.exp(np.mean(np.log(ratios)))) if ratios else None},
+        "targets": rows,
+    }
+    if args.out:
+        save_png(Path(args.out) / "contact.png", grid(sheet, cols=1 + len(methods)))
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()

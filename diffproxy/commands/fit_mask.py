@@ -1,0 +1,52 @@
+"""`diffproxy fit-mask`: fit PPTBF parameters to a binary mask image."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+NAME = "fit-mask"
+HELP = "fit PPTBF parameters to a binary mask (through the proxy, or CMA-ES / Powell on the real PPTBF)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("mask", help="mask image, white = foreground (gray/RGB/RGBA, 8/16-bit; thresholded at 0.5)")
+    p.add_argument("-o", "--output", required=True, help="folder for params.json, mask.png, report.html, …")
+    p.add_argument("--method", choices=("proxy", "cmaes", "powell"), default="proxy")
+    p.add_argument("--time-budget", type=float, metavar="S", help="seconds for the search (default 120)")
+    p.add_argument("--seed", type=int, default=0, help="search seed (init samples, CMA-ES)")
+    p.add_argument("--render-seed", type=int, default=0, help="PPTBF generator seed of the fitted mask")
+    p.add_argument("--max-res", type=int, metavar="R",
+                   help="working-resolution cap; larger masks are area-averaged down (default 256)")
+    p.add_argument("--proxy", metavar="NAME_OR_PATH", help="proxy for --method proxy (default: the shipped pptbf)")
+    p.add_argument("--backbone", default="auto", help="perceptual backbone (default auto)")
+    p.add_argument("--device", default="cpu", help="cpu or cuda (proxy and loss; the PPTBF renders on the CPU)")
+    p.add_argument("--resume", action="store_true", help="continue the fit held in the output folder")
+    p.add_argument("--force", action="store_true", help="discard the fit held in the output folder")
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from ..errors import DiffproxyError
+    from ..maskfit import DEFAULT_BUDGET, fit_mask, load_mask
+    from ..maskfit.target import DEFAULT_MAX_RES
+
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        raise DiffproxyError("--device cuda was asked for, but CUDA is not available here")
+    # a bad mask fails before anything slow (backbone, proxy) is built
+    target = load_mask(args.mask, DEFAULT_MAX_RES if args.max_res is None else args.max_res)
+    budget = DEFAULT_BUDGET if args.time_budget is None else args.time_budget
+    try:
+        result = fit_mask(target, out_dir=args.output, method=args.method, time_budget=budget, seed=args.seed,
+                          proxy=args.proxy, render_seed=args.render_seed, backbone=args.backbone,
+                          resume=args.resume, force=args.force, device=args.device)
+    except KeyboardInterrupt:
+        print(f"progress saved in '{args.output}' (with the outputs of the best result so far, if any); "
+              f"continue with --resume", file=sys.stderr)
+        raise
+    print(f"{result.method}: loss {result.loss:.4f}, IoU {result.iou:.3f}, coverage error "
+          f"{result.coverage_error:.3f} after {result.seconds:.0f} s, {result.evaluations} real evaluations "
+          f"({result.stopped}; backbone {result.backbone})")
+    print(f"report: {result.out_dir / 'report.html'}")
+    return 0

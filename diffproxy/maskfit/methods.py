@@ -1,0 +1,213 @@
+"""The three mask-fitting methods, each a function of one `MaskProblem` that returns why it stopped.
+
+`proxy` (Hu et al.'s approach): score many artist-prior samples through the differentiable proxy,
+refine the best few with Adam on the relaxed θ (discrete parameters continuous, rounded when
+rendered), and keep the best real render among the candidates, periodic checks and final θ.
+`cmaes`: CMA-ES (`cma`) over every free parameter in normalised units, rounding at render time,
+restarted from a prior sample when it converges. `powell`: an exhaustive sweep over each discrete
+parameter in turn alternating with Powell's method (`scipy.optimize`) on the continuous ones, as
+Hu et al. run their gradient-free baseline, until a round no longer improves.
+
+Both gradient-free methods search the real generator directly and run until the budget is spent
+(`OutOfTime` from the problem); all methods start the coverage parameter at the target's value.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import cma
+import numpy as np
+import torch
+import torch._dynamo  # noqa: F401  (torch.optim loads it on first use, seconds that must not eat a budget)
+from scipy.optimize import minimize
+from torch import nn
+
+from .loss import MaskLoss
+from .problem import MaskProblem, OutOfTime
+
+CMA_SIGMA0 = 0.25          # initial step size in normalised units (as the graph optimiser's CMA-ES)
+POWELL_XTOL = 1e-2         # normalised units: finer steps barely move a PPTBF mask
+POWELL_FTOL = 1e-3
+POWELL_SWEEPS = 2          # Powell direction-set sweeps per round before the discrete search again
+CONVERGED = 1e-4           # a Powell round improving the loss by less than this (relative) ends the fit
+
+
+@dataclass(frozen=True)
+class ProxyOptions:
+    """How `proxy` spends its time (the run also ends when the budget does)."""
+
+    samples: int = 256       # init-search candidates scored through the proxy
+    batch: int = 32
+    search_share: float = 0.25  # the init search stops (after its first batch) at this share of the budget
+    restarts: int = 4        # best candidates refined by Adam (each also scored by the real generator)
+    steps: int = 300
+    lr: float = 0.03
+    real_every: int = 50     # Adam steps between real evaluations of the current θ
+
+
+def _adam_state(opt: torch.optim.Adam) -> dict[str, Any] | None:
+    s = opt.state_dict()["state"].get(0)
+    return None if s is None else {k: (v.tolist() if v.ndim else float(v)) for k, v in s.items()}
+
+
+def _load_adam_state(opt: torch.optim.Adam, saved: dict[str, Any] | None, like: torch.Tensor) -> None:
+    if saved:
+        sd = opt.state_dict()
+        sd["state"] = {0: {k: torch.tensor(v, dtype=torch.float32 if k == "step" else like.dtype,
+                                           device="cpu" if k == "step" else like.device) for k, v in saved.items()}}
+        opt.load_state_dict(sd)
+
+
+def _init_search(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, seed: int, o: ProxyOptions,
+                 device: torch.device | str) -> np.ndarray:
+    """The `restarts` best of the start θ and `samples` prior draws by proxy loss, also scored for real."""
+    candidates = np.concatenate([problem.start[None], problem.sample(o.samples, seed)])
+    scores: list[float] = []
+    with torch.no_grad():
+        for i in range(0, len(candidates), o.batch):
+            if scores and problem.now() >= o.search_share * problem.budget:
+                break
+            s = loss(proxy(torch.tensor(candidates[i:i + o.batch], dtype=torch.float32, device=device)))
+            scores += s.double().cpu().tolist()
+            problem.log_proxy("init", float(s.min()))
+    top = candidates[np.argsort(scores)[:o.restarts]]
+    try:
+        problem.evaluate(top, "init")
+    except OutOfTime:
+        pass
+    return top
+
+
+def _adam(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, state: dict[str, Any], o: ProxyOptions,
+          device: torch.device | str) -> str:
+    """Adam on the relaxed θ of every restart at once; fixed parameters never move. Updates `state`.
+
+    `state["best"]` keeps each restart's θ of lowest proxy loss (what the final evaluation renders).
+    Adam stops in time for that final real evaluation of every restart to fit in the budget.
+    """
+    theta = torch.tensor(state["theta"], dtype=torch.float32, device=device, requires_grad=True)
+    opt = torch.optim.Adam([theta], lr=o.lr)
+    _load_adam_state(opt, state.get("adam"), theta)
+    fixed = torch.from_numpy(problem.fixed).to(device)
+    best = np.array(state.get("best", state["theta"]))
+    best_loss = np.array(state.get("best_loss", [np.inf] * len(best)))
+    for step in range(state["step"], o.steps):
+        if problem.out_of_time(reserve=len(theta) * problem.seconds_per_evaluation):
+            return "budget"
+        opt.zero_grad(set_to_none=True)
+        losses = loss(proxy(theta))
+        if not torch.isfinite(losses).all():
+            return "nan"
+        values = losses.detach().double().cpu().numpy()
+        better = values < best_loss
+        best[better], best_loss[better] = theta.detach().cpu().numpy()[better], values[better]
+        losses.sum().backward()
+        theta.grad[:, fixed] = 0
+        opt.step()
+        with torch.no_grad():
+            theta.clamp_(0.0, 1.0)
+        problem.log_proxy("adam", float(values.min()))
+        state.update(step=step + 1, theta=theta.detach().cpu().tolist(), adam=_adam_state(opt),
+                     best=best.tolist(), best_loss=best_loss.tolist())
+        problem.checkpoint(state)
+        if (step + 1) % o.real_every == 0 and step + 1 < o.steps:
+            try:
+                problem.evaluate(best, "adam")
+            except OutOfTime:
+                return "budget"
+    return "steps"
+
+
+def proxy_search(problem: MaskProblem, *, proxy: nn.Module, perceptual: nn.Module, seed: int = 0,
+                 options: ProxyOptions = ProxyOptions(), **_: Any) -> str:
+    """Init search and Adam through the proxy (compared at its resolution), final θ scored for real."""
+    device = problem.device
+    loss = MaskLoss(perceptual, problem.target.at(proxy.res).to(device))
+    state = dict(problem.state or {"phase": "search"})
+    if state["phase"] == "done":
+        return state["stopped"]
+    if state["phase"] == "search":
+        state = {"phase": "adam", "theta": _init_search(problem, proxy, loss, seed, options, device).tolist(),
+                 "step": 0, "adam": None}
+        problem.checkpoint(state, force=True)
+    stopped = state.get("stopped") or _adam(problem, proxy, loss, state, options, device)
+    state.update(phase="final", stopped=stopped)
+    problem.checkpoint(state, force=True)
+    problem.evaluate(np.array(state.get("best", state["theta"])), "final", force=True)
+    state["phase"] = "done"
+    problem.checkpoint(state, force=True)
+    return stopped
+
+
+def _cma(x0: np.ndarray, seed: int, sigma0: float = CMA_SIGMA0) -> cma.CMAEvolutionStrategy:
+    """A silent CMA-ES in [0, 1]ⁿ; `seed` must be positive (cma seeds 0 from the clock)."""
+    return cma.CMAEvolutionStrategy(x0, sigma0, {"bounds": [0.0, 1.0], "seed": seed, "verbose": -9,
+                                                 "verb_log": 0, "verb_disp": 0})
+
+
+def cmaes(problem: MaskProblem, *, seed: int = 0, **_: Any) -> str:
+    """CMA-ES on the real generator until the budget is spent (`OutOfTime` ends it).
+
+    A resumed run restarts the strategy at its saved mean and step size (the covariance is
+    relearnt): the state file holds numbers only, never a pickled object.
+    """
+    free = ~problem.fixed
+    state = problem.state or {}
+    restarts = state.get("restarts", 0)
+    es = (_cma(np.array(state["mean"]), seed + 1 + restarts, state["sigma"]) if "mean" in state
+          else _cma(problem.start[free], seed + 1))
+    while True:
+        if es.stop():
+            restarts += 1
+            es = _cma(problem.sample(1, seed + restarts)[0, free], seed + 1 + restarts)
+        xs = es.ask()
+        thetas = np.tile(problem.start, (len(xs), 1))
+        thetas[:, free] = np.clip(np.array(xs), 0.0, 1.0)
+        es.tell(xs, problem.evaluate(thetas, "cmaes").tolist())
+        problem.checkpoint({"mean": es.mean.tolist(), "sigma": float(es.sigma), "restarts": restarts})
+
+
+def _discrete_sweep(problem: MaskProblem, x: np.ndarray, fx: float) -> tuple[np.ndarray, float]:
+    """Every artist-range value of each discrete parameter in turn, the others held; the best is kept."""
+    for i in problem.discrete:
+        s = problem.space.specs[i]
+        values = (np.arange(s.artist_low, s.artist_high + 1) - s.artist_low) / s.span
+        values = values[np.rint(values * s.span) != np.rint(x[i] * s.span)]
+        candidates = np.tile(x, (len(values), 1))
+        candidates[:, i] = values
+        fs = problem.evaluate(candidates, "discrete")
+        if len(fs) and fs.min() < fx:
+            x, fx = candidates[int(fs.argmin())], float(fs.min())
+    return x, fx
+
+
+def powell(problem: MaskProblem, **_: Any) -> str:
+    """Discrete sweeps alternating with Powell on the continuous parameters, until a round stalls."""
+    state = problem.state or {}
+    x = np.array(state.get("x", problem.start), dtype=np.float64)
+    fx = state["fx"] if "fx" in state else float(problem.evaluate(x, "powell")[0])
+    cont = problem.continuous
+    while True:
+        before = fx
+        x, fx = _discrete_sweep(problem, x, fx)
+        problem.checkpoint({"x": x.tolist(), "fx": fx})
+        if cont:
+            def f(xc: np.ndarray, base: np.ndarray = x) -> float:
+                theta = base.copy()
+                theta[cont] = xc
+                return float(problem.evaluate(theta, "powell")[0])
+
+            r = minimize(f, x[cont], method="Powell", bounds=[(0.0, 1.0)] * len(cont),
+                         options={"xtol": POWELL_XTOL, "ftol": POWELL_FTOL, "maxiter": POWELL_SWEEPS})
+            if r.fun < fx:
+                x = x.copy()
+                x[cont], fx = r.x, float(r.fun)
+        problem.checkpoint({"x": x.tolist(), "fx": fx})
+        if before - fx <= CONVERGED * abs(before):
+            return "converged"
+
+
+Method = Callable[..., str]
+METHODS: dict[str, Method] = {"proxy": proxy_search, "cmaes": cmaes, "powell": powell}
