@@ -9,6 +9,7 @@ import torch
 import torch.nn.functional as F
 
 from diffproxy.graph import Evaluator, load_graph, save_graph
+from graph_standins import standin_loader
 
 GRAPH_DIR = Path(__file__).resolve().parent.parent / "graphs"
 GRAPHS = sorted(GRAPH_DIR.glob("*.json"))
@@ -23,7 +24,20 @@ def test_every_paper_generator_has_an_example_graph_using_several_filters():
         filter_types = {n.type for n in g.nodes.values() if n.kind == "filter"}
         assert len(filter_types) >= 5, (path.name, filter_types)
         assert {"basecolor", "normal", "roughness", "height"} <= set(g.outputs), path.name
-    assert PAPER_GENERATORS <= used
+    assert PAPER_GENERATORS | {"pptbf"} <= used
+
+
+@pytest.mark.parametrize("path", GRAPHS, ids=[p.stem for p in GRAPHS])
+def test_example_graph_differentiates_into_its_generator_parameters_in_proxy_mode(path):
+    g = load_graph(path)
+    g.set_all_modes("proxy")
+    ev = Evaluator(g, proxy_loader=standin_loader(res=16))
+    theta = ev.parameters()
+    maps = ev.maps(theta, res=32)
+    sum(m.square().mean() for m in maps.values()).backward()
+    grad = theta.theta_g.grad
+    assert theta.theta_g.shape[-1] >= 4 and torch.isfinite(grad).all()
+    assert (grad != 0).any(), "gradients reach the generator parameters through the proxy"
 
 
 @pytest.mark.parametrize("path", GRAPHS, ids=[p.stem for p in GRAPHS])
