@@ -4,7 +4,8 @@
 
 For every run folder with a `log.csv`, copies the log to docs/proxy_NAME_learning_curve.csv, fits
 a power law L1 ≈ a·n^(−b) to the held-out evaluations of the second half of training (the early
-drop from the untrained network would flatter the slope) and projects the images needed to reach
+drop from the untrained network would flatter the slope; runs with fewer than 6 evaluations use
+them all) and projects the images needed to reach
 `--target-l1`; plots every curve to docs/images/proxy_learning_curves.png. Prints JSON.
 The projection is an extrapolation from a short CPU run: read it as an order of magnitude.
 """
@@ -37,7 +38,9 @@ def projected_images(points: list[tuple[int, float, float]], target: float) -> d
     """Power-law fit over the later half of the evaluations; images needed for L1 = target."""
     late = points[len(points) // 2:]
     if len(late) < 3:
-        return {"fit": None, "images_to_target": None, "note": "fewer than 3 late evaluations"}
+        late = points  # short runs: every evaluation (the early drop makes the projection optimistic)
+    if len(late) < 3:
+        return {"fit": None, "images_to_target": None, "note": "fewer than 3 evaluations"}
     n = np.log([p[0] for p in late])
     l1 = np.log([p[1] for p in late])
     slope, intercept = np.polyfit(n, l1, 1)

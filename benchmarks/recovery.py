@@ -5,8 +5,8 @@ graphs' defaults by each method. Prints JSON (one record per graph × target × 
                                   [--methods ours match cmaes] [--out out/recovery] [--photos]
     python benchmarks/recovery.py --merge part1.json part2.json [--grid docs/images/recovery.png]
 
-`--merge` summarises the records of earlier runs (e.g. graphs split over two processes) instead of
-running; `--grid` writes target | initial | one column per method (final renders) for every record.
+`--merge` summarises the records of earlier runs (e.g. graphs split over two processes; a run's
+JSON output or, for an unfinished run, its stderr lines) instead of running; `--grid` writes target | initial | one column per method (final renders) for every record.
 
 A target samples every optimisable parameter of the graph (generators and filters) from its artist
 prior (fixed seeds), renders it with the real generators, and the method starts from the graph's
@@ -19,6 +19,7 @@ scikit-image brick, gravel and grass photos as targets for the first graph.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import sys
 import time
@@ -120,8 +121,9 @@ def cmaes_time_ratio(root: Path, records: list[dict]) -> list[dict]:
             continue
         alpha = get_preset(rs["ours"].get("preset", "fast")).style_weight
         goal = rs["ours"]["feature"] + alpha * rs["ours"]["style"]
-        result = json.loads((record_dir(root, rs["cmaes"]) / "result.json").read_text())
-        history = result["stages"]["cmaes"]["history"]
+        with (record_dir(root, rs["cmaes"]) / "loss_history.csv").open() as f:
+            history = [{"seconds": float(h["seconds"]), "total": float(h["total"])} for h in csv.DictReader(f)
+                       if h["stage"] == "cmaes"]
         reached = next((h["seconds"] for h in history if h["total"] <= goal), None)
         out.append({"graph": graph, "target": target, "ours_seconds": rs["ours"]["seconds"],
                     "cmaes_budget": rs["cmaes"]["seconds"], "ours_total": goal,
@@ -185,6 +187,24 @@ def write_grid(records: list[dict], root: Path, path: Path) -> None:
     save_png(path, grid(images, cols=2 + len(methods)))
 
 
+def complete_targets(records: list[dict]) -> list[dict]:
+    """Only targets that every method finished, so that each mean compares the same targets."""
+    methods = set(r["method"] for r in records)
+    done: dict = {}
+    for r in records:
+        done.setdefault((r["graph"], r["target"]), set()).add(r["method"])
+    return [r for r in records if done[(r["graph"], r["target"])] == methods]
+
+
+def read_records(path: Path) -> list[dict]:
+    """Records of a finished run's JSON, or of the per-record lines an unfinished run wrote to stderr."""
+    text = path.read_text()
+    try:
+        return json.loads(text)["records"]
+    except (json.JSONDecodeError, KeyError, TypeError):
+        return [json.loads(line) for line in text.splitlines() if line.startswith('{"graph"')]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--graphs", nargs="+", default=list(GRAPHS))
@@ -200,9 +220,10 @@ def main(argv=None) -> int:
     torch.set_num_threads(args.threads)
     warnings.simplefilter("ignore", UserWarning)
     if args.merge:
-        records = [r for f in args.merge for r in json.loads(Path(f).read_text())["records"]]
+        records = [r for f in args.merge for r in read_records(Path(f))]
     else:
         records = run_jobs(args)
+    records = complete_targets(records)
     if args.grid:
         write_grid(records, Path(args.out), Path(args.grid))
     presets = sorted({r.get("preset", args.preset) for r in records})

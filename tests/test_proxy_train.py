@@ -172,3 +172,17 @@ def test_train_and_proxy_eval_commands(tmp_path, capsys, monkeypatch):
     assert (out / "grid.png").is_file() and json.loads((out / "eval.json").read_text()) == report
     assert cli.main(["train", "no_such_generator", "-o", str(tmp_path / "x")]) == 2
     assert "unknown generator 'no_such_generator'" in capsys.readouterr().err
+
+
+def test_a_run_written_with_the_old_bool_count_pairs_resumes(tmp_path):
+    import dataclasses
+
+    preset = tiny_preset("fourier")
+    preset = dataclasses.replace(preset, network=dataclasses.replace(preset.network, count_harmonics=1,
+                                                                      count_pairs="equal"))
+    trainer(tmp_path / "run", preset=preset).train(2, eval_every=2, ckpt_every=2, progress_bar=False)
+    identity = json.loads((tmp_path / "run" / "run.json").read_text())
+    identity["network"]["count_pairs"] = True  # how runs started before the field became a string say it
+    (tmp_path / "run" / "run.json").write_text(json.dumps(identity))
+    t = trainer(tmp_path / "run", preset=preset, resume=True)
+    assert t.train(3, eval_every=3, ckpt_every=3, progress_bar=False).step == 3

@@ -64,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(report, indent=2))
     else:
         f = figures
-        print(f"{proxy.generator}: held-out L1 {f['l1']:.4f}, SSIM {f['ssim']:.4f} over {f['n']} samples")
+        iou = f", mask IoU {f['iou']:.4f}" if "iou" in f else ""
+        print(f"{proxy.generator}: held-out L1 {f['l1']:.4f}, SSIM {f['ssim']:.4f}{iou} over {f['n']} samples")
         inv = report.get("inversion")
         if inv:
             print(f"inversion over {inv['n']} targets: discrete parameters exact {inv['discrete_exact_share']}, "

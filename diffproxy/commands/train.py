@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import replace
 
 import torch
 
@@ -11,7 +12,7 @@ from .. import generators
 from ..errors import DiffproxyError
 from ..proxy import Trainer, export, get_preset
 from ..proxy.batches import open_batches
-from ..proxy.config import TrainConfig
+from ..proxy.config import NetworkConfig, TrainConfig
 from ..proxy.presets import PRESETS
 from ..proxy.run_dir import RunDirectory
 from ..proxy.train import with_overrides
@@ -56,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
     gen = generators.get(args.name)
     stored = RunDirectory(args.output).identity() if args.resume else None
     preset = get_preset(args.preset or (stored or {}).get("preset") or "cpu")
+    if stored and stored.get("preset") == preset.name:  # a resumed run keeps the network it was started with
+        preset = replace(preset, network=NetworkConfig.from_json(stored["network"]))
     base = TrainConfig.from_json(stored["train"]) if stored and stored.get("preset") == preset.name else preset.train
     cfg = with_overrides(base, batch=args.batch, lr=args.lr, perceptual_every=args.perceptual_every,
                          perceptual_res=args.perceptual_res, eval_n=args.eval_n)

@@ -15,6 +15,7 @@ from typing import Any, Mapping, Sequence
 
 from ..errors import CheckpointError
 from ..images import atomic_write_bytes, ensure_writable_dir
+from .config import NetworkConfig
 
 IDENTITY_FILE = "run.json"
 LOG_FILE = "log.csv"
@@ -62,6 +63,8 @@ class RunDirectory:
             ensure_writable_dir(self.root)
             atomic_write_bytes(self.root / IDENTITY_FILE, (json.dumps(dict(identity), indent=2) + "\n").encode())
             return False
+        if isinstance(stored.get("network"), Mapping):  # older spellings of a field compare by meaning
+            stored = {**stored, "network": NetworkConfig.from_json(stored["network"]).to_json()}
         diffs = [k for k in IDENTITY_KEYS if stored.get(k) != identity.get(k)]
         if stored.get("data", {}).get("kind") != identity.get("data", {}).get("kind"):
             diffs.append("data")
