@@ -13,7 +13,7 @@ prior (fixed seeds), renders it with the real generators, and the method starts 
 defaults. Every method is scored with one loss definition (`MaterialLoss` feature and style at the
 preset's scales, real generators); `ints_exact` is the share of the generators' integer parameters
 recovered exactly. `cmaes` gets the wall time `ours` took on the same target. `--photos` adds the CC0
-scikit-image brick, gravel and grass photos as targets for the first graph.
+scikit-image brick, gravel and grass photos as targets (for red_brick, paving_stones and flagstones).
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ from diffproxy.optimize.target import Target, load_target
 from diffproxy.perceptual import load_backbone
 
 ROOT = Path(__file__).resolve().parent.parent
+PHOTOS = {"brick": "red_brick", "gravel": "paving_stones", "grass": "flagstones"}  # CC0 scikit-image photos
 GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
           "flagstones")
 
@@ -80,10 +81,10 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
     if args.photos:
         import skimage.data
 
-        for name in ("brick", "gravel", "grass"):
+        for name, graph_name in PHOTOS.items():
             path = Path(args.out) / "photos" / f"{name}.png"
             save_png(path, getattr(skimage.data, name)() / 255.0)
-            jobs.append((args.graphs[0], str(path)))
+            jobs.append((graph_name, str(path)))
     for graph_name, which in jobs:
         if isinstance(which, int):
             target, truth = synthetic_target(graph_name, which, preset.res)
