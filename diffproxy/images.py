@@ -113,6 +113,17 @@ def _pil_to_float(im: Image.Image, mode: str) -> np.ndarray:
     return rgb
 
 
+def centre_square(img: np.ndarray, what: str, notices: list[str]) -> np.ndarray:
+    """The largest centred square of an (H, W[, C]) image; a notice naming `what` when it crops."""
+    h, w = img.shape[:2]
+    if h == w:
+        return img
+    s = min(h, w)
+    y, x = (h - s) // 2, (w - s) // 2
+    notices.append(f"{what} was {w}×{h}: centre-cropped to {s}×{s}")
+    return img[y:y + s, x:x + s]
+
+
 def grid(images: Sequence[np.ndarray], cols: int | None = None, pad: int = 2, fill: float = 1.0) -> np.ndarray:
     """Lay equally sized gray or RGB images out in a grid (a contact sheet) with `pad` px borders."""
     if not len(images):

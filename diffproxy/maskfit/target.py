@@ -20,7 +20,7 @@ import torch.nn.functional as F
 from PIL import Image
 
 from ..errors import ImageError, ParamError
-from ..images import load_image
+from ..images import centre_square, load_image
 
 MIN_SIDE = 32                 # the perceptual backbone's deepest layers need at least this many pixels
 MAX_PIXELS = 8192 * 8192      # refuse to decode anything larger (and stay under Pillow's bomb guard)
@@ -121,10 +121,7 @@ def mask_target(image: np.ndarray, name: str, max_res: int = DEFAULT_MAX_RES,
     binary = a > 0.5
     _check_two_sided(binary, name)
     if h != w:
-        s = min(h, w)
-        y, x = (h - s) // 2, (w - s) // 2
-        binary = binary[y:y + s, x:x + s]
-        notices.append(f"mask '{name}' was {w}×{h}: centre-cropped to {s}×{s}")
+        binary = centre_square(binary, f"mask '{name}'", notices)
         _check_two_sided(binary, name, " after centre-cropping")
     t = torch.from_numpy(binary.astype(np.float32))[None, None]
     side = t.shape[-1]

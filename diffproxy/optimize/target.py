@@ -11,7 +11,7 @@ import torch
 import torch.nn.functional as F
 
 from ..errors import ImageError
-from ..images import load_image
+from ..images import centre_square, load_image
 
 MAP_NAMES = ("basecolor", "normal", "roughness", "metallic", "height")
 MIN_FRACTION = 0.5   # a target under half the optimisation resolution is refused
@@ -32,11 +32,7 @@ def _square_resize(img: np.ndarray, res: int, name: str, notices: list[str]) -> 
     if min(h, w) < MIN_FRACTION * res:
         raise ImageError(f"target '{name}' is {w}×{h}, much smaller than the {res}² optimisation resolution "
                          f"(at least {int(MIN_FRACTION * res)} px needed)")
-    if h != w:
-        s = min(h, w)
-        y, x = (h - s) // 2, (w - s) // 2
-        img = img[y:y + s, x:x + s]
-        notices.append(f"target '{name}' was {w}×{h}: centre-cropped to {s}×{s}")
+    img = centre_square(img, f"target '{name}'", notices)
     t = torch.from_numpy(np.ascontiguousarray(img, dtype=np.float32))
     t = t.permute(2, 0, 1)[None] if t.ndim == 3 else t[None, None]
     if t.shape[-1] != res:
