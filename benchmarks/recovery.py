@@ -3,16 +3,20 @@ graphs' defaults by each method. Prints JSON (one record per graph × target × 
 
     python benchmarks/recovery.py [--graphs red_brick paving_stones ...] [--targets 5] [--preset fast]
                                   [--methods ours match cmaes] [--out out/recovery] [--photos]
+    python benchmarks/recovery.py --methods cmaes grid --ours-time-from ours.json
     python benchmarks/recovery.py --merge part1.json part2.json [--grid docs/images/recovery.png]
 
 `--merge` summarises the records of earlier runs (e.g. graphs split over two processes; a run's
-JSON output or, for an unfinished run, its stderr lines) instead of running; `--grid` writes target | initial | one column per method (final renders) for every record.
+JSON output or, for an unfinished run, its stderr lines) instead of running; `--grid` writes
+target | initial | one column per method (final renders) for every record.
 
 A target samples every optimisable parameter of the graph (generators and filters) from its artist
 prior (fixed seeds), renders it with the real generators, and the method starts from the graph's
 defaults. Every method is scored with one loss definition (`MaterialLoss` feature and style at the
 preset's scales, real generators); `ints_exact` is the share of the generators' integer parameters
-recovered exactly. `cmaes` gets the wall time `ours` took on the same target. `--photos` adds the CC0
+recovered exactly. `cmaes` gets the wall time `ours` took on the same target (in this run, or in the
+`--ours-time-from` outputs of an earlier one). `ours_paper` is ours without its integer polish (the
+paper's three stages alone). `--photos` adds the CC0
 scikit-image brick, gravel and grass photos as targets (for red_brick, paving_stones and flagstones).
 """
 
@@ -20,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import sys
 import time
@@ -38,6 +43,8 @@ from diffproxy.perceptual import load_backbone
 
 ROOT = Path(__file__).resolve().parent.parent
 PHOTOS = {"brick": "red_brick", "gravel": "paving_stones", "grass": "flagstones"}  # CC0 scikit-image photos
+# Benchmark names for a method run with preset changes: `ours_paper` is the paper's three stages alone.
+VARIANTS = {"ours_paper": ("ours", {"polish_radius": 0})}
 GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
           "flagstones")
 
@@ -60,6 +67,12 @@ def synthetic_target(graph_name: str, index: int, res: int) -> tuple[Target, dic
     return Target(img, f"synthetic:{graph_name}:{index}", []), truth
 
 
+def _relative(source: str) -> str:
+    """A photo target's path relative to the repository (records stay comparable across checkouts)."""
+    path = Path(source)
+    return str(path.relative_to(ROOT)) if path.is_absolute() and path.is_relative_to(ROOT) else source
+
+
 def ints_exact(result, truth: dict) -> float | None:
     hits, total = 0, 0
     graph = result.graph
@@ -77,6 +90,8 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
     preset = get_preset(args.preset)
     backbone = load_backbone("auto")
     records = []
+    earlier = {(r["graph"], r["target"]): r["seconds"] for f in args.ours_time_from or ()
+               for r in read_records(Path(f)) if r["method"] == "ours"}
     jobs = [(g, i) for g in args.graphs for i in range(args.targets)]
     if args.photos:
         import skimage.data
@@ -90,17 +105,19 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
             target, truth = synthetic_target(graph_name, which, preset.res)
         else:
             target, truth = load_target(which, preset.res), {}
-        ours_seconds = None
+        ours_seconds = earlier.get((graph_name, _relative(target.source)))
         for method in args.methods:
             t0 = time.perf_counter()
             out = record_dir(Path(args.out), {"graph": graph_name, "target": target.source, "method": method})
-            r = run(ROOT / "graphs" / f"{graph_name}.json", target, preset=preset, method=method, out_dir=out,
+            base, changes = VARIANTS.get(method, (method, {}))
+            r = run(ROOT / "graphs" / f"{graph_name}.json", target, preset=dataclasses.replace(preset, **changes),
+                    method=base, out_dir=out,
                     force=True, backbone=backbone, progress=False,
                     time_budget=ours_seconds if method == "cmaes" else None)
             seconds = time.perf_counter() - t0
             if method == "ours":
                 ours_seconds = seconds
-            rec = {"graph": graph_name, "target": target.source, "method": method, "seconds": seconds,
+            rec = {"graph": graph_name, "target": _relative(target.source), "method": method, "seconds": seconds,
                    "feature": r.final_loss["feature"], "style": r.final_loss["style"],
                    "initial_feature": r.initial_loss["feature"], "initial_style": r.initial_loss["style"],
                    "ints_exact": ints_exact(r, truth) if truth else None, "backbone": r.backbone,
@@ -110,9 +127,19 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
     return records
 
 
+def _history(root: Path, record: dict, stages: tuple[str, ...]) -> list[dict]:
+    with (record_dir(root, record) / "loss_history.csv").open() as f:
+        return [h for h in csv.DictReader(f) if h["stage"] in stages]
+
+
 def cmaes_time_ratio(root: Path, records: list[dict]) -> list[dict]:
-    """Per target: when CMA-ES first reached ours' final Stage II loss (feature + α·style, real
-    generators), as a multiple of ours' wall time; None when it never did within its budget."""
+    """Per target, both ways round, on the Stage II objective (feature + α·style, real generators):
+
+    when CMA-ES first reached ours' final loss, as a multiple of ours' wall time (None: never,
+    within its budget of ours' time); and when ours' real-generator loss (known from its integer
+    polish on: polish and Stage III steps, seconds counted from the start of its run) first reached
+    CMA-ES's final loss, as a fraction of CMA-ES's time (None: never).
+    """
     out = []
     by_target: dict = {}
     for r in records:
@@ -122,15 +149,23 @@ def cmaes_time_ratio(root: Path, records: list[dict]) -> list[dict]:
             continue
         alpha = get_preset(rs["ours"].get("preset", "fast")).style_weight
         goal = rs["ours"]["feature"] + alpha * rs["ours"]["style"]
-        with (record_dir(root, rs["cmaes"]) / "loss_history.csv").open() as f:
-            history = [{"seconds": float(h["seconds"]), "total": float(h["total"])} for h in csv.DictReader(f)
-                       if h["stage"] == "cmaes"]
+        history = [{"seconds": float(h["seconds"]), "total": float(h["total"])}
+                   for h in _history(root, rs["cmaes"], ("cmaes",))]
         reached = next((h["seconds"] for h in history if h["total"] <= goal), None)
+        cmaes_final = history[-1]["total"] if history else None
+        ours_real = [(float(h["seconds"]), float(h["total"]) if h["stage"] == "polish"
+                      else float(h["feature"]) + alpha * float(h["style"]))
+                     for h in _history(root, rs["ours"], ("polish", "stage3"))]
+        ours_real.append((rs["ours"]["seconds"], goal))
+        ours_reached = (next((t for t, v in ours_real if v <= cmaes_final), None)
+                        if cmaes_final is not None else None)
         out.append({"graph": graph, "target": target, "ours_seconds": rs["ours"]["seconds"],
-                    "cmaes_budget": rs["cmaes"]["seconds"], "ours_total": goal,
-                    "cmaes_total": history[-1]["total"] if history else None,
+                    "cmaes_budget": rs["cmaes"]["seconds"], "ours_total": goal, "cmaes_total": cmaes_final,
                     "cmaes_seconds_to_reach_ours": reached,
-                    "ratio": reached / rs["ours"]["seconds"] if reached is not None else None})
+                    "ratio": reached / rs["ours"]["seconds"] if reached is not None else None,
+                    "ours_seconds_to_reach_cmaes": ours_reached,
+                    "ours_fraction_of_cmaes_time": (ours_reached / rs["cmaes"]["seconds"]
+                                                    if ours_reached is not None else None)})
     return out
 
 
@@ -146,8 +181,9 @@ def summarize(records: list[dict]) -> dict:
                                "style": float(np.mean([r["style"] for r in rs])),
                                "ints_exact": float(np.mean(ints)) if ints else None,
                                "seconds": float(np.mean([r["seconds"] for r in rs])), "n": len(rs)}
-    if "ours" in summary and "match" in summary:
-        summary["ours_over_match"] = {k: summary["ours"][k] / summary["match"][k] for k in ("feature", "style")}
+    for ours in ("ours", "ours_paper"):
+        if ours in summary and "match" in summary:
+            summary[f"{ours}_over_match"] = {k: summary[ours][k] / summary["match"][k] for k in ("feature", "style")}
     per_graph = {}
     for g in dict.fromkeys(r["graph"] for r in records):
         row = {}
@@ -217,6 +253,8 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--merge", nargs="+", metavar="JSON", help="summarise earlier outputs instead of running")
     ap.add_argument("--grid", metavar="PNG", help="write the render grid of every record")
+    ap.add_argument("--ours-time-from", nargs="+", metavar="JSON",
+                    help="earlier outputs whose `ours` wall time per target is cmaes's budget (ours not rerun)")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     warnings.simplefilter("ignore", UserWarning)
@@ -230,11 +268,14 @@ def main(argv=None) -> int:
     presets = sorted({r.get("preset", args.preset) for r in records})
     summary = summarize(records)
     ratios = cmaes_time_ratio(Path(args.out), records)
+    fractions = [r["ours_fraction_of_cmaes_time"] for r in ratios if r["ours_fraction_of_cmaes_time"] is not None]
     if ratios:
         summary["cmaes_vs_ours"] = {
             "targets": len(ratios),
             "ours_better_at_equal_time": sum(r["ours_total"] < r["cmaes_total"] for r in ratios),
             "cmaes_reached_ours": sum(r["ratio"] is not None for r in ratios),
+            "ours_reached_cmaes": len(fractions),
+            "median_ours_fraction_of_cmaes_time": float(np.median(fractions)) if fractions else None,
             "per_target": ratios}
     print(json.dumps({"preset": ",".join(presets), "records": records, "summary": summary}, indent=2))
     return 0

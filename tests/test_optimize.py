@@ -44,9 +44,10 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     out = tmp_path / "run"
     r = run("graphs/red_brick.json", target_png, preset=TINY, method="ours", out_dir=out, backbone=backbone,
             proxy_loader=standin_loader(32), progress=False)
-    assert list(r.stages) == ["stage1", "init_search", "stage2", "stage3"]
+    assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "stage3"]
     assert r.stages["init_search"]["samples"] == TINY.init_samples
     assert r.stages["stage2"]["best_loss"] <= r.stages["stage2"]["initial_loss"]
+    assert r.stages["polish"]["best_loss"] <= r.stages["polish"]["initial_loss"]
     assert isinstance(r.final_params["bricks"]["bricks_x"], int)
     for f in ("graph.json", "report.html", "loss_history.csv", "result.json", "timings.json", "loss_curves.png",
               "renders/target.png", "renders/initial.png", "renders/stage2.png", "renders/final_tiled.png",
@@ -87,6 +88,25 @@ def test_cmaes_and_grid_baselines_run(target_png, backbone):
     g = run("graphs/red_brick.json", target_png, preset=TINY, method="grid", backbone=backbone, progress=False)
     assert list(g.stages) == ["stage1", "grid", "stage3"]
     assert g.stages["grid"]["best_loss"] <= g.stages["grid"]["initial_loss"]
+
+
+def test_integer_polish_corrects_counts_a_little_off(backbone):
+    from diffproxy.optimize.methods import _coordinate_descent, _discrete_neighbours
+    from diffproxy.optimize.problem import Problem
+
+    truth = load_graph("graphs/red_brick.json")
+    truth.set_params("bricks", {"bricks_x": 6, "bricks_y": 16})
+    preset = dataclasses.replace(TINY, res=64, scales=(64,))
+    target = Problem(truth, torch.zeros(1, 3, 64, 64), preset, backbone).render()
+    start = load_graph("graphs/red_brick.json")
+    start.set_params("bricks", {"bricks_x": 5, "bricks_y": 18})
+    problem = Problem(start, target, preset, backbone)
+    theta = problem.evaluator.parameters()
+    found = _coordinate_descent(problem, theta, _discrete_neighbours(2), sweeps=3)
+    assert found["best_loss"] < found["initial_loss"]
+    assert (start.params("bricks")["bricks_x"], start.params("bricks")["bricks_y"]) == (6, 16)
+    off = _coordinate_descent(problem, problem.evaluator.parameters(), _discrete_neighbours(1), sweeps=2)
+    assert off["best_loss"] == off["initial_loss"] and off["sweeps"] == 1   # at the optimum: one sweep, no move
 
 
 def test_ours_without_proxies_names_the_node_and_suggests_match(target_png, backbone):
@@ -166,3 +186,22 @@ def test_svbrdf_folder_target_is_rendered(tmp_path):
     empty.mkdir()
     with pytest.raises(ImageError, match="basecolor"):
         load_target(empty, 32)
+
+
+def test_cli_no_polish_turns_the_polish_off(monkeypatch, tmp_path, capsys):
+    import diffproxy.optimize as optimize_pkg
+    from diffproxy import cli
+
+    seen = {}
+
+    def fake_run(graph, target, preset, **kw):
+        seen["preset"] = preset
+        raise DiffproxyError("stopped by the test")
+
+    monkeypatch.setattr(optimize_pkg, "run", fake_run)
+    assert cli.main(["optimize", "graphs/red_brick.json", "x.png", "-o", str(tmp_path), "--preset", "quick",
+                     "--no-polish"]) == 2
+    assert seen["preset"].polish_radius == 0 and seen["preset"].name == "quick"
+    assert "stopped by the test" in capsys.readouterr().err
+    cli.main(["optimize", "graphs/red_brick.json", "x.png", "-o", str(tmp_path)])
+    assert seen["preset"].polish_radius is None   # default: the whole artist range of each count

@@ -16,6 +16,7 @@ from diffproxy.proxy import NonFiniteLossError, Trainer, inversion_benchmark
 from diffproxy.proxy.batches import OnlineBatches, ShardBatches, open_batches
 from diffproxy.proxy.checkpoint import list_checkpoints, load_training_checkpoint
 from diffproxy.proxy.evaluate import HELD_OUT_SEED, fidelity, held_out_set
+from diffproxy.proxy.inversion import integer_polish, matching_loss, starting_points
 from diffproxy.proxy.ssim import ssim
 from proxy_standins import STRIPES, AnalyticStripesProxy, StandInPerceptual, tiny_preset
 
@@ -149,6 +150,42 @@ def test_inversion_through_an_exact_proxy_recovers_the_parameters():
     assert set(result["discrete_exact_by_param"]) == {"count", "horizontal"}  # the fixed parameter is not scored
     assert result["continuous_mean_abs_error"] < 0.05
     assert set(result["continuous_error_by_param"]) == {"contrast"}
+
+
+def test_inversion_init_search_and_the_real_generator_oracle():
+    proxy = AnalyticStripesProxy(16)
+    result = inversion_benchmark(proxy, StandInPerceptual(), n=3, restarts=2, steps=40, lr=0.05, search=64,
+                                 oracle=True, polish=True)
+    assert result["search"] == 64
+    assert result["polished_discrete_exact_share"] == result["polished_all_discrete_exact_share"] == 1.0
+    assert result["oracle_discrete_exact_share"] == 1.0 and result["oracle_identifiable_targets"] == 3
+    assert result["discrete_exact_share_on_identifiable"] == result["discrete_exact_share"] == 1.0
+
+
+def test_integer_polish_moves_wrong_counts_to_the_real_optimum():
+    proxy, perceptual = AnalyticStripesProxy(16), StandInPerceptual()
+    held = held_out_set(STRIPES.name, 2, 16, seed=0)
+    for i in range(2):
+        wrong = held.theta[i].clone()
+        wrong[0] = (wrong[0] + 0.3) % 1.0                       # another count, same continuous values
+        assert STRIPES.space.denormalize(wrong.double().numpy())["count"] != held.params[i]["count"]
+        polished = STRIPES.space.denormalize(integer_polish(proxy, wrong, held.images[i:i + 1],
+                                                            perceptual).double().numpy())
+        discrete = [s.name for s in STRIPES.space if s.kind != "float" and not s.is_fixed]
+        assert discrete and all(polished[k] == held.params[i][k] for k in discrete)
+        assert polished["contrast"] == pytest.approx(held.params[i]["contrast"], abs=1e-6)  # left alone
+
+
+def test_init_search_starts_where_the_proxy_loss_is_lowest():
+    proxy, perceptual = AnalyticStripesProxy(16), StandInPerceptual()
+    held = held_out_set(STRIPES.name, 1, 16, seed=0)
+    random = starting_points(proxy, held.images, perceptual, restarts=3, search=0, seed=5)
+    searched = starting_points(proxy, held.images, perceptual, restarts=3, search=200, seed=5)
+    assert random.shape == searched.shape == (3, len(proxy.space))
+    with torch.no_grad():
+        lr, ls = (matching_loss(proxy(t), held.images, perceptual) for t in (random, searched))
+    assert torch.all(ls[:-1] <= ls[1:])                                # best first
+    assert torch.all(ls <= lr.sort().values + 1e-6)                     # each rank no worse than chance
 
 
 def test_train_and_proxy_eval_commands(tmp_path, capsys, monkeypatch):

@@ -18,14 +18,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu", help="cpu or cuda")
     p.add_argument("--time-budget", type=float, default=None, help="seconds, for --method cmaes")
+    p.add_argument("--no-polish", action="store_true",
+                   help="ours without the integer polish between Stages II and III (the paper's stages alone)")
     p.add_argument("--resume", action="store_true", help="continue the run held in the output folder")
     p.add_argument("--force", action="store_true", help="discard the run held in the output folder")
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..optimize import run as optimize
+    import dataclasses
 
-    result = optimize(args.graph, args.target, preset=args.preset, method=args.method, out_dir=args.output,
+    from ..optimize import get_preset, run as optimize
+
+    preset = get_preset(args.preset)
+    if args.no_polish:
+        preset = dataclasses.replace(preset, polish_radius=0)
+    result = optimize(args.graph, args.target, preset=preset, method=args.method, out_dir=args.output,
                       seed=args.seed, device=args.device, resume=args.resume, force=args.force,
                       time_budget=args.time_budget)
     print(f"{result.method}: feature {result.initial_loss['feature']:.4f} → {result.final_loss['feature']:.4f}, "

@@ -21,6 +21,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--n", type=int, default=256, help="held-out samples for L1/SSIM (default 256)")
     p.add_argument("--inversion", type=int, default=20, metavar="N", help="held-out targets to invert (0 = skip)")
     p.add_argument("--restarts", type=int, default=8, help="random restarts per inversion target")
+    p.add_argument("--search", type=int, default=0, metavar="K",
+                   help="init search: start the restarts from the best of K prior draws by proxy loss "
+                   "(default 0: random starts)")
+    p.add_argument("--oracle", action="store_true",
+                   help="also scan the discrete parameters with the real generator (which targets are identifiable)")
+    p.add_argument("--polish", action="store_true",
+                   help="also report the counts after a real-generator scan of each from the inversion's result")
     p.add_argument("--inversion-steps", type=int, default=150, help="Adam steps per inversion")
     p.add_argument("--inversion-lr", type=float, default=0.03, help="Adam learning rate on normalised θ")
     p.add_argument("--backbone", default="auto", help="perceptual backbone for inversion (default auto)")
@@ -36,8 +43,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, args.threads))
-    if args.n < 1 or args.inversion < 0 or args.restarts < 1 or args.inversion_steps < 1:
-        raise DiffproxyError("--n, --restarts and --inversion-steps must be ≥ 1 and --inversion ≥ 0")
+    if args.n < 1 or args.inversion < 0 or args.restarts < 1 or args.inversion_steps < 1 or args.search < 0:
+        raise DiffproxyError("--n, --restarts and --inversion-steps must be ≥ 1, --inversion and --search ≥ 0")
     if args.device == "cuda" and not torch.cuda.is_available():
         raise DiffproxyError("--device cuda was asked for, but CUDA is not available here")
     proxy = load(args.proxy, device=args.device)
@@ -53,7 +60,9 @@ def run(args: argparse.Namespace) -> int:
 
             perceptual = PerceptualLoss(load_backbone(args.backbone, args.backbone_weights, device=args.device))
         report["inversion"] = inversion_benchmark(proxy, perceptual, n=args.inversion, restarts=args.restarts,
-                                                  steps=args.inversion_steps, lr=args.inversion_lr)
+                                                  steps=args.inversion_steps, lr=args.inversion_lr,
+                                                  search=args.search, oracle=args.oracle,
+                                                  polish=args.polish)
     if args.output:
         out = ensure_writable_dir(args.output)
         save_png(Path(out) / "grid.png", sheet)

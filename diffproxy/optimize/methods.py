@@ -1,9 +1,16 @@
 """The optimisation methods, each a sequence of stages over one `Problem`.
 
 `ours`: the paper's three stages (Stage I filters → init search + Stage II through the proxies →
-Stage III real generators). `match`: filters only (MATch). `cmaes`: gradient-free CMA-ES over every
-parameter with the real generators. `grid`: proxy-free coordinate-descent grid search over the
-generator parameters between two filter stages (Li et al. 2023).
+Stage III real generators), with one step of ours between II and III: the *integer polish*, a
+coordinate descent over the discrete generator parameters (their whole artist range, or within
+±`polish_radius`) from Stage II's rounded result, scored with the real generators. Why: Adam cannot
+cross from one integer's basin to another's, so a count Stage II leaves wrong stays wrong through
+Stage III, while the real generator tells the few dozen values of a count apart at the cost of a few
+dozen renders (benchmarks/recovery.py measures both, `ours` and `ours_paper`).
+
+`match`: filters only (MATch). `cmaes`: gradient-free CMA-ES over every parameter with the real
+generators. `grid`: proxy-free coordinate-descent grid search over the generator parameters
+between two filter stages (Li et al. 2023).
 """
 
 from __future__ import annotations
@@ -74,12 +81,20 @@ def ours(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> 
         return {"best_loss": min(scores), "initial_loss": scores[0], "samples": len(scores) - 1,
                 "seconds": time.perf_counter() - t0, "history": []}
 
+    def polish() -> dict[str, Any]:
+        theta = problem.evaluator.parameters()
+        theta.project_()
+        if p.polish_radius == 0 or not p.polish_sweeps:
+            return {"stopped": "off in this preset", "history": [], "seconds": 0.0}
+        return _coordinate_descent(problem, theta, _discrete_neighbours(p.polish_radius), p.polish_sweeps)
+
     return [
         ("stage1", lambda: _adam_stage(problem, run, "stage1", "real", "f", "style", p.stage1_steps,
                                        p.lr_filters, None, progress)),
         ("init_search", search),
         ("stage2", lambda: _adam_stage(problem, run, "stage2", "proxy", "gf", "global", p.stage2_steps,
                                        p.lr_global, p.halve_every, progress)),
+        ("polish", polish),
         ("stage3", lambda: _adam_stage(problem, run, "stage3", "real", "f", "style", p.stage3_steps,
                                        p.lr_filters, None, progress)),
     ]
@@ -135,35 +150,63 @@ def cmaes(problem: Problem, run: RunDir, seed: int, progress: bool, time_budget:
     return [("cmaes", stage)]
 
 
+def _coordinate_descent(problem: Problem, theta: GraphParameters, values: Callable[[int, Any, float], np.ndarray],
+                        sweeps: int) -> dict[str, Any]:
+    """Sweep θ_g one parameter at a time over `values(j, spec, x_j)` (normalised) with the real generators.
+
+    Each sweep keeps, per parameter, the value with the lowest Stage II objective; the search ends
+    early once a sweep changes nothing, and writes the best θ_g to the graph.
+    """
+    _set_generator_mode(problem, "real")
+    x = theta.theta_g.detach().clone()
+    t0 = time.perf_counter()
+    best_f = float(_objective(problem, theta.replace(theta_g=x[None]))[0])
+    history = [{"step": 0, "seconds": 0.0, "total": best_f}]
+    initial, done = best_f, 0
+    while done < sweeps:
+        done, moved = done + 1, False
+        for j, ref in enumerate(theta.refs_g):
+            grid_vals = values(j, ref.spec, float(x[j]))
+            if not len(grid_vals):
+                continue
+            cand = x[None].repeat(len(grid_vals), 1)
+            cand[:, j] = torch.tensor(grid_vals, dtype=x.dtype)
+            fs = np.concatenate([_objective(problem, theta.replace(theta_g=cand[i:i + problem.preset.init_batch]))
+                                 for i in range(0, len(cand), problem.preset.init_batch)])
+            if fs.min() < best_f:
+                best_f, x, moved = float(fs.min()), cand[int(fs.argmin())].clone(), True
+            history.append({"step": len(history), "seconds": time.perf_counter() - t0, "total": best_f})
+        if not moved:
+            break
+    theta.replace(theta_g=x).write_to(problem.graph)
+    return {"best_loss": best_f, "initial_loss": initial, "steps": len(history) - 1,
+            "seconds": time.perf_counter() - t0, "sweeps": done, "history": history}
+
+
+def _discrete_neighbours(radius: int | None) -> Callable[[int, Any, float], np.ndarray]:
+    """Values within `radius` of the current one (None: all), for integer, choice and bool parameters."""
+    def values(_j: int, s: Any, x: float) -> np.ndarray:
+        if s.kind == "float" or s.is_fixed:
+            return np.empty(0)
+        now = round(s.artist_low + x * s.span)
+        lo, hi = (s.artist_low, s.artist_high) if radius is None else (max(now - radius, s.artist_low),
+                                                                        min(now + radius, s.artist_high))
+        return (np.arange(lo, hi + 1) - s.artist_low) / s.span
+    return values
+
+
 def grid(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> list[tuple[str, Callable]]:
     p = problem.preset
-    sweeps, values = p.grid_sweeps, p.grid_values
+
+    def values(_j: int, s: Any, _x: float) -> np.ndarray:
+        if s.kind == "int":
+            return (np.arange(s.artist_low, s.artist_high + 1) - s.artist_low) / s.span
+        return np.linspace(0.0, 1.0, p.grid_values)
 
     def search() -> dict[str, Any]:
-        _set_generator_mode(problem, "real")
         theta = problem.evaluator.parameters()
         theta.project_()
-        x = theta.theta_g.detach().clone()
-        t0 = time.perf_counter()
-        best_f = float(_objective(problem, theta.replace(theta_g=x[None]))[0])
-        history = [{"step": 0, "seconds": 0.0, "total": best_f}]
-        for _sweep in range(sweeps):
-            for j, ref in enumerate(theta.refs_g):
-                s = ref.spec
-                if s.kind == "int":
-                    grid_vals = (np.arange(s.artist_low, s.artist_high + 1) - s.artist_low) / s.span
-                else:
-                    grid_vals = np.linspace(0.0, 1.0, values)
-                cand = x[None].repeat(len(grid_vals), 1)
-                cand[:, j] = torch.tensor(grid_vals, dtype=x.dtype)
-                fs = np.concatenate([_objective(problem, theta.replace(theta_g=cand[i:i + p.init_batch]))
-                                     for i in range(0, len(cand), p.init_batch)])
-                if fs.min() < best_f:
-                    best_f, x = float(fs.min()), cand[int(fs.argmin())].clone()
-                history.append({"step": len(history), "seconds": time.perf_counter() - t0, "total": best_f})
-        theta.replace(theta_g=x).write_to(problem.graph)
-        return {"best_loss": best_f, "initial_loss": history[0]["total"], "steps": len(history),
-                "seconds": time.perf_counter() - t0, "sweeps": sweeps, "history": history}
+        return _coordinate_descent(problem, theta, values, p.grid_sweeps)
 
     return [
         ("stage1", lambda: _adam_stage(problem, run, "stage1", "real", "f", "style", p.stage1_steps,

@@ -22,7 +22,8 @@ if TYPE_CHECKING:
     from .target import Target
 
 STAGE_TITLES = {"initial": "initial", "stage1": "after Stage I", "init_search": "after init search",
-                "stage2": "after Stage II (proxies)", "stage3": "after Stage III (final)", "match": "MATch (final)",
+                "stage2": "after Stage II (proxies)", "polish": "after integer polish",
+                "stage3": "after Stage III (final)", "match": "MATch (final)",
                 "cmaes": "CMA-ES (final)", "grid": "grid search"}
 
 

@@ -31,6 +31,8 @@ class OptimizePreset:
     cmaes_seconds: float = 900.0    # the gradient-free baseline's default time budget
     grid_sweeps: int = 5            # coordinate-descent grid baseline: sweeps over θ_g …
     grid_values: int = 101          # … and values tried per continuous parameter
+    polish_radius: int | None = None  # `ours`' integer polish: values tried on each side (None = the
+    polish_sweeps: int = 3            # whole artist range, 0 = off), in at most this many sweeps
 
     def to_json(self) -> dict:
         return asdict(self)

@@ -1,16 +1,23 @@
 """Proxy inversion: can gradient descent through the proxy find a real image's parameters?
 
 This is the test that matters for the method. For held-out θ*, render the real image, start from
-other θ (random restarts drawn from the artist prior), run Adam on θ through the frozen proxy with
-the perceptual loss plus L1, project back into [0, 1] after every step, keep the restart whose
+other θ (random restarts drawn from the artist prior, or, with an init search, the best of many
+prior draws scored through the proxy, as the optimiser's Stage II does), run Adam on θ through
+the frozen proxy with the perceptual loss plus L1, project back into [0, 1] after every step, keep the restart whose
 *real* render (integers rounded, as Stage III would) matches best, and compare with θ*: integer,
 choice and bool parameters must come back exactly; continuous ones are scored by their error in
 normalised units. Parameters fixed by the space (empty artist range) are neither optimised nor
 scored.
+
+The *oracle* says how many of the targets are identifiable at all at the proxy's resolution: with
+the continuous parameters at their true values, it scans every combination of the discrete ones with
+the real generator and the same loss. Where even that scan misses (a count too fine for the pixel
+grid, two skews that render alike), no proxy can be expected to do better.
 """
 
 from __future__ import annotations
 
+import itertools
 from typing import Any
 
 import numpy as np
@@ -36,16 +43,35 @@ def matching_loss(image: Tensor, target: Tensor, perceptual: nn.Module | None, f
     return loss
 
 
+def starting_points(proxy: nn.Module, target: Tensor, perceptual: nn.Module | None, restarts: int, search: int,
+                    seed: int, target_features: Any = None, batch: int = 32) -> Tensor:
+    """[restarts, P] normalised starts: prior draws, or the `restarts` best of `search` draws by proxy loss.
+
+    Why: the loss of a periodic layout has a minimum at every count whose waves alias with the
+    target's, so Adam from a random count mostly stops at a wrong one; scoring many draws first
+    (cheap, no gradients) starts it in the right basin.
+    """
+    device = next(proxy.parameters()).device
+    draws = torch.from_numpy(proxy.space.normalize(proxy.space.sample(max(restarts, search), seed=seed))).float()
+    if search <= restarts:
+        return draws[:restarts].to(device)
+    with torch.no_grad():
+        scores = torch.cat([matching_loss(proxy(draws[i:i + batch].to(device)), target, perceptual,
+                                          target_features=target_features).cpu()
+                            for i in range(0, len(draws), batch)])
+    return draws[scores.argsort()[:restarts]].to(device)
+
+
 def invert(proxy: nn.Module, target: Tensor, perceptual: nn.Module | None, restarts: int = 8, steps: int = 150,
-           lr: float = 0.03, seed: int = RESTART_SEED) -> Tensor:
-    """Best-of-`restarts` normalised θ [P] for one target image [1, 1, R, R]."""
+           lr: float = 0.03, seed: int = RESTART_SEED, search: int = 0) -> Tensor:
+    """Best-of-`restarts` normalised θ [P] for one target image [1, 1, R, R] (`search`: init-search draws)."""
     space, gen = proxy.space, generators.get(proxy.generator)
     device = next(proxy.parameters()).device
     target = target.to(device)
     free = torch.tensor([not s.is_fixed for s in space], dtype=torch.bool, device=device)
-    theta = torch.from_numpy(space.normalize(space.sample(restarts, seed=seed))).float().to(device).requires_grad_(True)
-    opt = torch.optim.Adam([theta], lr=lr)
     features = perceptual.features(target) if hasattr(perceptual, "features") else None
+    theta = starting_points(proxy, target, perceptual, restarts, search, seed, features).requires_grad_(True)
+    opt = torch.optim.Adam([theta], lr=lr)
     for _ in range(steps):
         opt.zero_grad(set_to_none=True)
         matching_loss(proxy(theta), target, perceptual, target_features=features).sum().backward()
@@ -61,13 +87,76 @@ def invert(proxy: nn.Module, target: Tensor, perceptual: nn.Module | None, resta
     return theta[best]
 
 
+ORACLE_LIMIT = 4096  # discrete combinations the oracle scans at most (beyond: not run)
+
+
+def _discrete_grids(space) -> dict[int, np.ndarray]:
+    """Column → every normalised value of its artist range, for the free discrete parameters."""
+    return {j: (np.arange(s.artist_low, s.artist_high + 1) - s.artist_low) / s.span
+            for j, s in enumerate(space) if s.kind != "float" and not s.is_fixed}
+
+
+def _real_losses(proxy: nn.Module, candidates: np.ndarray, target: Tensor, perceptual: nn.Module | None,
+                 batch: int = 64) -> Tensor:
+    """The matching loss of the *real* renders of normalised `candidates` [N, P]: shape [N]."""
+    gen, device = generators.get(proxy.generator), next(proxy.parameters()).device
+    target = target.to(device)
+    features = perceptual.features(target) if hasattr(perceptual, "features") else None
+    scores = []
+    with torch.no_grad():
+        for i in range(0, len(candidates), batch):
+            real = gen.render_batch(proxy.space.denormalize(candidates[i:i + batch]), proxy.res, seed=proxy.seed)
+            scores.append(matching_loss(torch.from_numpy(real).unsqueeze(1).to(device), target, perceptual,
+                                        target_features=features).cpu())
+    return torch.cat(scores)
+
+
+def discrete_oracle(proxy: nn.Module, theta: Tensor, target: Tensor, perceptual: nn.Module | None) -> Tensor | None:
+    """θ [P] with the discrete parameters set by an exhaustive real-generator scan (None: too many)."""
+    grids = _discrete_grids(proxy.space)
+    combinations = int(np.prod([len(g) for g in grids.values()]))
+    if not grids or combinations > ORACLE_LIMIT:
+        return None
+    candidates = theta.double().numpy()[None].repeat(combinations, 0)
+    candidates[:, list(grids)] = np.array(list(itertools.product(*grids.values())))
+    return torch.from_numpy(candidates[int(_real_losses(proxy, candidates, target, perceptual).argmin())]).float()
+
+
+def integer_polish(proxy: nn.Module, theta: Tensor, target: Tensor, perceptual: nn.Module | None,
+                   sweeps: int = 3) -> Tensor:
+    """θ [P] after coordinate descent over each discrete parameter's whole range, real generator.
+
+    The optimiser's polish step (`diffproxy.optimize.methods`) on a single generator: the proxy's
+    continuous estimates stay, each count is scanned in turn until a sweep changes nothing.
+    """
+    x = theta.double().numpy().copy()
+    best = float(_real_losses(proxy, x[None], target, perceptual)[0])
+    for _ in range(sweeps):
+        moved = False
+        for j, values in _discrete_grids(proxy.space).items():
+            candidates = x[None].repeat(len(values), 0)
+            candidates[:, j] = values
+            losses = _real_losses(proxy, candidates, target, perceptual)
+            if float(losses.min()) < best:
+                best, x, moved = float(losses.min()), candidates[int(losses.argmin())].copy(), True
+        if not moved:
+            break
+    return torch.from_numpy(x).float()
+
+
 def inversion_benchmark(proxy: nn.Module, perceptual: nn.Module | None, n: int = 20, restarts: int = 8,
-                        steps: int = 150, lr: float = 0.03, sample_seed: int = HELD_OUT_SEED) -> dict[str, Any]:
-    """Invert `n` held-out targets; share of discrete parameters recovered exactly, continuous error."""
+                        steps: int = 150, lr: float = 0.03, sample_seed: int = HELD_OUT_SEED,
+                        search: int = 0, oracle: bool = False, polish: bool = False) -> dict[str, Any]:
+    """Invert `n` held-out targets; share of discrete parameters recovered exactly, continuous error.
+
+    With `oracle`, also the share that `discrete_oracle` recovers, and the proxy's share over the
+    targets the oracle identifies completely. With `polish`, also the share after `integer_polish`
+    of each inversion (proxy for the continuous parameters, real generator for the counts).
+    """
     space = proxy.space
     held = held_out_set(proxy.generator, n, proxy.res, proxy.seed, sample_seed)
-    found = torch.stack([invert(proxy, held.images[i:i + 1], perceptual, restarts, steps, lr, RESTART_SEED + i)
-                         for i in range(n)])
+    found = torch.stack([invert(proxy, held.images[i:i + 1], perceptual, restarts, steps, lr, RESTART_SEED + i,
+                                search) for i in range(n)])
     recovered = space.denormalize(found.double().numpy())
     discrete = [s.name for s in space if s.kind != "float" and not s.is_fixed]
     continuous = [s.name for s in space if s.kind == "float" and not s.is_fixed]
@@ -75,12 +164,32 @@ def inversion_benchmark(proxy: nn.Module, perceptual: nn.Module | None, n: int =
     all_exact = [all(r[k] == t[k] for k in discrete) for r, t in zip(recovered, held.params)]
     idx = [space.index(k) for k in continuous]
     err = (found[:, idx] - held.theta[:, idx]).abs()
+    extra: dict[str, Any] = {}
+    if polish and discrete:
+        polished = space.denormalize(torch.stack([integer_polish(proxy, found[i], held.images[i:i + 1], perceptual)
+                                                  for i in range(n)]).double().numpy())
+        extra["polished_discrete_exact_share"] = float(np.mean([q[k] == t[k] for q, t in zip(polished, held.params)
+                                                                for k in discrete]))
+        extra["polished_all_discrete_exact_share"] = float(np.mean([all(q[k] == t[k] for k in discrete)
+                                                                    for q, t in zip(polished, held.params)]))
+    if oracle and discrete:
+        scanned = [discrete_oracle(proxy, held.theta[i], held.images[i:i + 1], perceptual) for i in range(n)]
+        if all(o is not None for o in scanned):
+            best = space.denormalize(torch.stack(scanned).double().numpy())
+            seen = [all(b[k] == t[k] for k in discrete) for b, t in zip(best, held.params)]
+            hits = [np.mean([r[k] == t[k] for k in discrete]) for r, t, ok in zip(recovered, held.params, seen) if ok]
+            extra.update({"oracle_discrete_exact_share": float(np.mean([b[k] == t[k] for b, t in zip(best, held.params)
+                                                                         for k in discrete])),
+                          "oracle_identifiable_targets": int(sum(seen)),
+                          "discrete_exact_share_on_identifiable": float(np.mean(hits)) if hits else None})
     return {
-        "generator": proxy.generator, "n": n, "restarts": restarts, "steps": steps, "lr": lr,
+        "generator": proxy.generator, "n": n, "restarts": restarts, "search": search, "steps": steps, "lr": lr,
         "backbone": getattr(perceptual, "backbone_name", None), "sample_seed": sample_seed,
         "discrete_exact_share": float(np.mean(list(exact.values()))) if exact else None,
         "all_discrete_exact_share": float(np.mean(all_exact)) if discrete else None,
         "discrete_exact_by_param": exact,
         "continuous_mean_abs_error": float(err.mean()) if continuous else None,
         "continuous_error_by_param": {k: float(err[:, j].mean()) for j, k in enumerate(continuous)},
+        "discrete_per_target": [{k: [t[k], r[k]] for k in discrete} for r, t in zip(recovered, held.params)],
+        **extra,
     }
