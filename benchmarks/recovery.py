@@ -16,8 +16,8 @@ defaults. Every method is scored with one loss definition (`MaterialLoss` featur
 preset's scales, real generators); `ints_exact` is the share of the generators' integer parameters
 recovered exactly. `cmaes` gets the wall time `ours` took on the same target (in this run, or in the
 `--ours-time-from` outputs of an earlier one). `ours_paper` is ours without its integer polish (the
-paper's three stages alone). `--photos` adds the CC0
-scikit-image brick, gravel and grass photos as targets (for red_brick, paving_stones and flagstones).
+paper's three stages alone). `--photos` adds the CC0 scikit-image brick, gravel and grass photos as
+targets (for red_brick, paving_stones and flagstones).
 """
 
 from __future__ import annotations

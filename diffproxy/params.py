@@ -85,6 +85,15 @@ class ParamSpec:
     def is_fixed(self) -> bool:
         return self.artist_low == self.artist_high
 
+    def integer_grid(self, low: float | None = None, high: float | None = None) -> np.ndarray:
+        """Every integer value from `low` to `high` (default and bounds: the artist range), normalised.
+
+        What discrete searches scan (counts, choices, bools): one entry per value the generator renders.
+        """
+        lo = self.artist_low if low is None else max(low, self.artist_low)
+        hi = self.artist_high if high is None else min(high, self.artist_high)
+        return (np.arange(lo, hi + 1) - self.artist_low) / self.span
+
     def check(self, value: Any, where: str = "") -> Value:
         """Return `value` as this parameter's Python type, or raise a `ParamError` naming it."""
         label = f"parameter '{self.name}'" + (f" ({where})" if where else "")

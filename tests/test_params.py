@@ -101,3 +101,9 @@ def test_bad_declarations_fail():
         ParamSpec("x", "float", 0, 1, 0.5, artist_low=-1)
     with pytest.raises(ParamError):
         ParamSpace((ParamSpec("x", "float", 0, 1, 0.5), ParamSpec("x", "float", 0, 1, 0.5)))
+
+
+def test_integer_grid_lists_every_artist_value_normalised_and_clips_a_window():
+    s = ParamSpec("n", "int", 1, 64, 8, artist_low=4, artist_high=12)
+    np.testing.assert_allclose(s.integer_grid(), (np.arange(4, 13) - 4) / 8)
+    np.testing.assert_allclose(s.integer_grid(10, 20), [0.75, 0.875, 1.0])   # clipped to the artist range

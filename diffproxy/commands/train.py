@@ -57,9 +57,10 @@ def run(args: argparse.Namespace) -> int:
     gen = generators.get(args.name)
     stored = RunDirectory(args.output).identity() if args.resume else None
     preset = get_preset(args.preset or (stored or {}).get("preset") or "cpu")
-    if stored and stored.get("preset") == preset.name:  # a resumed run keeps the network it was started with
+    base = preset.train
+    if stored and stored.get("preset") == preset.name:  # a resumed run keeps its network and recipe
         preset = replace(preset, network=NetworkConfig.from_json(stored["network"]))
-    base = TrainConfig.from_json(stored["train"]) if stored and stored.get("preset") == preset.name else preset.train
+        base = TrainConfig.from_json(stored["train"])
     cfg = with_overrides(base, batch=args.batch, lr=args.lr, perceptual_every=args.perceptual_every,
                          perceptual_res=args.perceptual_res, eval_n=args.eval_n)
     for flag in ("steps", "eval_every", "ckpt_every", "log_every"):

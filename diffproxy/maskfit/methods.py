@@ -173,7 +173,7 @@ def _discrete_sweep(problem: MaskProblem, x: np.ndarray, fx: float) -> tuple[np.
     """Every artist-range value of each discrete parameter in turn, the others held; the best is kept."""
     for i in problem.discrete:
         s = problem.space.specs[i]
-        values = (np.arange(s.artist_low, s.artist_high + 1) - s.artist_low) / s.span
+        values = s.integer_grid()
         values = values[np.rint(values * s.span) != np.rint(x[i] * s.span)]
         candidates = np.tile(x, (len(values), 1))
         candidates[:, i] = values

@@ -188,10 +188,10 @@ def _discrete_neighbours(radius: int | None) -> Callable[[int, Any, float], np.n
     def values(_j: int, s: Any, x: float) -> np.ndarray:
         if s.kind == "float" or s.is_fixed:
             return np.empty(0)
+        if radius is None:
+            return s.integer_grid()
         now = round(s.artist_low + x * s.span)
-        lo, hi = (s.artist_low, s.artist_high) if radius is None else (max(now - radius, s.artist_low),
-                                                                        min(now + radius, s.artist_high))
-        return (np.arange(lo, hi + 1) - s.artist_low) / s.span
+        return s.integer_grid(now - radius, now + radius)
     return values
 
 
@@ -200,7 +200,7 @@ def grid(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> 
 
     def values(_j: int, s: Any, _x: float) -> np.ndarray:
         if s.kind == "int":
-            return (np.arange(s.artist_low, s.artist_high + 1) - s.artist_low) / s.span
+            return s.integer_grid()
         return np.linspace(0.0, 1.0, p.grid_values)
 
     def search() -> dict[str, Any]:

@@ -43,6 +43,26 @@ def matching_loss(image: Tensor, target: Tensor, perceptual: nn.Module | None, f
     return loss
 
 
+def _real_losses(proxy: nn.Module, candidates: np.ndarray, target: Tensor, perceptual: nn.Module | None,
+                 target_features: Any = None, batch: int = 64) -> Tensor:
+    """The matching loss of the *real* renders of normalised `candidates` [N, P]: shape [N]."""
+    gen, device = generators.get(proxy.generator), next(proxy.parameters()).device
+    scores = []
+    with torch.no_grad():
+        for i in range(0, len(candidates), batch):
+            real = gen.render_batch(proxy.space.denormalize(candidates[i:i + batch]), proxy.res, seed=proxy.seed)
+            scores.append(matching_loss(torch.from_numpy(real).unsqueeze(1).to(device), target.to(device),
+                                        perceptual, target_features=target_features).cpu())
+    return torch.cat(scores)
+
+
+def _target_features(proxy: nn.Module, perceptual: nn.Module | None, target: Tensor) -> Any:
+    """The target's side of the perceptual loss, computed once per target on the proxy's device."""
+    if not hasattr(perceptual, "features"):
+        return None
+    return perceptual.features(target.to(next(proxy.parameters()).device))
+
+
 def starting_points(proxy: nn.Module, target: Tensor, perceptual: nn.Module | None, restarts: int, search: int,
                     seed: int, target_features: Any = None, batch: int = 32) -> Tensor:
     """[restarts, P] normalised starts: prior draws, or the `restarts` best of `search` draws by proxy loss.
@@ -65,11 +85,10 @@ def starting_points(proxy: nn.Module, target: Tensor, perceptual: nn.Module | No
 def invert(proxy: nn.Module, target: Tensor, perceptual: nn.Module | None, restarts: int = 8, steps: int = 150,
            lr: float = 0.03, seed: int = RESTART_SEED, search: int = 0) -> Tensor:
     """Best-of-`restarts` normalised θ [P] for one target image [1, 1, R, R] (`search`: init-search draws)."""
-    space, gen = proxy.space, generators.get(proxy.generator)
     device = next(proxy.parameters()).device
     target = target.to(device)
-    free = torch.tensor([not s.is_fixed for s in space], dtype=torch.bool, device=device)
-    features = perceptual.features(target) if hasattr(perceptual, "features") else None
+    free = torch.tensor([not s.is_fixed for s in proxy.space], dtype=torch.bool, device=device)
+    features = _target_features(proxy, perceptual, target)
     theta = starting_points(proxy, target, perceptual, restarts, search, seed, features).requires_grad_(True)
     opt = torch.optim.Adam([theta], lr=lr)
     for _ in range(steps):
@@ -80,11 +99,7 @@ def invert(proxy: nn.Module, target: Tensor, perceptual: nn.Module | None, resta
         with torch.no_grad():
             theta.clamp_(0.0, 1.0)
     theta = theta.detach().cpu()
-    real = torch.from_numpy(gen.render_batch(space.denormalize(theta.double().numpy()), proxy.res,
-                                             seed=proxy.seed)).unsqueeze(1).to(device)
-    with torch.no_grad():
-        best = int(matching_loss(real, target, perceptual, target_features=features).argmin())
-    return theta[best]
+    return theta[int(_real_losses(proxy, theta.double().numpy(), target, perceptual, features).argmin())]
 
 
 ORACLE_LIMIT = 4096  # discrete combinations the oracle scans at most (beyond: not run)
@@ -92,23 +107,7 @@ ORACLE_LIMIT = 4096  # discrete combinations the oracle scans at most (beyond: n
 
 def _discrete_grids(space) -> dict[int, np.ndarray]:
     """Column → every normalised value of its artist range, for the free discrete parameters."""
-    return {j: (np.arange(s.artist_low, s.artist_high + 1) - s.artist_low) / s.span
-            for j, s in enumerate(space) if s.kind != "float" and not s.is_fixed}
-
-
-def _real_losses(proxy: nn.Module, candidates: np.ndarray, target: Tensor, perceptual: nn.Module | None,
-                 batch: int = 64) -> Tensor:
-    """The matching loss of the *real* renders of normalised `candidates` [N, P]: shape [N]."""
-    gen, device = generators.get(proxy.generator), next(proxy.parameters()).device
-    target = target.to(device)
-    features = perceptual.features(target) if hasattr(perceptual, "features") else None
-    scores = []
-    with torch.no_grad():
-        for i in range(0, len(candidates), batch):
-            real = gen.render_batch(proxy.space.denormalize(candidates[i:i + batch]), proxy.res, seed=proxy.seed)
-            scores.append(matching_loss(torch.from_numpy(real).unsqueeze(1).to(device), target, perceptual,
-                                        target_features=features).cpu())
-    return torch.cat(scores)
+    return {j: s.integer_grid() for j, s in enumerate(space) if s.kind != "float" and not s.is_fixed}
 
 
 def discrete_oracle(proxy: nn.Module, theta: Tensor, target: Tensor, perceptual: nn.Module | None) -> Tensor | None:
@@ -119,7 +118,8 @@ def discrete_oracle(proxy: nn.Module, theta: Tensor, target: Tensor, perceptual:
         return None
     candidates = theta.double().numpy()[None].repeat(combinations, 0)
     candidates[:, list(grids)] = np.array(list(itertools.product(*grids.values())))
-    return torch.from_numpy(candidates[int(_real_losses(proxy, candidates, target, perceptual).argmin())]).float()
+    losses = _real_losses(proxy, candidates, target, perceptual, _target_features(proxy, perceptual, target))
+    return torch.from_numpy(candidates[int(losses.argmin())]).float()
 
 
 def integer_polish(proxy: nn.Module, theta: Tensor, target: Tensor, perceptual: nn.Module | None,
@@ -130,13 +130,14 @@ def integer_polish(proxy: nn.Module, theta: Tensor, target: Tensor, perceptual: 
     continuous estimates stay, each count is scanned in turn until a sweep changes nothing.
     """
     x = theta.double().numpy().copy()
-    best = float(_real_losses(proxy, x[None], target, perceptual)[0])
+    features = _target_features(proxy, perceptual, target)
+    best = float(_real_losses(proxy, x[None], target, perceptual, features)[0])
     for _ in range(sweeps):
         moved = False
         for j, values in _discrete_grids(proxy.space).items():
             candidates = x[None].repeat(len(values), 0)
             candidates[:, j] = values
-            losses = _real_losses(proxy, candidates, target, perceptual)
+            losses = _real_losses(proxy, candidates, target, perceptual, features)
             if float(losses.min()) < best:
                 best, x, moved = float(losses.min()), candidates[int(losses.argmin())].copy(), True
         if not moved:
