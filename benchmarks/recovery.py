@@ -35,7 +35,7 @@ import numpy as np
 import torch
 
 from diffproxy.export import render_maps
-from diffproxy.graph import Evaluator, load_graph
+from diffproxy.graph import Evaluator, Graph, load_graph
 from diffproxy.images import grid, load_image, save_png
 from diffproxy.optimize import get_preset, run
 from diffproxy.optimize.target import Target, load_target
@@ -44,13 +44,16 @@ from diffproxy.perceptual import load_backbone
 ROOT = Path(__file__).resolve().parent.parent
 PHOTOS = {"brick": "red_brick", "gravel": "paving_stones", "grass": "flagstones"}  # CC0 scikit-image photos
 # Benchmark names for a method run with preset changes: `ours_paper` is the paper's three stages alone.
-VARIANTS = {"ours_paper": ("ours", {"polish_radius": 0})}
+VARIANTS = {"ours_paper": ("ours", {"polish_radius": 0}),
+            "ours_ints": ("ours", {"polish_floats": 0, "polish_joint": 1, "polish_restart": False})}
 GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
           "flagstones")
 
 
-def synthetic_target(graph_name: str, index: int, res: int) -> tuple[Target, dict]:
-    """Sample every optimisable parameter from its prior (seed = index) and render with real generators."""
+def synthetic_target(graph_name: str, index: int, res: int) -> tuple[Target, dict, Graph]:
+    """Sample every optimisable parameter from its prior (seed = index) and render with real generators.
+
+    Returns the target, the generator parameters it was made with, and the graph holding them all."""
     graph = load_graph(ROOT / "graphs" / f"{graph_name}.json")
     graph.set_all_modes("real")
     ev = Evaluator(graph)
@@ -64,7 +67,7 @@ def synthetic_target(graph_name: str, index: int, res: int) -> tuple[Target, dic
     with torch.no_grad():
         img = render_maps(Evaluator(graph).maps(res=res), graph.normal_convention)
     truth = {nid: dict(graph.params(nid)) for nid in graph.generator_nodes()}
-    return Target(img, f"synthetic:{graph_name}:{index}", []), truth
+    return Target(img, f"synthetic:{graph_name}:{index}", []), truth, graph
 
 
 def _relative(source: str) -> str:
@@ -73,15 +76,15 @@ def _relative(source: str) -> str:
     return str(path.relative_to(ROOT)) if path.is_absolute() and path.is_relative_to(ROOT) else source
 
 
-def ints_exact(result, truth: dict) -> float | None:
+def ints_exact(graph: Graph, found: dict, truth: dict) -> float | None:
+    """The share of the generators' optimised integer parameters whose `found` value is the truth's."""
     hits, total = 0, 0
-    graph = result.graph
     for nid, params in truth.items():
         for name, value in params.items():
             spec = graph.nodes[nid].space[name]
             if spec.kind == "int" and name in graph.nodes[nid].optimize:
                 total += 1
-                hits += int(result.final_params[nid][name] == value)
+                hits += int(found[nid][name] == value)
     return hits / total if total else None
 
 
@@ -102,7 +105,7 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
             jobs.append((graph_name, str(path)))
     for graph_name, which in jobs:
         if isinstance(which, int):
-            target, truth = synthetic_target(graph_name, which, preset.res)
+            target, truth, _ = synthetic_target(graph_name, which, preset.res)
         else:
             target, truth = load_target(which, preset.res), {}
         ours_seconds = earlier.get((graph_name, _relative(target.source)))
@@ -120,7 +123,7 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
             rec = {"graph": graph_name, "target": _relative(target.source), "method": method, "seconds": seconds,
                    "feature": r.final_loss["feature"], "style": r.final_loss["style"],
                    "initial_feature": r.initial_loss["feature"], "initial_style": r.initial_loss["style"],
-                   "ints_exact": ints_exact(r, truth) if truth else None, "backbone": r.backbone,
+                   "ints_exact": ints_exact(r.graph, r.final_params, truth) if truth else None, "backbone": r.backbone,
                    "preset": preset.name}
             records.append(rec)
             print(json.dumps(rec), file=sys.stderr, flush=True)

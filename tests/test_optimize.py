@@ -18,7 +18,8 @@ from diffproxy.perceptual import load_backbone
 from graph_standins import standin_loader
 
 TINY = dataclasses.replace(get_preset("fast"), res=32, scales=(32,), stage1_steps=3, stage2_steps=4,
-                           stage3_steps=3, init_samples=6, init_batch=4, checkpoint_every=2)
+                           stage3_steps=3, init_samples=6, init_batch=4, checkpoint_every=2, polish_sweeps=1,
+                           polish_floats=3, polish_joint=64)
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +48,9 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "stage3"]
     assert r.stages["init_search"]["samples"] == TINY.init_samples
     assert r.stages["stage2"]["best_loss"] <= r.stages["stage2"]["initial_loss"]
-    assert r.stages["polish"]["best_loss"] <= r.stages["polish"]["initial_loss"]
+    polish = r.stages["polish"]
+    assert polish["best_loss"] <= polish["initial_loss"] and polish["best_loss"] == min(polish["start_losses"])
+    assert len(polish["start_losses"]) == 2          # from Stage II's result and from Stage I's state
     assert isinstance(r.final_params["bricks"]["bricks_x"], int)
     for f in ("graph.json", "report.html", "loss_history.csv", "result.json", "timings.json", "loss_curves.png",
               "renders/target.png", "renders/initial.png", "renders/stage2.png", "renders/final_tiled.png",
@@ -91,7 +94,7 @@ def test_cmaes_and_grid_baselines_run(target_png, backbone):
 
 
 def test_integer_polish_corrects_counts_a_little_off(backbone):
-    from diffproxy.optimize.methods import _coordinate_descent, _discrete_neighbours
+    from diffproxy.optimize.methods import _coordinate_descent
     from diffproxy.optimize.problem import Problem
 
     truth = load_graph("graphs/red_brick.json")
@@ -102,11 +105,32 @@ def test_integer_polish_corrects_counts_a_little_off(backbone):
     start.set_params("bricks", {"bricks_x": 5, "bricks_y": 18})
     problem = Problem(start, target, preset, backbone)
     theta = problem.evaluator.parameters()
-    found = _coordinate_descent(problem, theta, _discrete_neighbours(2), sweeps=3)
+    found = _coordinate_descent(problem, theta, radius=2, floats=0, sweeps=3)
     assert found["best_loss"] < found["initial_loss"]
     assert (start.params("bricks")["bricks_x"], start.params("bricks")["bricks_y"]) == (6, 16)
-    off = _coordinate_descent(problem, problem.evaluator.parameters(), _discrete_neighbours(1), sweeps=2)
+    off = _coordinate_descent(problem, problem.evaluator.parameters(), radius=1, floats=0, sweeps=2)
     assert off["best_loss"] == off["initial_loss"] and off["sweeps"] == 1   # at the optimum: one sweep, no move
+
+
+def test_polish_restart_keeps_the_better_start(backbone):
+    from diffproxy.optimize.methods import _best_of
+    from diffproxy.optimize.problem import Problem
+
+    starts = [load_graph("graphs/red_brick.json") for _ in range(2)]
+    starts[0].set_params("bricks", {"bricks_x": 5})
+    starts[1].set_params("bricks", {"bricks_x": 6})
+    problem = Problem(load_graph("graphs/red_brick.json"), torch.zeros(1, 3, 32, 32), TINY, backbone)
+
+    def search(_theta):   # a stand-in search that only scores where it starts: 6 columns is the optimum
+        loss = float(abs(problem.graph.params("bricks")["bricks_x"] - 6))
+        return {"best_loss": loss, "initial_loss": loss, "seconds": 0.5,
+                "history": [{"step": 0, "seconds": 0.0, "total": loss + 1}, {"step": 1, "seconds": 0.5, "total": loss}]}
+
+    out = _best_of(problem, starts, search)
+    assert problem.graph.params("bricks")["bricks_x"] == 6
+    assert out["best_start"] == 1 and out["start_losses"] == [1.0, 0.0] and out["best_loss"] == 0.0
+    assert [h["total"] for h in out["history"]] == [2.0, 1.0, 1.0, 0.0]     # best so far over both starts
+    assert [h["step"] for h in out["history"]] == [0, 1, 2, 3] and out["seconds"] == 1.0
 
 
 def test_ours_without_proxies_names_the_node_and_suggests_match(target_png, backbone):

@@ -24,6 +24,7 @@ import torch._dynamo  # noqa: F401  (torch.optim loads it on first use, seconds 
 from scipy.optimize import minimize
 from torch import nn
 
+from ..coordinate_descent import coordinate_descent
 from .loss import MaskLoss
 from .problem import MaskProblem, OutOfTime
 
@@ -171,15 +172,13 @@ def cmaes(problem: MaskProblem, *, seed: int = 0, **_: Any) -> str:
 
 def _discrete_sweep(problem: MaskProblem, x: np.ndarray, fx: float) -> tuple[np.ndarray, float]:
     """Every artist-range value of each discrete parameter in turn, the others held; the best is kept."""
-    for i in problem.discrete:
+    def others(i: int, value: float) -> np.ndarray:
         s = problem.space.specs[i]
         values = s.integer_grid()
-        values = values[np.rint(values * s.span) != np.rint(x[i] * s.span)]
-        candidates = np.tile(x, (len(values), 1))
-        candidates[:, i] = values
-        fs = problem.evaluate(candidates, "discrete")
-        if len(fs) and fs.min() < fx:
-            x, fx = candidates[int(fs.argmin())], float(fs.min())
+        return values[np.rint(values * s.span) != np.rint(value * s.span)]
+
+    x, fx, _ = coordinate_descent(x, [[i] for i in problem.discrete], others,
+                                  lambda candidates: problem.evaluate(candidates, "discrete"), fx, sweeps=1)
     return x, fx
 
 

@@ -1,12 +1,13 @@
 """The optimisation methods, each a sequence of stages over one `Problem`.
 
 `ours`: the paper's three stages (Stage I filters → init search + Stage II through the proxies →
-Stage III real generators), with one step of ours between II and III: the *integer polish*, a
-coordinate descent over the discrete generator parameters (their whole artist range, or within
-±`polish_radius`) from Stage II's rounded result, scored with the real generators. Why: Adam cannot
-cross from one integer's basin to another's, so a count Stage II leaves wrong stays wrong through
-Stage III, while the real generator tells the few dozen values of a count apart at the cost of a few
-dozen renders (benchmarks/recovery.py measures both, `ours` and `ours_paper`).
+Stage III real generators), with one step of ours between II and III: the *polish*, a coordinate
+descent over the generator parameters scored with the real generators: each node's counts jointly
+(their whole artist range, or within ±`polish_radius`), each continuous one over a coarse grid, from
+Stage II's rounded result and from Stage I's state, the better kept. Why: Adam cannot cross from
+one integer's basin to another's, so a count Stage II leaves wrong stays wrong through Stage III,
+while the real generator tells the few hundred count combinations apart at the cost of as many
+renders (benchmarks/recovery.py measures both, `ours` and `ours_paper`).
 
 `match`: filters only (MATch). `cmaes`: gradient-free CMA-ES over every parameter with the real
 generators. `grid`: proxy-free coordinate-descent grid search over the generator parameters
@@ -23,6 +24,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from ..coordinate_descent import coordinate_descent, joint_blocks, spec_values
 from ..graph import GraphParameters
 from .init_search import init_search
 from .problem import Problem
@@ -82,11 +84,11 @@ def ours(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> 
                 "seconds": time.perf_counter() - t0, "history": []}
 
     def polish() -> dict[str, Any]:
-        theta = problem.evaluator.parameters()
-        theta.project_()
         if p.polish_radius == 0 or not p.polish_sweeps:
             return {"stopped": "off in this preset", "history": [], "seconds": 0.0}
-        return _coordinate_descent(problem, theta, _discrete_neighbours(p.polish_radius), p.polish_sweeps)
+        starts = [problem.graph.copy()] + ([run.stage_graph("stage1")] if p.polish_restart else [])
+        return _best_of(problem, starts, lambda theta: _coordinate_descent(
+            problem, theta, p.polish_radius, p.polish_floats, p.polish_sweeps, p.polish_joint))
 
     return [
         ("stage1", lambda: _adam_stage(problem, run, "stage1", "real", "f", "style", p.stage1_steps,
@@ -150,63 +152,77 @@ def cmaes(problem: Problem, run: RunDir, seed: int, progress: bool, time_budget:
     return [("cmaes", stage)]
 
 
-def _coordinate_descent(problem: Problem, theta: GraphParameters, values: Callable[[int, Any, float], np.ndarray],
-                        sweeps: int) -> dict[str, Any]:
-    """Sweep θ_g one parameter at a time over `values(j, spec, x_j)` (normalised) with the real generators.
-
-    Each sweep keeps, per parameter, the value with the lowest Stage II objective; the search ends
-    early once a sweep changes nothing, and writes the best θ_g to the graph.
-    """
+def _coordinate_descent(problem: Problem, theta: GraphParameters, radius: int | None, floats: int, sweeps: int,
+                        joint_limit: int = 1) -> dict[str, Any]:
+    """Coordinate descent over θ_g with the real generators and the Stage II objective, from θ's values:
+    counts within `radius` (None: whole artist range; a node's counts jointly up to `joint_limit`
+    combinations), `floats` values per continuous parameter. Writes the best θ_g to the graph."""
     _set_generator_mode(problem, "real")
-    x = theta.theta_g.detach().clone()
+    like = theta.theta_g.detach()
+    specs = [r.spec for r in theta.refs_g]
+
+    def candidates(j: int, value: float) -> np.ndarray:
+        return spec_values(specs[j], value, radius, floats)
+
+    def score(trial: np.ndarray) -> np.ndarray:
+        t = torch.tensor(trial, dtype=like.dtype, device=like.device)
+        b = problem.preset.init_batch
+        return np.concatenate([_objective(problem, theta.replace(theta_g=t[i:i + b])) for i in range(0, len(t), b)])
+
+    x0 = like.cpu().double().numpy()
     t0 = time.perf_counter()
-    best_f = float(_objective(problem, theta.replace(theta_g=x[None]))[0])
-    history = [{"step": 0, "seconds": 0.0, "total": best_f}]
-    initial, done = best_f, 0
-    while done < sweeps:
-        done, moved = done + 1, False
-        for j, ref in enumerate(theta.refs_g):
-            grid_vals = values(j, ref.spec, float(x[j]))
-            if not len(grid_vals):
-                continue
-            cand = x[None].repeat(len(grid_vals), 1)
-            cand[:, j] = torch.tensor(grid_vals, dtype=x.dtype)
-            fs = np.concatenate([_objective(problem, theta.replace(theta_g=cand[i:i + problem.preset.init_batch]))
-                                 for i in range(0, len(cand), problem.preset.init_batch)])
-            if fs.min() < best_f:
-                best_f, x, moved = float(fs.min()), cand[int(fs.argmin())].clone(), True
-            history.append({"step": len(history), "seconds": time.perf_counter() - t0, "total": best_f})
-        if not moved:
-            break
-    theta.replace(theta_g=x).write_to(problem.graph)
-    return {"best_loss": best_f, "initial_loss": initial, "steps": len(history) - 1,
+    initial = float(score(x0[None])[0])
+    history = [{"step": 0, "seconds": 0.0, "total": initial}]
+
+    def log(best: float) -> None:
+        history.append({"step": len(history), "seconds": time.perf_counter() - t0, "total": best})
+
+    blocks = joint_blocks(specs, [r.node for r in theta.refs_g], [len(candidates(j, v)) for j, v in enumerate(x0)],
+                          joint_limit)
+    x, best, done = coordinate_descent(x0, blocks, candidates, score, initial, sweeps, log)
+    theta.replace(theta_g=torch.tensor(x, dtype=like.dtype, device=like.device)).write_to(problem.graph)
+    return {"best_loss": best, "initial_loss": initial, "steps": len(history) - 1,
             "seconds": time.perf_counter() - t0, "sweeps": done, "history": history}
 
 
-def _discrete_neighbours(radius: int | None) -> Callable[[int, Any, float], np.ndarray]:
-    """Values within `radius` of the current one (None: all), for integer, choice and bool parameters."""
-    def values(_j: int, s: Any, x: float) -> np.ndarray:
-        if s.kind == "float" or s.is_fixed:
-            return np.empty(0)
-        if radius is None:
-            return s.integer_grid()
-        now = round(s.artist_low + x * s.span)
-        return s.integer_grid(now - radius, now + radius)
-    return values
+def _best_of(problem: Problem, starts: list, search: Callable[[GraphParameters], dict[str, Any]]) -> dict[str, Any]:
+    """Run `search` from each start graph's parameters and keep the lowest result in the graph.
+
+    Why: a count that Stage II leaves at a harmonic (28 rows of alternating height for 14) is a local
+    optimum that one-block moves cannot leave; Stage I's state (generators as the artist set them)
+    is a second start that often lies in the right basin. History is best-so-far over the starts.
+    """
+    best: tuple[float, dict, dict] | None = None
+    history: list[dict[str, Any]] = []
+    seconds, seen = 0.0, []
+    for start in starts:
+        for nid in problem.graph.order:
+            problem.graph.set_params(nid, start.params(nid))
+        theta = problem.evaluator.parameters()
+        theta.project_()
+        out = search(theta)
+        floor = best[0] if best else math.inf
+        history += [{**h, "step": len(history) + i, "seconds": seconds + h["seconds"], "total": min(h["total"], floor)}
+                    for i, h in enumerate(out["history"])]
+        seconds += out["seconds"]
+        if best is None or out["best_loss"] < best[0]:
+            best = (out["best_loss"], {nid: dict(problem.graph.params(nid)) for nid in problem.graph.order},
+                    {**out, "best_start": len(seen)})
+        seen.append(out["best_loss"])
+    _, params, out = best
+    for nid, values in params.items():
+        problem.graph.set_params(nid, values)
+    return {**out, "initial_loss": history[0]["total"], "seconds": seconds, "steps": len(history) - 1,
+            "start_losses": seen, "history": history}
 
 
 def grid(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> list[tuple[str, Callable]]:
     p = problem.preset
 
-    def values(_j: int, s: Any, _x: float) -> np.ndarray:
-        if s.kind == "int":
-            return s.integer_grid()
-        return np.linspace(0.0, 1.0, p.grid_values)
-
     def search() -> dict[str, Any]:
         theta = problem.evaluator.parameters()
         theta.project_()
-        return _coordinate_descent(problem, theta, values, p.grid_sweeps)
+        return _coordinate_descent(problem, theta, None, p.grid_values, p.grid_sweeps)
 
     return [
         ("stage1", lambda: _adam_stage(problem, run, "stage1", "real", "f", "style", p.stage1_steps,

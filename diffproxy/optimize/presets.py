@@ -31,8 +31,11 @@ class OptimizePreset:
     cmaes_seconds: float = 900.0    # the gradient-free baseline's default time budget
     grid_sweeps: int = 5            # coordinate-descent grid baseline: sweeps over θ_g …
     grid_values: int = 101          # … and values tried per continuous parameter
-    polish_radius: int | None = None  # `ours`' integer polish: values tried on each side (None = the
-    polish_sweeps: int = 3            # whole artist range, 0 = off), in at most this many sweeps
+    polish_radius: int | None = None  # `ours`' polish: count values tried on each side (None = the
+    polish_sweeps: int = 3            # whole artist range, 0 = off), in at most this many sweeps,
+    polish_floats: int = 11           # and values tried per continuous generator parameter (0 = none);
+    polish_joint: int = 1024          # a node's counts are scanned jointly up to this many combinations;
+    polish_restart: bool = True       # also polish from Stage I's state, keep the better
 
     def to_json(self) -> dict:
         return asdict(self)

@@ -25,6 +25,7 @@ import torch
 from torch import Tensor, nn
 
 from .. import generators
+from ..coordinate_descent import coordinate_descent
 from .evaluate import HELD_OUT_SEED, held_out_set
 
 RESTART_SEED = 2 ** 41 + 3  # also disjoint from training seeds, and from the held-out targets
@@ -129,19 +130,15 @@ def integer_polish(proxy: nn.Module, theta: Tensor, target: Tensor, perceptual: 
     The optimiser's polish step (`diffproxy.optimize.methods`) on a single generator: the proxy's
     continuous estimates stay, each count is scanned in turn until a sweep changes nothing.
     """
-    x = theta.double().numpy().copy()
+    x = theta.double().numpy()
     features = _target_features(proxy, perceptual, target)
-    best = float(_real_losses(proxy, x[None], target, perceptual, features)[0])
-    for _ in range(sweeps):
-        moved = False
-        for j, values in _discrete_grids(proxy.space).items():
-            candidates = x[None].repeat(len(values), 0)
-            candidates[:, j] = values
-            losses = _real_losses(proxy, candidates, target, perceptual, features)
-            if float(losses.min()) < best:
-                best, x, moved = float(losses.min()), candidates[int(losses.argmin())].copy(), True
-        if not moved:
-            break
+
+    def score(candidates: np.ndarray) -> np.ndarray:
+        return _real_losses(proxy, candidates, target, perceptual, features)
+
+    grids = _discrete_grids(proxy.space)
+    x, _, _ = coordinate_descent(x, [[j] for j in grids], lambda j, _v: grids[j], score, float(score(x[None])[0]),
+                                 sweeps)
     return torch.from_numpy(x).float()
 
 
