@@ -112,6 +112,23 @@ def test_integer_polish_corrects_counts_a_little_off(backbone):
     assert off["best_loss"] == off["initial_loss"] and off["sweeps"] == 1   # at the optimum: one sweep, no move
 
 
+def test_the_polish_can_score_at_a_coarser_resolution(backbone):
+    from diffproxy.optimize.methods import _objective
+    from diffproxy.optimize.problem import Problem
+
+    truth = load_graph("graphs/red_brick.json")
+    problem = Problem(truth, torch.zeros(1, 3, 32, 32), TINY, backbone)
+    target = problem.render()
+    problem = Problem(load_graph("graphs/red_brick.json"), target, TINY, backbone)
+    assert problem.loss_at(None) == (problem.loss, 32) and problem.loss_at(64)[1] == 32
+    coarse, res = problem.loss_at(16)
+    assert res == 16 and coarse.target.shape == (1, 3, 16, 16) and problem.loss_at(16)[0] is coarse
+    theta = problem.evaluator.parameters()
+    wrong = theta.replace(theta_g=torch.stack([theta.theta_g, theta.theta_g.clone().fill_(0.9)]))
+    full, small = _objective(problem, wrong), _objective(problem, wrong, 16)
+    assert full[0] < 1e-3 and full[1] > full[0] and small[1] > 2 * small[0]   # both rank the truth first
+
+
 def test_polish_restart_keeps_the_better_start(backbone):
     from diffproxy.optimize.methods import _best_of
     from diffproxy.optimize.problem import Problem

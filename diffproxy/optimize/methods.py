@@ -88,7 +88,8 @@ def ours(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> 
             return {"stopped": "off in this preset", "history": [], "seconds": 0.0}
         starts = [problem.graph.copy()] + ([run.stage_graph("stage1")] if p.polish_restart else [])
         return _best_of(problem, starts, lambda theta: _coordinate_descent(
-            problem, theta, p.polish_radius, p.polish_floats, p.polish_sweeps, p.polish_joint))
+            problem, theta, p.polish_radius, p.polish_floats, p.polish_sweeps, p.polish_joint, progress,
+            res=p.polish_res))
 
     return [
         ("stage1", lambda: _adam_stage(problem, run, "stage1", "real", "f", "style", p.stage1_steps,
@@ -109,10 +110,12 @@ def match(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) ->
                                           None, progress))]
 
 
-def _objective(problem: Problem, theta: GraphParameters) -> np.ndarray:
-    """Stage II's loss for a batch of parameter sets (no gradients), one value per row."""
+def _objective(problem: Problem, theta: GraphParameters, res: int | None = None) -> np.ndarray:
+    """Stage II's loss for a batch of parameter sets (no gradients), one value per row, at `res`
+    (None: the preset's resolution and scales)."""
+    loss, res = problem.loss_at(res)
     with torch.no_grad():
-        t = problem.loss.terms(problem.render(theta), reduction="none")
+        t = loss.terms(problem.render(theta, res), reduction="none")
     return (t["feature"] + problem.preset.style_weight * t["style"]).cpu().numpy()
 
 
@@ -153,10 +156,12 @@ def cmaes(problem: Problem, run: RunDir, seed: int, progress: bool, time_budget:
 
 
 def _coordinate_descent(problem: Problem, theta: GraphParameters, radius: int | None, floats: int, sweeps: int,
-                        joint_limit: int = 1) -> dict[str, Any]:
-    """Coordinate descent over θ_g with the real generators and the Stage II objective, from θ's values:
-    counts within `radius` (None: whole artist range; a node's counts jointly up to `joint_limit`
-    combinations), `floats` values per continuous parameter. Writes the best θ_g to the graph."""
+                        joint_limit: int = 1, progress: bool = False, desc: str = "polish",
+                        res: int | None = None) -> dict[str, Any]:
+    """Coordinate descent over θ_g with the real generators and the Stage II objective (at `res`), from
+    θ's values: counts within `radius` (None: whole artist range; a node's counts jointly up to
+    `joint_limit` combinations), `floats` values per continuous parameter. Writes the best θ_g to
+    the graph."""
     _set_generator_mode(problem, "real")
     like = theta.theta_g.detach()
     specs = [r.spec for r in theta.refs_g]
@@ -167,19 +172,24 @@ def _coordinate_descent(problem: Problem, theta: GraphParameters, radius: int | 
     def score(trial: np.ndarray) -> np.ndarray:
         t = torch.tensor(trial, dtype=like.dtype, device=like.device)
         b = problem.preset.init_batch
-        return np.concatenate([_objective(problem, theta.replace(theta_g=t[i:i + b])) for i in range(0, len(t), b)])
+        return np.concatenate([_objective(problem, theta.replace(theta_g=t[i:i + b]), res) for i in range(0, len(t), b)])
 
     x0 = like.cpu().double().numpy()
     t0 = time.perf_counter()
     initial = float(score(x0[None])[0])
     history = [{"step": 0, "seconds": 0.0, "total": initial}]
 
-    def log(best: float) -> None:
-        history.append({"step": len(history), "seconds": time.perf_counter() - t0, "total": best})
-
     blocks = joint_blocks(specs, [r.node for r in theta.refs_g], [len(candidates(j, v)) for j, v in enumerate(x0)],
                           joint_limit)
+    bar = tqdm(total=sweeps * len(blocks), desc=desc, disable=not progress, leave=False, unit="block")
+
+    def log(best: float) -> None:
+        history.append({"step": len(history), "seconds": time.perf_counter() - t0, "total": best})
+        bar.update()
+        bar.set_postfix(best=f"{best:.4f}")
+
     x, best, done = coordinate_descent(x0, blocks, candidates, score, initial, sweeps, log)
+    bar.close()
     theta.replace(theta_g=torch.tensor(x, dtype=like.dtype, device=like.device)).write_to(problem.graph)
     return {"best_loss": best, "initial_loss": initial, "steps": len(history) - 1,
             "seconds": time.perf_counter() - t0, "sweeps": done, "history": history}
@@ -222,7 +232,8 @@ def grid(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> 
     def search() -> dict[str, Any]:
         theta = problem.evaluator.parameters()
         theta.project_()
-        return _coordinate_descent(problem, theta, None, p.grid_values, p.grid_sweeps)
+        return _coordinate_descent(problem, theta, None, p.grid_values, p.grid_sweeps, progress=progress,
+                                   desc="grid")
 
     return [
         ("stage1", lambda: _adam_stage(problem, run, "stage1", "real", "f", "style", p.stage1_steps,

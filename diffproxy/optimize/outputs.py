@@ -22,7 +22,7 @@ if TYPE_CHECKING:
     from .target import Target
 
 STAGE_TITLES = {"initial": "initial", "stage1": "after Stage I", "init_search": "after init search",
-                "stage2": "after Stage II (proxies)", "polish": "after integer polish",
+                "stage2": "after Stage II (proxies)", "polish": "after the polish (real generators)",
                 "stage3": "after Stage III (final)", "match": "MATch (final)",
                 "cmaes": "CMA-ES (final)", "grid": "grid search"}
 

@@ -35,20 +35,23 @@ class OptimizePreset:
     polish_sweeps: int = 3            # whole artist range, 0 = off), in at most this many sweeps,
     polish_floats: int = 11           # and values tried per continuous generator parameter (0 = none);
     polish_joint: int = 1024          # a node's counts are scanned jointly up to this many combinations;
-    polish_restart: bool = True       # also polish from Stage I's state, keep the better
+    polish_restart: bool = True       # also polish from Stage I's state, keep the better;
+    polish_res: int | None = None     # the polish scores at this resolution (None: the preset's)
 
     def to_json(self) -> dict:
         return asdict(self)
 
 
 PRESETS = {
+    # Paper: the published schedule; the polish (ours) scores its hundreds of renders at 128².
     "paper": OptimizePreset("paper", res=256, scales=(256, 128, 64), stage1_steps=300, stage2_steps=1000,
-                            stage3_steps=300, init_samples=500, init_batch=25),
-    # Fast: 128² and one fewer scale, 4–6× fewer steps and a 5× smaller init search. Trades the
-    # finest detail and some robustness against local minima for minutes on 2 CPU cores.
+                            stage3_steps=300, init_samples=500, init_batch=25, polish_res=128),
+    # Fast: 128² and one fewer scale, 4–6× fewer steps and a 5× smaller init search, the polish
+    # scored at 64². Trades the finest detail and some robustness against local minima for minutes
+    # on 2 CPU cores.
     "fast": OptimizePreset("fast", res=128, scales=(128, 64), stage1_steps=40, stage2_steps=150,
                            stage3_steps=40, init_samples=100, init_batch=25, halve_every=50,
-                           checkpoint_every=10, cmaes_seconds=60.0, grid_sweeps=2, grid_values=11),
+                           checkpoint_every=10, cmaes_seconds=60.0, grid_sweeps=2, grid_values=11, polish_res=64),
     # Quick: the CPU proxies' own resolution (64²) at one scale, for benchmarks over many targets;
     # about 5× cheaper per step than fast, at the price of everything finer than 64² pixels.
     "quick": OptimizePreset("quick", res=64, scales=(64,), stage1_steps=30, stage2_steps=100,

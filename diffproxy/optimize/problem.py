@@ -21,6 +21,19 @@ class Problem:
         self.device = torch.device(device)
         self.evaluator = Evaluator(graph, proxy_loader=proxy_loader, device=self.device)
         self.loss = MaterialLoss(backbone.to(self.device), target.to(self.device), preset.res, preset.scales)
+        self._backbone = backbone
+        self._coarse: dict[int, MaterialLoss] = {}
+
+    def loss_at(self, res: int | None) -> tuple[MaterialLoss, int]:
+        """The loss at `res` (one scale, target area-averaged down) and that resolution; the run's own
+        loss for None or the preset's resolution. Why: a discrete scan renders hundreds of candidates,
+        and ranking counts needs far fewer pixels than fitting the filters does."""
+        if res is None or res >= self.preset.res:
+            return self.loss, self.preset.res
+        if res not in self._coarse:
+            small = torch.nn.functional.interpolate(self.loss.target, size=(res, res), mode="area")
+            self._coarse[res] = MaterialLoss(self._backbone, small, res, (res,))
+        return self._coarse[res], res
 
     def render(self, theta: GraphParameters | None = None, res: int | None = None) -> torch.Tensor:
         """The flash-lit render [B, 3, R, R] at `res` (default: the preset's)."""
