@@ -139,8 +139,9 @@ def cmaes_time_ratio(root: Path, records: list[dict]) -> list[dict]:
     """Per target, both ways round, on the Stage II objective (feature + α·style, real generators):
 
     when CMA-ES first reached ours' final loss, as a multiple of ours' wall time (None: never,
-    within its budget of ours' time); and when ours' real-generator loss (known from its integer
-    polish on: polish and Stage III steps, seconds counted from the start of its run) first reached
+    within its budget of ours' time); and when ours' real-generator loss (known from its polish on:
+    polish and Stage III steps, Stage III's alone where the polish scores at a coarser resolution;
+    seconds counted from the start of its run) first reached
     CMA-ES's final loss, as a fraction of CMA-ES's time (None: never).
     """
     out = []
@@ -150,7 +151,8 @@ def cmaes_time_ratio(root: Path, records: list[dict]) -> list[dict]:
     for (graph, target), rs in by_target.items():
         if "ours" not in rs or "cmaes" not in rs:
             continue
-        alpha = get_preset(rs["ours"].get("preset", "fast")).style_weight
+        preset = get_preset(rs["ours"].get("preset", "fast"))
+        alpha = preset.style_weight
         goal = rs["ours"]["feature"] + alpha * rs["ours"]["style"]
         history = [{"seconds": float(h["seconds"]), "total": float(h["total"])}
                    for h in _history(root, rs["cmaes"], ("cmaes",))]
@@ -158,7 +160,8 @@ def cmaes_time_ratio(root: Path, records: list[dict]) -> list[dict]:
         cmaes_final = history[-1]["total"] if history else None
         ours_real = [(float(h["seconds"]), float(h["total"]) if h["stage"] == "polish"
                       else float(h["feature"]) + alpha * float(h["style"]))
-                     for h in _history(root, rs["ours"], ("polish", "stage3"))]
+                     for h in _history(root, rs["ours"], ("polish", "stage3") if preset.polish_res in (None, preset.res)
+                                       else ("stage3",))]
         ours_real.append((rs["ours"]["seconds"], goal))
         ours_reached = (next((t for t, v in ours_real if v <= cmaes_final), None)
                         if cmaes_final is not None else None)
