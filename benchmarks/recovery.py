@@ -76,16 +76,16 @@ def _relative(source: str) -> str:
     return str(path.relative_to(ROOT)) if path.is_absolute() and path.is_relative_to(ROOT) else source
 
 
+def optimised_ints(graph: Graph) -> list[tuple[str, str]]:
+    """(node, parameter) of every integer generator parameter the graph optimises: what `ints_exact` scores."""
+    return [(nid, name) for nid in graph.generator_nodes() for name in graph.params(nid)
+            if graph.nodes[nid].space[name].kind == "int" and name in graph.nodes[nid].optimize]
+
+
 def ints_exact(graph: Graph, found: dict, truth: dict) -> float | None:
     """The share of the generators' optimised integer parameters whose `found` value is the truth's."""
-    hits, total = 0, 0
-    for nid, params in truth.items():
-        for name, value in params.items():
-            spec = graph.nodes[nid].space[name]
-            if spec.kind == "int" and name in graph.nodes[nid].optimize:
-                total += 1
-                hits += int(found[nid][name] == value)
-    return hits / total if total else None
+    hits = [found[nid][name] == truth[nid][name] for nid, name in optimised_ints(graph)]
+    return sum(hits) / len(hits) if hits else None
 
 
 def run_jobs(args: argparse.Namespace) -> list[dict]:

@@ -27,7 +27,7 @@ from diffproxy.optimize.methods import _coordinate_descent
 from diffproxy.optimize.problem import Problem
 from diffproxy.perceptual import load_backbone
 
-from recovery import GRAPHS, ROOT, ints_exact, synthetic_target
+from recovery import GRAPHS, ROOT, ints_exact, optimised_ints, synthetic_target
 
 
 def main(argv=None) -> int:
@@ -47,11 +47,10 @@ def main(argv=None) -> int:
         defaults = load_graph(ROOT / "graphs" / f"{graph_name}.json")
         for index in range(args.targets):
             target, truth, graph = synthetic_target(graph_name, index, preset.res)
+            counts = optimised_ints(graph)
             if args.start == "default":
-                for nid, params in truth.items():
-                    node = graph.nodes[nid]
-                    graph.set_params(nid, {k: defaults.params(nid)[k] for k in params
-                                           if node.space[k].kind == "int" and k in node.optimize})
+                for nid, name in counts:
+                    graph.set_params(nid, {name: defaults.params(nid)[name]})
             problem = Problem(graph, target.image, preset, backbone)
             theta = problem.evaluator.parameters()
             theta.project_()
@@ -59,8 +58,7 @@ def main(argv=None) -> int:
             found = {nid: dict(graph.params(nid)) for nid in truth}
             rec = {"graph": graph_name, "target": target.source, "ints_exact": ints_exact(graph, found, truth),
                    "loss": out["best_loss"], "sweeps": out["sweeps"], "seconds": out["seconds"],
-                   "counts": {f"{nid}.{k}": [truth[nid][k], found[nid][k]] for nid in truth for k in truth[nid]
-                              if graph.nodes[nid].space[k].kind == "int" and k in graph.nodes[nid].optimize}}
+                   "counts": {f"{nid}.{k}": [truth[nid][k], found[nid][k]] for nid, k in counts}}
             records.append(rec)
             print(json.dumps(rec), file=sys.stderr, flush=True)
     scored = [r["ints_exact"] for r in records if r["ints_exact"] is not None]

@@ -25,7 +25,7 @@ import torch
 from tqdm import tqdm
 
 from ..coordinate_descent import coordinate_descent, joint_blocks, spec_values
-from ..graph import GraphParameters
+from ..graph import Graph, GraphParameters
 from .init_search import init_search
 from .problem import Problem
 from .rundir import RunDir
@@ -195,7 +195,7 @@ def _coordinate_descent(problem: Problem, theta: GraphParameters, radius: int | 
             "seconds": time.perf_counter() - t0, "sweeps": done, "history": history}
 
 
-def _best_of(problem: Problem, starts: list, search: Callable[[GraphParameters], dict[str, Any]]) -> dict[str, Any]:
+def _best_of(problem: Problem, starts: list[Graph], search: Callable[[GraphParameters], dict[str, Any]]) -> dict[str, Any]:
     """Run `search` from each start graph's parameters and keep the lowest result in the graph.
 
     Why: a count that Stage II leaves at a harmonic (28 rows of alternating height for 14) is a local
