@@ -16,7 +16,8 @@ defaults. Every method is scored with one loss definition (`MaterialLoss` featur
 preset's scales, real generators); `ints_exact` is the share of the generators' integer parameters
 recovered exactly. `cmaes` gets the wall time `ours` took on the same target (in this run, or in the
 `--ours-time-from` outputs of an earlier one). `ours_paper` is ours without its integer polish (the
-paper's three stages alone). `--photos` adds the CC0 scikit-image brick, gravel and grass photos as
+paper's three stages alone), `ours_joint` ours without the polish's one-at-a-time scans, `ours_ints`
+the first polish (each count alone, from Stage II's result only). `--photos` adds the CC0 scikit-image brick, gravel and grass photos as
 targets (for red_brick, paving_stones and flagstones).
 """
 
@@ -45,7 +46,8 @@ ROOT = Path(__file__).resolve().parent.parent
 PHOTOS = {"brick": "red_brick", "gravel": "paving_stones", "grass": "flagstones"}  # CC0 scikit-image photos
 # Benchmark names for a method run with preset changes: `ours_paper` is the paper's three stages alone.
 VARIANTS = {"ours_paper": ("ours", {"polish_radius": 0}),
-            "ours_ints": ("ours", {"polish_floats": 0, "polish_joint": 1, "polish_restart": False})}
+            "ours_joint": ("ours", {"polish_joint": (1024,)}),
+            "ours_ints": ("ours", {"polish_floats": 0, "polish_joint": (1,), "polish_restart": False})}
 GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
           "flagstones")
 

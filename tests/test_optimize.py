@@ -19,7 +19,7 @@ from graph_standins import standin_loader
 
 TINY = dataclasses.replace(get_preset("fast"), res=32, scales=(32,), stage1_steps=3, stage2_steps=4,
                            stage3_steps=3, init_samples=6, init_batch=4, checkpoint_every=2, polish_sweeps=1,
-                           polish_floats=3, polish_joint=64)
+                           polish_floats=3, polish_joint=(64, 1))
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +50,7 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     assert r.stages["stage2"]["best_loss"] <= r.stages["stage2"]["initial_loss"]
     polish = r.stages["polish"]
     assert polish["best_loss"] <= polish["initial_loss"] and polish["best_loss"] == min(polish["start_losses"])
-    assert len(polish["start_losses"]) == 2          # from Stage II's result and from Stage I's state
+    assert len(polish["start_losses"]) == 4    # from Stage II's result and Stage I's state, joint and single
     assert isinstance(r.final_params["bricks"]["bricks_x"], int)
     for f in ("graph.json", "report.html", "loss_history.csv", "result.json", "timings.json", "loss_curves.png",
               "renders/target.png", "renders/initial.png", "renders/stage2.png", "renders/final_tiled.png",
@@ -143,7 +143,7 @@ def test_polish_restart_keeps_the_better_start(backbone):
         return {"best_loss": loss, "initial_loss": loss, "seconds": 0.5,
                 "history": [{"step": 0, "seconds": 0.0, "total": loss + 1}, {"step": 1, "seconds": 0.5, "total": loss}]}
 
-    out = _best_of(problem, starts, search)
+    out = _best_of(problem, [(start, search) for start in starts])
     assert problem.graph.params("bricks")["bricks_x"] == 6
     assert out["best_start"] == 1 and out["start_losses"] == [1.0, 0.0] and out["best_loss"] == 0.0
     assert [h["total"] for h in out["history"]] == [2.0, 1.0, 1.0, 0.0]     # best so far over both starts

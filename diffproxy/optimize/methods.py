@@ -3,11 +3,11 @@
 `ours`: the paper's three stages (Stage I filters → init search + Stage II through the proxies →
 Stage III real generators), with one step of ours between II and III: the *polish*, a coordinate
 descent over the generator parameters scored with the real generators: each node's counts jointly
-(their whole artist range, or within ±`polish_radius`), each continuous one over a coarse grid, from
-Stage II's rounded result and from Stage I's state, the better kept. Why: Adam cannot cross from
-one integer's basin to another's, so a count Stage II leaves wrong stays wrong through Stage III,
-while the real generator tells the few hundred count combinations apart at the cost of as many
-renders (benchmarks/recovery.py measures both, `ours` and `ours_paper`).
+(their whole artist range, or within ±`polish_radius`) and again one at a time, each continuous one
+over a coarse grid, from Stage II's rounded result and from Stage I's state, the best kept. Why:
+Adam cannot cross from one integer's basin to another's, so a count Stage II leaves wrong stays
+wrong through Stage III, while the real generator tells the few hundred count combinations apart at
+the cost of as many renders (benchmarks/recovery.py measures both, `ours` and `ours_paper`).
 
 `match`: filters only (MATch). `cmaes`: gradient-free CMA-ES over every parameter with the real
 generators. `grid`: proxy-free coordinate-descent grid search over the generator parameters
@@ -16,6 +16,7 @@ between two filter stages (Li et al. 2023).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from typing import Any, Callable
@@ -87,9 +88,9 @@ def ours(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> 
         if p.polish_radius == 0 or not p.polish_sweeps:
             return {"stopped": "off in this preset", "history": [], "seconds": 0.0}
         starts = [problem.graph.copy()] + ([run.stage_graph("stage1")] if p.polish_restart else [])
-        return _best_of(problem, starts, lambda theta: _coordinate_descent(
-            problem, theta, p.polish_radius, p.polish_floats, p.polish_sweeps, p.polish_joint, progress,
-            res=p.polish_res))
+        return _best_of(problem, [(start, functools.partial(
+            _coordinate_descent, problem, radius=p.polish_radius, floats=p.polish_floats, sweeps=p.polish_sweeps,
+            joint_limit=joint, progress=progress, res=p.polish_res)) for start in starts for joint in p.polish_joint])
 
     return [
         ("stage1", lambda: _adam_stage(problem, run, "stage1", "real", "f", "style", p.stage1_steps,
@@ -195,17 +196,20 @@ def _coordinate_descent(problem: Problem, theta: GraphParameters, radius: int | 
             "seconds": time.perf_counter() - t0, "sweeps": done, "history": history}
 
 
-def _best_of(problem: Problem, starts: list[Graph], search: Callable[[GraphParameters], dict[str, Any]]) -> dict[str, Any]:
-    """Run `search` from each start graph's parameters and keep the lowest result in the graph.
+def _best_of(problem: Problem, starts: list[tuple[Graph, Callable[[GraphParameters], dict[str, Any]]]]
+             ) -> dict[str, Any]:
+    """Run each search from its start graph's parameters and keep the lowest result in the graph.
 
     Why: a count that Stage II leaves at a harmonic (28 rows of alternating height for 14) is a local
     optimum that one-block moves cannot leave; Stage I's state (generators as the artist set them)
-    is a second start that often lies in the right basin. History is best-so-far over the starts.
+    is a second start that often lies in the right basin, and the joint and one-at-a-time scans
+    take different paths from one start (each finds optima the other misses). History is
+    best-so-far over the starts.
     """
     best: tuple[float, dict, dict] | None = None
     history: list[dict[str, Any]] = []
     seconds, seen = 0.0, []
-    for start in starts:
+    for start, search in starts:
         for nid in problem.graph.order:
             problem.graph.set_params(nid, start.params(nid))
         theta = problem.evaluator.parameters()

@@ -34,8 +34,8 @@ class OptimizePreset:
     polish_radius: int | None = None  # `ours`' polish: count values tried on each side (None = the
     polish_sweeps: int = 3            # whole artist range, 0 = off), in at most this many sweeps,
     polish_floats: int = 11           # and values tried per continuous generator parameter (0 = none);
-    polish_joint: int = 1024          # a node's counts are scanned jointly up to this many combinations;
-    polish_restart: bool = True       # also polish from Stage I's state, keep the better;
+    polish_joint: tuple[int, ...] = (1024, 1)  # one scan per joint limit (a node's counts jointly up to
+    polish_restart: bool = True       # that many combinations; 1: one at a time); also from Stage I's state;
     polish_res: int | None = None     # the polish scores at this resolution (None: the preset's)
 
     def to_json(self) -> dict:
@@ -53,9 +53,10 @@ PRESETS = {
                            stage3_steps=40, init_samples=100, init_batch=25, halve_every=50,
                            checkpoint_every=10, cmaes_seconds=60.0, grid_sweeps=2, grid_values=11, polish_res=64),
     # Quick: the CPU proxies' own resolution (64²) at one scale, for benchmarks over many targets;
-    # about 5× cheaper per step than fast, at the price of everything finer than 64² pixels.
+    # about 5× cheaper per step than fast, at the price of everything finer than 64² pixels. Stage III
+    # runs until its style loss has levelled off (about 130 steps at lr 0.002 on the recovery targets).
     "quick": OptimizePreset("quick", res=64, scales=(64,), stage1_steps=30, stage2_steps=100,
-                            stage3_steps=30, init_samples=100, init_batch=25, halve_every=40,
+                            stage3_steps=130, init_samples=100, init_batch=25, halve_every=40,
                             checkpoint_every=10, cmaes_seconds=30.0, grid_sweeps=2, grid_values=11),
 }
 
