@@ -17,8 +17,8 @@ preset's scales, real generators); `ints_exact` is the share of the generators' 
 recovered exactly. `cmaes` gets the wall time `ours` took on the same target (in this run, or in the
 `--ours-time-from` outputs of an earlier one). `ours_paper` is ours without its integer polish (the
 paper's three stages alone), `ours_joint` ours without the polish's one-at-a-time scans, `ours_ints`
-the first polish (each count alone, from Stage II's result only). `--photos` adds the CC0 scikit-image brick, gravel and grass photos as
-targets (for red_brick, paving_stones and flagstones).
+the first polish (each count alone, from Stage II's result only). `--photos` adds the CC0
+scikit-image brick, gravel and grass photos as targets (for red_brick, paving_stones and flagstones).
 """
 
 from __future__ import annotations

@@ -204,7 +204,8 @@ def _best_of(problem: Problem, starts: list[tuple[Graph, Callable[[GraphParamete
     optimum that one-block moves cannot leave; Stage I's state (generators as the artist set them)
     is a second start that often lies in the right basin, and the joint and one-at-a-time scans
     take different paths from one start (each finds optima the other misses). History is
-    best-so-far over the starts.
+    best-so-far over the starts; `start_losses` and `best_start` follow the order of `starts`
+    (in the polish: each start graph's joint scan, then its one-at-a-time scan).
     """
     best: tuple[float, dict, dict] | None = None
     history: list[dict[str, Any]] = []

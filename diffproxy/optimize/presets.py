@@ -34,8 +34,9 @@ class OptimizePreset:
     polish_radius: int | None = None  # `ours`' polish: count values tried on each side (None = the
     polish_sweeps: int = 3            # whole artist range, 0 = off), in at most this many sweeps,
     polish_floats: int = 11           # and values tried per continuous generator parameter (0 = none);
-    polish_joint: tuple[int, ...] = (1024, 1)  # one scan per joint limit (a node's counts jointly up to
-    polish_restart: bool = True       # that many combinations; 1: one at a time); also from Stage I's state;
+    polish_joint: tuple[int, ...] = (1024, 1)  # one scan per limit: a node's counts jointly up to that
+                                      # many combinations (1: one count at a time);
+    polish_restart: bool = True       # every scan also from Stage I's state; the lowest result is kept;
     polish_res: int | None = None     # the polish scores at this resolution (None: the preset's)
 
     def to_json(self) -> dict:
