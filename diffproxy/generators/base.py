@@ -6,9 +6,11 @@ from abc import ABC, abstractmethod
 from typing import Any, Mapping, Sequence
 
 import numpy as np
+import torch
 
-from ..errors import ResolutionError
+from ..errors import ParamError, ResolutionError
 from ..params import ParamSpace, Params
+from .torch_params import TorchValue, as_columns, batch_size, groups, merge
 
 MIN_RES = 8
 MAX_RES = 8192
@@ -60,6 +62,39 @@ class Generator(ABC):
     @abstractmethod
     def _render(self, params: Params, res: int, seed: int) -> np.ndarray:
         """Render validated parameters; may return any float array of shape (res, res)."""
+
+    # -- the exact differentiable version ------------------------------------------------------
+    @property
+    def has_torch(self) -> bool:
+        """Whether this generator has an exact torch version (`render_torch`)."""
+        return type(self)._render_torch is not Generator._render_torch
+
+    def render_torch(self, params: Mapping[str, TorchValue] | None = None, res: int = 256, seed: int = 0,
+                     device: torch.device | str | None = None) -> torch.Tensor:
+        """The same image as `render`, as a float32 tensor that is differentiable in every
+        continuous parameter: (res, res), or (B, res, res) when any parameter is a 1-d tensor.
+
+        Values are raw units (numbers or tensors); discrete parameters are rounded and have no
+        gradient. The device is that of the tensors given, else `device`, else the CPU.
+        """
+        res = check_resolution(res)
+        if not self.has_torch:
+            raise ParamError(f"generator '{self.name}' has no exact torch version")
+        params = dict(params or {})
+        batch = batch_size(params)
+        tensors = [v for v in params.values() if isinstance(v, torch.Tensor)]
+        where = torch.device(device) if device is not None else (tensors[0].device if tensors else torch.device("cpu"))
+        columns = as_columns(self.space, params, batch or 1, where)
+        parts = [(g.index, self._render_torch(g.discrete, g.continuous, res, int(seed)))
+                 for g in groups(self.space, columns)]
+        out = merge(parts).clamp(0.0, 1.0)
+        return out if batch is not None else out[0]
+
+    def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
+                      seed: int) -> torch.Tensor:
+        """Render b items that share `discrete` values: float32 (b, res, res), any range (clamped
+        by the caller). `continuous` holds one (b,) tensor per continuous parameter, in range."""
+        raise NotImplementedError
 
     def __repr__(self) -> str:
         return f"<generator {self.name}: {len(self.space)} parameters>"

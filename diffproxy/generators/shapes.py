@@ -26,16 +26,23 @@ def brick(gx: np.ndarray, gy: np.ndarray, var: float | np.ndarray) -> np.ndarray
     return _cubic_band(np.abs(gx), var) * _cubic_band(np.abs(gy), var)
 
 
-def ramp_integral(u: np.ndarray, smoothness: float = 0.0) -> np.ndarray:
+def lower_bound(x, low: float):
+    """max(x, low) for a number, a numpy array or a torch tensor alike (gradients pass above `low`)."""
+    return x.clip(low, None) if hasattr(x, "clip") else max(x, low)
+
+
+def ramp_integral(u, smoothness=0.0):
     """∫ ramp from −∞ to u, for the ramp rising from 0 at u = 0 to 1 at u = 1 (0 before, 1 after).
 
     The ramp is linear at smoothness 0 and a smoothstep at 1. Differences of this integral give
     the ramp box-filtered over a pixel footprint in closed form, which is exact anti-aliasing.
+    `u` and `smoothness` may be numpy arrays or torch tensors: the exact torch generators share
+    this formula, and it is differentiable in both.
     """
-    c = np.clip(u, 0.0, 1.0)
+    c = u.clip(0.0, 1.0)
     area = c * c
-    if smoothness:
-        area *= 0.5 + smoothness * (c - 0.5 * c * c - 0.5)
+    if isinstance(smoothness, (int, float)) and not smoothness:
+        area = area * 0.5
     else:
-        area *= 0.5
-    return area + np.maximum(u - 1.0, 0.0)
+        area = area * (0.5 + smoothness * (c - 0.5 * c * c - 0.5))
+    return area + lower_bound(u - 1.0, 0.0)

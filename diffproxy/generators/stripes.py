@@ -9,11 +9,12 @@ Substance's Align and Filtering are held fixed: centred stripes, always (analyti
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
-from .shapes import ramp_integral
+from .shapes import lower_bound, ramp_integral
 
 SPACE = ParamSpace((
     ParamSpec("stripes", "int", 1, 100, 10, mean=12, std=8, artist_low=2, artist_high=40,
@@ -27,14 +28,16 @@ SPACE = ParamSpace((
 ))
 
 
-def smoothed_step(z: np.ndarray, blur: float, footprint: float) -> np.ndarray:
-    """A unit step at z = 0, box-blurred by width `blur` and then by width `footprint` (> 0)."""
-    blur = max(blur, 1e-3 * footprint)
+def smoothed_step(z, blur, footprint: float):
+    """A unit step at z = 0, box-blurred by width `blur` and then by width `footprint` (> 0).
+
+    `z` and `blur` are numpy arrays or floats, or torch tensors (the exact torch version)."""
+    blur = lower_bound(blur, 1e-3 * footprint)
     lo = (z + 0.5 * (blur - footprint)) / blur
     return (ramp_integral(lo + footprint / blur) - ramp_integral(lo)) * (blur / footprint)
 
 
-def stripe_profile(d: np.ndarray, width: float, softness: float, footprint: float) -> np.ndarray:
+def stripe_profile(d, width, softness, footprint: float):
     """Pixel value at distance `d` ∈ [0, ½] (in periods) from a stripe centre.
 
     Softness trades plateau for ramps and keeps the foot at `width` (plateau + blur = width). A
@@ -42,11 +45,28 @@ def stripe_profile(d: np.ndarray, width: float, softness: float, footprint: floa
     """
     blur = 0.5 * softness * width
     plateau = width - blur
-    value = np.zeros_like(d)
+    value = 0.0 * d
     for k in (-1.0, 0.0, 1.0):
-        value += smoothed_step(d + k + 0.5 * plateau, blur, footprint)
-        value -= smoothed_step(d + k - 0.5 * plateau, blur, footprint)
+        value = value + smoothed_step(d + k + 0.5 * plateau, blur, footprint)
+        value = value - smoothed_step(d + k - 0.5 * plateau, blur, footprint)
     return value
+
+
+def phase_index(res: int, n: int, shift: int) -> np.ndarray:
+    """Each pixel's phase as an index into 2·res profile samples (doubled to skip a modulo).
+
+    On the pixel grid the phase is a multiple of 1/(2·res), so the profile is evaluated once per
+    distinct phase and gathered with exact integer phases.
+    """
+    period = 2 * res
+    odd = 2 * np.arange(res, dtype=np.int64) + 1
+    return (odd * n % period)[:, None] + (period - odd * shift % period)[None, :]
+
+
+def footprint_in_periods(res: int, n: int, shift: int) -> float:
+    """The pixel's footprint in periods: both axes' boxes folded into one of equal variance. A box
+    one period wide already averages to the mean, so wider footprints are capped there."""
+    return min(float(np.hypot(n, shift)) / res, 1.0)
 
 
 class StripesGenerator(Generator):
@@ -56,17 +76,21 @@ class StripesGenerator(Generator):
 
     def _render(self, params: Params, res: int, seed: int) -> np.ndarray:
         n, shift = params["stripes"], params["shift"]
-        # On the pixel grid the phase is a multiple of 1/(2·res): evaluate the profile once per
-        # distinct phase, then gather it with exact integer phases.
-        period = 2 * res
-        phases = np.arange(period) / period
-        # The pixel's footprint in periods: both axes' boxes folded into one of equal variance. A box
-        # one period wide already averages to the mean, so wider footprints are capped there.
-        footprint = min(np.hypot(n, shift) / res, 1.0)
-        profile = stripe_profile(np.abs(phases - 0.5), params["width"], params["softness"], footprint)
-        odd = 2 * np.arange(res, dtype=np.int32) + 1
-        index = (odd * n % period)[:, None] + (period - odd * shift % period)[None, :]
-        return np.tile(profile.astype(np.float32), 2)[index]
+        phases = np.arange(2 * res) / (2 * res)
+        profile = stripe_profile(np.abs(phases - 0.5), params["width"], params["softness"],
+                                 footprint_in_periods(res, n, shift))
+        return np.tile(profile.astype(np.float32), 2)[phase_index(res, n, shift)]
+
+    def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
+                      seed: int) -> torch.Tensor:
+        n, shift = discrete["stripes"], discrete["shift"]
+        width, softness = continuous["width"][:, None], continuous["softness"][:, None]
+        device = width.device
+        phases = torch.arange(2 * res, device=device, dtype=torch.float32) / (2 * res)
+        distance = (phases - 0.5).abs()[None, :]
+        profile = stripe_profile(distance, width, softness, footprint_in_periods(res, n, shift))
+        index = torch.from_numpy(phase_index(res, n, shift)).to(device)
+        return profile.repeat(1, 2)[:, index]
 
 
 register(StripesGenerator())

@@ -1,0 +1,106 @@
+"""Parameters for the exact differentiable generators: numbers or tensors in raw units, batched.
+
+`render_torch` accepts, per parameter, a Python number, a 0-d tensor or a 1-d tensor (a batch).
+Continuous parameters stay tensors so gradients reach them; discrete ones (int, bool, choice) are
+rounded to Python ints, because a count changes the pattern's topology and has no gradient. A
+batch is split into groups that share every discrete value, so each group is one vectorised
+render with fixed tile counts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Iterator, Mapping
+
+import torch
+
+from ..errors import ParamError
+from ..params import ParamSpace
+
+TorchValue = float | int | bool | torch.Tensor
+
+# Continuous values may sit this far outside their range (float32 steps of an optimiser that clamps).
+RANGE_TOLERANCE = 1e-5
+
+
+@dataclass(frozen=True)
+class ParamGroup:
+    """The batch items that share one set of discrete values.
+
+    `index` holds their positions in the batch; `discrete` their shared values (Python ints; bools
+    as 0/1); `continuous` one float32 tensor of shape (len(index),) per continuous parameter.
+    """
+
+    index: torch.Tensor
+    discrete: dict[str, int]
+    continuous: dict[str, torch.Tensor]
+
+
+def batch_size(params: Mapping[str, TorchValue]) -> int | None:
+    """The batch size of the 1-d tensors among `params` (None when every value is a scalar)."""
+    sizes = {int(v.shape[0]) for v in params.values() if isinstance(v, torch.Tensor) and v.dim() == 1}
+    if len(sizes) > 1:
+        raise ParamError(f"batched parameters have different lengths {sorted(sizes)}")
+    for name, v in params.items():
+        if isinstance(v, torch.Tensor) and v.dim() > 1:
+            raise ParamError(f"parameter '{name}': expected a number, a 0-d or a 1-d tensor, got shape "
+                             f"{tuple(v.shape)}")
+    return sizes.pop() if sizes else None
+
+
+def as_columns(space: ParamSpace, params: Mapping[str, TorchValue] | None, batch: int,
+               device: torch.device) -> dict[str, torch.Tensor]:
+    """Every parameter of `space` as a float32 tensor of shape (batch,) on `device`, in raw units.
+
+    Missing names take their defaults. Unknown names, non-finite values and values outside the
+    full range raise a `ParamError` naming the parameter.
+    """
+    params = dict(params or {})
+    unknown = sorted(set(params) - set(space.names))
+    if unknown:
+        raise ParamError(f"unknown parameter(s) {unknown}; known: {space.names}")
+    columns: dict[str, torch.Tensor] = {}
+    for spec in space:
+        value = params.get(spec.name, spec.default)
+        if isinstance(value, torch.Tensor):
+            column = value.to(device=device, dtype=torch.float32).expand(batch)
+        else:
+            column = torch.full((batch,), float(spec.check(value)), dtype=torch.float32, device=device)
+        plain = column.detach()
+        if not bool(torch.isfinite(plain).all()):
+            raise ParamError(f"parameter '{spec.name}': value is not finite")
+        tol = RANGE_TOLERANCE * max(1.0, float(spec.high - spec.low))
+        if bool((plain < spec.low - tol).any() or (plain > spec.high + tol).any()):
+            raise ParamError(f"parameter '{spec.name}': {plain.min().item():g}..{plain.max().item():g} is outside "
+                             f"its range [{spec.low}, {spec.high}]")
+        columns[spec.name] = column
+    return columns
+
+
+def groups(space: ParamSpace, columns: Mapping[str, torch.Tensor]) -> Iterator[ParamGroup]:
+    """Split a batch of columns into groups with equal discrete values (in first-seen order)."""
+    discrete = [s.name for s in space if s.kind != "float"]
+    continuous = [s.name for s in space if s.kind == "float"]
+    batch = next(iter(columns.values())).shape[0]
+    if discrete:
+        keys = torch.stack([columns[n].detach().round() for n in discrete], dim=1).to(torch.int64).cpu()
+        rows = [tuple(r) for r in keys.tolist()]
+    else:
+        rows = [()] * batch
+    members: dict[tuple, list[int]] = {}
+    for i, row in enumerate(rows):
+        members.setdefault(row, []).append(i)
+    device = next(iter(columns.values())).device
+    for row, items in members.items():
+        index = torch.tensor(items, dtype=torch.int64, device=device)
+        yield ParamGroup(index, dict(zip(discrete, row)),
+                         {n: columns[n].clamp(space[n].low, space[n].high).index_select(0, index) for n in continuous})
+
+
+def merge(parts: list[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
+    """Put (index, images) groups back in batch order as one (batch, res, res) tensor, keeping
+    gradients (one concatenation and one gather, whatever the number of groups)."""
+    if len(parts) == 1:
+        return parts[0][1]
+    order = torch.cat([index for index, _ in parts])
+    return torch.cat([images for _, images in parts]).index_select(0, torch.argsort(order))

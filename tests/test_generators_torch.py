@@ -1,0 +1,101 @@
+"""The exact differentiable generators (`render_torch`): the same images as `render`, batched,
+float32, tileable, and gradients that agree with central finite differences."""
+
+import numpy as np
+import pytest
+import torch
+
+from diffproxy import generators
+from diffproxy.errors import ParamError
+
+TORCH_NAMES = sorted(n for n in generators.names() if generators.get(n).has_torch)
+EQUAL_ATOL = 1e-3
+
+
+def continuous(g) -> list[str]:
+    return [s.name for s in g.space if s.kind == "float"]
+
+
+@pytest.mark.parametrize("name", TORCH_NAMES)
+def test_matches_the_numpy_render(name):
+    g = generators.get(name)
+    for i, p in enumerate(g.space.sample(6, seed=3)):
+        want = g.render(p, 256, seed=i)
+        got = g.render_torch(p, 256, seed=i)
+        assert got.dtype == torch.float32 and got.shape == (256, 256)
+        assert np.abs(got.numpy() - want).max() <= EQUAL_ATOL, p
+
+
+@pytest.mark.parametrize("name", TORCH_NAMES)
+def test_batch_matches_single_and_mixes_counts(name):
+    g = generators.get(name)
+    samples = g.space.sample(5, seed=8)
+    batch = {s.name: torch.tensor([float(p[s.name]) for p in samples]) for s in g.space}
+    out = g.render_torch(batch, 64, seed=2)
+    assert out.shape == (5, 64, 64)
+    for b, p in enumerate(samples):
+        torch.testing.assert_close(out[b], g.render_torch(p, 64, seed=2), atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize("name", TORCH_NAMES)
+def test_tileable_on_the_torus(name):
+    g = generators.get(name)
+    for p in g.space.sample(3, seed=1):
+        img = g.render_torch(p, 128).double()
+        for a in (img, img.T):
+            steps = (a[:, 1:] - a[:, :-1]).abs().mean(dim=0)
+            seam = (a[:, 0] - a[:, -1]).abs().mean()
+            assert seam <= steps.max() + 0.01, p
+
+
+def interior(spec, value: float, step: float) -> float:
+    """`value` moved at least two finite-difference steps inside the parameter's full range."""
+    return min(max(value, spec.low + 2 * step), spec.high - 2 * step)
+
+
+@pytest.mark.parametrize("name", TORCH_NAMES)
+def test_gradients_match_central_differences(name):
+    g = generators.get(name)
+    names = continuous(g)
+    assert names, f"{name} has no continuous parameter"
+    weights = torch.rand(48, 48, generator=torch.Generator().manual_seed(0))
+    checked = 0
+    for p in g.space.sample(2, seed=4):
+        for pname in names:
+            spec = g.space[pname]
+            step = 1e-3 * (spec.high - spec.low)
+            x = torch.tensor(interior(spec, float(p[pname]), step), dtype=torch.float32, requires_grad=True)
+
+            def loss(v):
+                return (g.render_torch({**p, pname: v}, 48, seed=1).double() * weights).mean()
+
+            loss(x).backward()
+            with torch.no_grad():
+                fd = (loss(x + step) - loss(x - step)) / (2 * step)
+            assert x.grad is not None and torch.isfinite(x.grad), (pname, p)
+            assert abs(x.grad.item() - fd.item()) <= 0.05 * abs(fd.item()) + 2e-3, (pname, x.grad.item(), fd.item(), p)
+            checked += abs(fd.item()) > 1e-4
+    assert checked, f"{name}: no continuous parameter changed the image"
+
+
+@pytest.mark.parametrize("name", TORCH_NAMES)
+def test_bad_torch_input_is_named(name):
+    g = generators.get(name)
+    pname = continuous(g)[0]
+    with pytest.raises(ParamError, match=pname):
+        g.render_torch({pname: torch.tensor(g.space[pname].high + 1.0)}, 32)
+    with pytest.raises(ParamError, match=pname):
+        g.render_torch({pname: torch.tensor(float("nan"))}, 32)
+    with pytest.raises(ParamError, match="lengths"):
+        g.render_torch({pname: torch.zeros(2), continuous(g)[-1]: torch.zeros(3)} if len(continuous(g)) > 1
+                       else {pname: torch.zeros(2), g.space.names[0]: torch.zeros(3)}, 32)
+    with pytest.raises(ParamError, match="unknown"):
+        g.render_torch({"no_such_parameter": 1.0}, 32)
+
+
+def test_a_generator_without_a_torch_version_says_so():
+    missing = [n for n in generators.names() if not generators.get(n).has_torch]
+    for n in missing:
+        with pytest.raises(ParamError, match="no exact torch version"):
+            generators.get(n).render_torch(None, 32)
+    assert "stripes" in TORCH_NAMES
