@@ -116,7 +116,7 @@ def recover(family: Family, loss_fn, targets: Tensor, starts: Tensor, res: int, 
         prepared = loss_fn.prepare(images) if hasattr(loss_fn, "prepare") else images
     theta = starts.clone().requires_grad_(True)
     opt = torch.optim.Adam([theta], lr=lr)
-    for step in range(steps):
+    for _ in range(steps):
         opt.zero_grad(set_to_none=True)
         losses = loss_fn(family.render(family.raw(theta), res), prepared)
         losses.sum().backward()

@@ -66,7 +66,7 @@ def test_gradients_match_central_differences(name):
             step = 1e-3 * (spec.high - spec.low)
             x = torch.tensor(interior(spec, float(p[pname]), step), dtype=torch.float32, requires_grad=True)
 
-            def loss(v):
+            def loss(v, p=p, pname=pname):
                 return (g.render_torch({**p, pname: v}, 48, seed=1).double() * weights).mean()
 
             loss(x).backward()

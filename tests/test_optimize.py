@@ -1,7 +1,6 @@
 """The optimiser: stages, resume, NaN safety, baselines, targets, outputs."""
 
 import dataclasses
-import json
 import math
 
 import numpy as np

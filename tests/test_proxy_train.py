@@ -52,7 +52,9 @@ def test_resume_reproduces_the_uninterrupted_run(tmp_path, adversarial):
     if adversarial:
         for a, b in zip(full.adv.critic.state_dict().values(), resumed.adv.critic.state_dict().values()):
             assert torch.equal(a, b)
-    losses = lambda d: [(r["step"], r["loss"]) for r in log_rows(d) if r["loss"]]
+    def losses(d):
+        return [(r["step"], r["loss"]) for r in log_rows(d) if r["loss"]]
+
     assert losses(tmp_path / "full") == losses(tmp_path / "part")
     assert [r["step"] for r in log_rows(tmp_path / "part") if r["loss"]] == ["1", "2", "3", "4"]
 

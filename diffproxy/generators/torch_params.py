@@ -10,7 +10,7 @@ render with fixed tile counts.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Iterator, Mapping
+from typing import Iterator, Mapping
 
 import torch
 
