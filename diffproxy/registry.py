@@ -7,8 +7,9 @@ imports every module of its package once, the first time a name is asked for.
 from __future__ import annotations
 
 import pkgutil
+from contextlib import contextmanager
 from importlib import import_module
-from typing import Generic, TypeVar
+from typing import Generic, Iterator, TypeVar
 
 from .errors import DiffproxyError
 
@@ -27,6 +28,16 @@ class Registry(Generic[T]):
             raise ValueError(f"{self._kind} '{name}' registered twice")
         self._items[name] = item
         return item
+
+    @contextmanager
+    def registered(self, name: str, item: T) -> Iterator[T]:
+        """`item` registered under `name` for the duration of a with-block, then removed: stand-ins
+        that tests add never leak into other tests, whatever the collection order."""
+        self.register(name, item)
+        try:
+            yield item
+        finally:
+            self._items.pop(name, None)
 
     def _load(self) -> None:
         if not self._loaded:

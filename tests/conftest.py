@@ -3,4 +3,17 @@
 import sys
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+@pytest.fixture(scope="module")
+def standin_generators():
+    """The stand-in generators registered for one test module and removed after it."""
+    from diffproxy import generators
+    from mask_standins import MASK_STRIPES
+    from proxy_standins import STRIPES
+
+    with generators.registered(MASK_STRIPES), generators.registered(STRIPES):
+        yield

@@ -11,7 +11,6 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from diffproxy import generators
 from diffproxy.generators.base import Generator, pixel_centres
 from diffproxy.params import ParamSpace, ParamSpec
 
@@ -35,8 +34,7 @@ class StandInMaskStripes(Generator):
         return (np.cos(2 * np.pi * p["count"] * t) > np.cos(np.pi * p["threshold"])).astype(np.float32)
 
 
-MASK_STRIPES = generators.register(StandInMaskStripes()) if StandInMaskStripes.name not in generators.names() \
-    else generators.get(StandInMaskStripes.name)
+MASK_STRIPES = StandInMaskStripes()   # registered only inside the `standin_generators` fixture (conftest.py)
 
 
 class AnalyticMaskProxy(nn.Module):

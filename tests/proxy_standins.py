@@ -11,7 +11,6 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from diffproxy import generators
 from diffproxy.generators.base import Generator, pixel_centres
 from diffproxy.params import ParamSpace, ParamSpec
 from diffproxy.proxy import NetworkConfig, Preset, TrainConfig
@@ -34,8 +33,7 @@ class StandInStripes(Generator):
         return 0.5 + 0.5 * p["contrast"] * np.sin(2 * np.pi * p["count"] * (y if p["horizontal"] else x))
 
 
-STRIPES = generators.register(StandInStripes()) if StandInStripes.name not in generators.names() \
-    else generators.get(StandInStripes.name)
+STRIPES = StandInStripes()   # registered only inside the `standin_generators` fixture (conftest.py)
 
 
 class AnalyticStripesProxy(nn.Module):

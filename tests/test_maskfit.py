@@ -5,6 +5,7 @@ with the cheap stand-in perceptual loss, at 32² or 48², so no test builds VGG1
 """
 
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -20,6 +21,8 @@ from diffproxy.proxy.evaluate import evaluate_proxy, mask_iou
 from mask_standins import MASK_STRIPES, AnalyticMaskProxy, StandInMaskStripes
 from proxy_standins import AnalyticStripesProxy, StandInPerceptual
 
+pytestmark = pytest.mark.usefixtures("standin_generators")   # stand-ins registered per module
+
 TRUE = {"threshold": 0.4, "count": 3, "horizontal": True}
 SMALL = ProxyOptions(samples=12, batch=8, restarts=2, steps=30, real_every=10)
 
@@ -32,6 +35,22 @@ def perceptual():
 @pytest.fixture(scope="module")
 def target():
     return MASK_STRIPES.render(TRUE, 32)
+
+
+TICK = 0.002   # seconds the fake clock advances per reading
+
+
+@pytest.fixture
+def ticking_clock(monkeypatch):
+    """The mask problem's clock, advanced by `TICK` per reading: budgets end after a fixed amount
+    of work, whatever the machine's load, so budget tests assert no wall-clock times."""
+    now = [0.0]
+
+    def perf_counter() -> float:
+        now[0] += TICK
+        return now[0]
+
+    monkeypatch.setattr("diffproxy.maskfit.problem.time", SimpleNamespace(perf_counter=perf_counter))
 
 
 def _fit(target, perceptual, **kw):
@@ -152,14 +171,17 @@ def test_proxy_method_finds_the_mask_and_scores_the_final_theta_for_real(target,
     phases = {(h["phase"], h["kind"]) for h in r.history}
     assert {("init", "proxy"), ("init", "real"), ("adam", "proxy"), ("final", "real")} <= phases
     assert time_to_reach(r.history, r.loss) <= r.seconds and time_to_reach(r.history, -1.0) == float("inf")
+
+
+def test_proxy_method_stops_at_the_budget(target, perceptual, ticking_clock):
     short = _fit(target, perceptual, method="proxy", time_budget=0.3, options=ProxyOptions(steps=10 ** 6))
-    assert short.stopped == "budget" and short.seconds < 0.3 + 0.2
+    assert short.stopped == "budget" and short.seconds <= 0.3 + 20 * TICK
 
 
 @pytest.mark.parametrize("method", ["cmaes", "powell"])
-def test_gradient_free_methods_respect_the_budget(target, perceptual, method):
+def test_gradient_free_methods_respect_the_budget(target, perceptual, method, ticking_clock):
     r = _fit(target, perceptual, method=method, time_budget=0.4)
-    assert r.seconds <= 0.4 + 0.2
+    assert 0.4 - 20 * TICK <= r.seconds <= 0.4 + 20 * TICK or r.stopped == "converged"
     assert r.history and all(h["kind"] == "real" for h in r.history)
     assert all(a["best"] >= b["best"] for a, b in zip(r.history, r.history[1:]))   # best so far never rises
     assert r.stopped == "budget" if method == "cmaes" else r.stopped in ("budget", "converged")

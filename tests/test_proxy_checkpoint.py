@@ -17,6 +17,8 @@ from diffproxy.proxy.checkpoint import (STATE_FILE, list_checkpoints, load_train
                                         read_weights, save_training_checkpoint, write_weights)
 from proxy_standins import STRIPES, tiny_preset
 
+pytestmark = pytest.mark.usefixtures("standin_generators")   # stand-ins registered per module
+
 torch.set_num_threads(1)
 
 

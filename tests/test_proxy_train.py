@@ -20,6 +20,8 @@ from diffproxy.proxy.inversion import integer_polish, matching_loss, starting_po
 from diffproxy.proxy.ssim import ssim
 from proxy_standins import STRIPES, AnalyticStripesProxy, StandInPerceptual, tiny_preset
 
+pytestmark = pytest.mark.usefixtures("standin_generators")   # stand-ins registered per module
+
 torch.set_num_threads(1)
 
 

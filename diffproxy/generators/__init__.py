@@ -7,6 +7,8 @@ and `get(name)` returns the instance.
 
 from __future__ import annotations
 
+from typing import ContextManager
+
 from ..errors import ParamError
 from ..registry import Registry
 from .base import Generator, check_resolution
@@ -19,6 +21,11 @@ def register(gen: Generator) -> Generator:
     return _REGISTRY.register(gen.name, gen)
 
 
+def registered(gen: Generator) -> ContextManager[Generator]:
+    """A with-block during which `gen` is registered (for test stand-ins; removed on exit)."""
+    return _REGISTRY.registered(gen.name, gen)
+
+
 def names() -> list[str]:
     """Registered generator names, sorted."""
     return _REGISTRY.names()
@@ -29,4 +36,4 @@ def get(name: str) -> Generator:
     return _REGISTRY.get(name)
 
 
-__all__ = ["Generator", "check_resolution", "get", "names", "register"]
+__all__ = ["Generator", "check_resolution", "get", "names", "register", "registered"]
