@@ -27,7 +27,7 @@ from typing import Callable
 import torch
 
 from diffproxy.errors import DiffproxyError
-from diffproxy.export import render_maps
+from diffproxy.render import render_maps
 from diffproxy.graph import Evaluator, GraphParameters, load_graph
 from diffproxy.perceptual import load_backbone
 

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from diffproxy.export import render_maps
+from diffproxy.render import render_maps
 from diffproxy.graph import Evaluator, Graph, load_graph
 from diffproxy.images import grid, load_image, save_png
 from diffproxy.optimize import get_preset, run

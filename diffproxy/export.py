@@ -22,17 +22,11 @@ from .errors import DiffproxyError, ParamError
 from .generators import check_resolution
 from .graph import Evaluator, Graph, ProxyLoader, save_graph
 from .images import atomic_write_bytes, ensure_writable_dir, save_png, tile
-from .render import render_svbrdf
+from .render import render_maps
 
 MAP_BITS = {"basecolor": 8, "normal": 8, "roughness": 8, "metallic": 8, "height": 16}
 MATERIALX_VERSION = "1.38"
 DEFAULT_HEIGHT_SCALE = 0.02
-
-
-def render_maps(maps: Mapping[str, torch.Tensor], normal_convention: str = "directx") -> torch.Tensor:
-    """The flash-lit render [B, 3, H, W] (sRGB) of evaluated maps."""
-    return render_svbrdf(maps["basecolor"], maps["normal"], maps["roughness"], maps["metallic"],
-                         normal_convention=normal_convention)
 
 
 def export_material(graph: Graph, output: str | os.PathLike, res: int | None = None, tile_count: int = 2,

@@ -10,6 +10,7 @@ term saturates.
 from __future__ import annotations
 
 import math
+from typing import Mapping
 
 import torch
 from torch import Tensor
@@ -76,3 +77,9 @@ def render_svbrdf(basecolor: Tensor, normal: Tensor, roughness: Tensor, metallic
     diffuse = (irradiance * diffuse_albedo / math.pi).clamp(0.0, 1.0)
     specular = (irradiance * f0 * ggx / 4.0).clamp(0.0, 1.0)
     return (diffuse + specular).clamp(OUTPUT_EPS, 1.0) ** (1.0 / GAMMA)
+
+
+def render_maps(maps: Mapping[str, torch.Tensor], normal_convention: str = "directx") -> torch.Tensor:
+    """The flash-lit render [B, 3, H, W] (sRGB) of a graph's evaluated maps (by map name)."""
+    return render_svbrdf(maps["basecolor"], maps["normal"], maps["roughness"], maps["metallic"],
+                         normal_convention=normal_convention)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from ..export import render_maps
+from ..render import render_maps
 from ..graph import Evaluator, Graph, GraphParameters, ProxyLoader
 from ..perceptual import Backbone
 from .losses import MaterialLoss
