@@ -11,9 +11,10 @@ from .loader import graph_from_json, load_graph, parse_graph, save_graph
 from .memory import estimate_bytes
 from .model import MAPS, MODES, Graph, Node
 from .parameters import GraphParameters, ParamRef
+from .placement import Placement, place
 from .resample import resample_wrap
 from .schema import schema
 
 __all__ = ["Evaluator", "Graph", "GraphParameters", "MAPS", "MAP_CHANNELS", "MAP_DEFAULTS", "MODES", "Node",
-           "ParamRef", "ProxyLoader", "estimate_bytes", "graph_from_json", "load_graph", "parse_graph",
+           "ParamRef", "Placement", "ProxyLoader", "place", "estimate_bytes", "graph_from_json", "load_graph", "parse_graph",
            "resample_wrap", "save_graph", "schema"]

@@ -19,6 +19,7 @@ from ..errors import DiffproxyError, GraphError
 from .memory import check_fits
 from .model import GENERATOR, MAPS, Graph, Node
 from .parameters import GraphParameters
+from .placement import place
 from .resample import resample_wrap
 
 ProxyLoader = Callable[[str], nn.Module]
@@ -155,8 +156,10 @@ class Evaluator:
 
     def _generator(self, node: Node, theta: GraphParameters | None, res: int, batch: int) -> torch.Tensor:
         if self.graph.mode(node.id) == "proxy":
-            return self._proxy_output(node, theta, res, batch)
-        return self._real_output(node, theta, res, batch)
+            out = self._proxy_output(node, theta, res, batch)
+        else:
+            out = self._real_output(node, theta, res, batch)
+        return place(out, self.graph.placement(node.id))
 
     def _real_output(self, node: Node, theta: GraphParameters | None, res: int, batch: int) -> torch.Tensor:
         """The real generator at θ rounded; one render per distinct parameter set, cached."""

@@ -17,9 +17,10 @@ from ..errors import DiffproxyError, GraphError
 from ..images import atomic_write_bytes
 from ..params import ParamSpace
 from .model import FILTER, GENERATOR, Graph, Node, is_optimisable
+from .placement import Placement
 from .schema import check_structure
 
-GENERATOR_ONLY_FIELDS = ("mode", "seed", "proxy")
+GENERATOR_ONLY_FIELDS = ("mode", "seed", "proxy", "placement")
 
 
 def load_graph(path: str | os.PathLike) -> Graph:
@@ -103,6 +104,7 @@ def _resolve_node(nid: str, spec: Mapping[str, Any], all_nodes: Mapping[str, Any
     if kind == GENERATOR:
         if inputs:
             raise GraphError(f"{at}, field 'inputs': generator '{spec['type']}' takes no inputs")
+        Placement.from_json(spec.get("placement"), at)
     else:
         for field in GENERATOR_ONLY_FIELDS:
             if field in spec:

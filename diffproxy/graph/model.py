@@ -12,6 +12,7 @@ from typing import Any, Mapping
 
 from ..errors import DiffproxyError, GraphError
 from ..params import ParamSpace, ParamSpec, Params, Value
+from .placement import Placement
 
 GENERATOR = "generator"
 FILTER = "filter"
@@ -101,6 +102,21 @@ class Graph:
     def generator_seed(self, node_id: str) -> int:
         """The node's own seed, else the graph's."""
         return int(self._doc["nodes"][node_id].get("seed", self.seed))
+
+    def placement(self, node_id: str) -> Placement:
+        """How the generator node's pattern is laid on the map (identity when the field is absent)."""
+        self.mode(node_id)
+        return Placement.from_json(self._doc["nodes"][node_id].get("placement"),
+                                   f"graph '{self.name}': node '{node_id}'")
+
+    def set_placement(self, node_id: str, placement: Placement) -> None:
+        """Turn and/or repeat a generator node's pattern; the identity removes the field."""
+        self.mode(node_id)
+        Placement.from_json(placement.to_json(), f"graph '{self.name}': node '{node_id}'")
+        if placement.is_identity:
+            self._doc["nodes"][node_id].pop("placement", None)
+        else:
+            self._doc["nodes"][node_id]["placement"] = placement.to_json()
 
     def proxy_name(self, node_id: str) -> str:
         """What to load for the node's proxy: its `proxy` field, else the generator name."""

@@ -1,0 +1,87 @@
+"""Placement of a generator's pattern: a quarter turn and an integer repeat, in the evaluator and
+the graph JSON; both keep the map tileable and let gradients through."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from diffproxy.errors import GraphError
+from diffproxy.graph import Evaluator, Placement, load_graph, parse_graph, place, save_graph
+from diffproxy.graph.placement import candidates
+
+GRAPH = "graphs/red_brick.json"
+
+
+def bricks(graph) -> torch.Tensor:
+    with torch.no_grad():
+        return Evaluator(graph).outputs(res=64, nodes=["bricks"])["bricks"]
+
+
+def test_place_turns_and_repeats_exactly():
+    img = torch.rand(2, 1, 16, 16)
+    torch.testing.assert_close(place(img, Placement(90, 1)), torch.rot90(img, 1, dims=(2, 3)))
+    half = torch.nn.functional.avg_pool2d(img, 2)
+    torch.testing.assert_close(place(img, Placement(0, 2)), half.repeat(1, 1, 2, 2))
+    assert place(img, Placement()) is img
+
+
+def test_place_passes_gradients():
+    img = torch.rand(1, 1, 8, 8, requires_grad=True)
+    place(img, Placement(90, 2)).sum().backward()
+    torch.testing.assert_close(img.grad, torch.ones_like(img))   # every pixel lands once per copy, averaged
+
+
+def test_evaluator_applies_the_node_placement(tmp_path):
+    graph = load_graph(GRAPH)
+    plain = bricks(graph)
+    graph.set_placement("bricks", Placement(90, 1))
+    torch.testing.assert_close(bricks(graph), torch.rot90(plain, 1, dims=(2, 3)))
+    graph.set_placement("bricks", Placement(0, 2))
+    tiled = bricks(graph)
+    torch.testing.assert_close(tiled[..., :32, :32], tiled[..., 32:, 32:])   # two copies per axis
+    reloaded = load_graph(save_graph(graph, tmp_path / "g.json"))
+    assert reloaded.placement("bricks") == Placement(0, 2)
+    graph.set_placement("bricks", Placement())
+    assert "placement" not in graph.to_json()["nodes"]["bricks"]
+
+
+def test_placed_maps_stay_tileable():
+    graph = load_graph(GRAPH)
+    graph.set_placement("bricks", Placement(90, 3))
+    a = bricks(graph)[0, 0].double().numpy()
+    for m in (a, a.T):
+        steps = np.abs(np.diff(m, axis=1)).mean(axis=0)
+        assert np.abs(m[:, 0] - m[:, -1]).mean() <= steps.max() + 0.01
+
+
+@pytest.mark.parametrize("placement, message", [
+    ({"rotate": 45}, r"'placement.rotate': 45 is not one of \[0, 90\]"),
+    ({"repeat": 0}, "'placement.repeat': 0 is less than the minimum of 1"),
+    ({"repeat": 2.5}, "'placement.repeat': 2.5 is not of type 'integer'"),
+    ({"flip": True}, "'placement.flip': unknown field")])
+def test_bad_placements_are_named(placement, message):
+    doc = json.loads(open(GRAPH).read())
+    doc["nodes"]["bricks"]["placement"] = placement
+    with pytest.raises(GraphError, match=message):
+        parse_graph(json.dumps(doc), "bad.json")
+
+
+def test_placement_on_a_filter_is_refused():
+    doc = json.loads(open(GRAPH).read())
+    filt = next(n for n, s in doc["nodes"].items() if s["type"] not in ("brick",))
+    doc["nodes"][filt]["placement"] = {"rotate": 90}
+    with pytest.raises(GraphError, match="generator nodes only"):
+        parse_graph(json.dumps(doc), "bad.json")
+
+
+def test_placement_from_json_checks_what_the_schema_does():
+    assert Placement.from_json({"rotate": 90, "repeat": 3}, "here") == Placement(90, 3)
+    for bad in ({"rotate": 180}, {"repeat": 9}, {"repeat": True}, {"turn": 1}):
+        with pytest.raises(GraphError, match="here: "):
+            Placement.from_json(bad, "here")
+
+
+def test_candidates_cover_every_turn_and_repeat():
+    assert candidates((1, 2)) == [Placement(0, 1), Placement(90, 1), Placement(0, 2), Placement(90, 2)]
