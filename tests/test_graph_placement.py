@@ -9,7 +9,7 @@ import torch
 
 from diffproxy.errors import GraphError
 from diffproxy.graph import Evaluator, Placement, load_graph, parse_graph, place, save_graph
-from diffproxy.graph.placement import candidates
+from diffproxy.graph.placement import placement_candidates
 
 GRAPH = "graphs/red_brick.json"
 
@@ -84,4 +84,29 @@ def test_placement_from_json_checks_what_the_schema_does():
 
 
 def test_candidates_cover_every_turn_and_repeat():
-    assert candidates((1, 2)) == [Placement(0, 1), Placement(90, 1), Placement(0, 2), Placement(90, 2)]
+    assert placement_candidates((1, 2)) == [Placement(0, 1), Placement(90, 1), Placement(0, 2), Placement(90, 2)]
+
+
+def test_init_search_finds_a_turned_and_repeated_pattern():
+    from diffproxy.graph.placement import placement_candidates
+    from diffproxy.optimize.init_search import init_search
+    from diffproxy.optimize.presets import get_preset
+    from diffproxy.optimize.problem import Problem
+    from diffproxy.perceptual import load_backbone
+
+    preset = get_preset("quick")
+    backbone = load_backbone("auto")
+    for truth in (Placement(90, 1), Placement(0, 2)):
+        graph = load_graph(GRAPH)
+        graph.set_params("bricks", {"bricks_x": 3, "bricks_y": 6})
+        graph.set_placement("bricks", truth)
+        target = Problem(graph, torch.zeros(1, 3, 64, 64), preset, backbone).render()
+        graph.set_placement("bricks", Placement())
+        problem = Problem(graph, target, preset, backbone)
+        theta = problem.evaluator.parameters()
+        found = init_search(problem, theta, samples=2, batch=3, progress=False,
+                            placements=placement_candidates((1, 2)))
+        assert found.placement == truth
+        assert len(found.scores) == 4 and found.best_loss == pytest.approx(min(found.scores[truth]))
+        assert found.best_loss < 1e-6 < min(found.scores[Placement()])
+        assert graph.placement("bricks") == Placement()          # the caller applies the winner

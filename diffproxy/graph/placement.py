@@ -65,6 +65,6 @@ def place(img: torch.Tensor, placement: Placement) -> torch.Tensor:
     return img
 
 
-def candidates(repeats: tuple[int, ...] = (1, 2)) -> list[Placement]:
+def placement_candidates(repeats: tuple[int, ...] = (1, 2)) -> list[Placement]:
     """The placements a search tries: every rotation with every repeat in `repeats`."""
     return [Placement(r, k) for k in repeats for r in ROTATIONS]

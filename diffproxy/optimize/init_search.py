@@ -1,27 +1,63 @@
-"""Stage II initialisation: the best of K random generator parameter sets, scored through the proxies."""
+"""Stage II initialisation: the best of K random generator parameter sets, scored through the
+proxies, under each candidate placement of the patterns (a quarter turn, a repeat)."""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
 
 import torch
 from tqdm import tqdm
 
-from ..graph import GraphParameters
+from ..graph import GraphParameters, Placement
 from .problem import Problem
 
 
-def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: int, seed: int = 0,
-                progress: bool = True) -> tuple[torch.Tensor, list[float]]:
-    """Draw `samples` θ_g from the artist prior (the proxies' training distribution), render them in
-    batches with the current θ_f, and return the θ_g with the lowest grayscale feature loss.
+@dataclass(frozen=True)
+class InitResult:
+    """The winning θ_g and placement, and every score (graph's own θ_g first, per placement)."""
 
-    The graph's own θ_g competes too, so the search can never make the start worse.
+    theta_g: torch.Tensor
+    placement: Placement
+    scores: dict[Placement, list[float]]
+
+    @property
+    def best_loss(self) -> float:
+        return min(min(s) for s in self.scores.values())
+
+
+def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: int, seed: int = 0,
+                progress: bool = True, placements: Sequence[Placement] = (Placement(),)) -> InitResult:
+    """Draw `samples` θ_g from the artist prior (the proxies' training distribution), render them in
+    batches with the current θ_f under every placement in `placements` (applied to every generator
+    node alike: the photo shows the whole material turned or at another scale), and return the
+    θ_g and placement with the lowest grayscale feature loss.
+
+    The graph's own θ_g and placement compete too, so the search can never make the start worse.
+    The graph is left with its original placement; the caller applies the winner.
     """
+    nodes = problem.graph.generator_nodes()
+    original = {nid: problem.graph.placement(nid) for nid in nodes}
+    start = original[nodes[0]] if nodes else Placement()
+    tried = list(dict.fromkeys([start, *placements]))
     candidates = torch.cat([theta.theta_g.detach()[None], theta.sample_g(samples, seed=seed)])
-    scores: list[float] = []
-    with torch.no_grad():
-        for i in tqdm(range(0, len(candidates), batch), desc="init search", disable=not progress, leave=False):
-            chunk = candidates[i:i + batch]
-            trial = theta.replace(theta_g=chunk, theta_f=theta.theta_f.detach().expand(len(chunk), -1))
-            scores += problem.loss.gray_feature(problem.render(trial)).tolist()
-    best = min(range(len(scores)), key=scores.__getitem__)
-    return candidates[best].clone(), scores
+    scores: dict[Placement, list[float]] = {}
+    bar = tqdm(total=len(candidates) * len(tried), desc="init search", disable=not progress, leave=False)
+    try:
+        with torch.no_grad():
+            for placement in tried:
+                for nid in nodes:
+                    problem.graph.set_placement(nid, original[nid] if placement == start else placement)
+                scores[placement] = []
+                for i in range(0, len(candidates), batch):
+                    chunk = candidates[i:i + batch]
+                    trial = theta.replace(theta_g=chunk, theta_f=theta.theta_f.detach().expand(len(chunk), -1))
+                    scores[placement] += problem.loss.gray_feature(problem.render(trial)).tolist()
+                    bar.update(len(chunk))
+    finally:
+        bar.close()
+        for nid in nodes:
+            problem.graph.set_placement(nid, original[nid])
+    placement, row = min(((p, min(range(len(s)), key=s.__getitem__)) for p, s in scores.items()),
+                         key=lambda pr: scores[pr[0]][pr[1]])
+    return InitResult(candidates[row].clone(), placement, scores)

@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 from ..coordinate_descent import coordinate_descent, joint_blocks, spec_values
 from ..graph import Graph, GraphParameters
+from ..graph.placement import placement_candidates
 from .init_search import init_search
 from .problem import Problem
 from .rundir import RunDir
@@ -79,9 +80,14 @@ def ours(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> 
         if theta.theta_g.shape[-1] == 0:
             return {"stopped": "no generator parameters", "history": [], "seconds": 0.0}
         t0 = time.perf_counter()
-        best, scores = init_search(problem, theta, p.init_samples, p.init_batch, seed, progress)
-        theta.replace(theta_g=best).write_to(problem.graph)
-        return {"best_loss": min(scores), "initial_loss": scores[0], "samples": len(scores) - 1,
+        found = init_search(problem, theta, p.init_samples, p.init_batch, seed, progress,
+                            placement_candidates(p.placement_repeats))
+        theta.replace(theta_g=found.theta_g).write_to(problem.graph)
+        for nid in problem.graph.generator_nodes():
+            problem.graph.set_placement(nid, found.placement)
+        first = next(iter(found.scores.values()))
+        return {"best_loss": found.best_loss, "initial_loss": first[0], "samples": len(first) - 1,
+                "placement": found.placement.to_json(), "placements": len(found.scores),
                 "seconds": time.perf_counter() - t0, "history": []}
 
     def polish() -> dict[str, Any]:

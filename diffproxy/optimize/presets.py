@@ -38,6 +38,8 @@ class OptimizePreset:
                                       # many combinations (1: one count at a time);
     polish_restart: bool = True       # every scan also from Stage I's state; the lowest result is kept;
     polish_res: int | None = None     # the polish scores at this resolution (None: the preset's)
+    placement_repeats: tuple[int, ...] = (1, 2)  # the init search tries every generator pattern turned
+                                      # by 0° and 90° at each of these repeats (() = as the graph has it)
 
     def to_json(self) -> dict:
         return asdict(self)

@@ -86,6 +86,8 @@ def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | Op
                 restored = rundir.stage_graph(name)
                 for nid in graph.order:
                     graph.set_params(nid, restored.params(nid))
+                for nid in graph.generator_nodes():
+                    graph.set_placement(nid, restored.placement(nid))
                 continue
             summaries[name] = stage()
             with torch.no_grad():
