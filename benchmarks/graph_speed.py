@@ -29,9 +29,9 @@ import torch
 from diffproxy.errors import DiffproxyError
 from diffproxy.export import render_maps
 from diffproxy.graph import Evaluator, GraphParameters, load_graph
+from diffproxy.graph.examples import EXAMPLES_DIR
 from diffproxy.perceptual import load_backbone
 
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def median_seconds(fn: Callable[[], None], repeats: int) -> float:
@@ -122,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--mode", choices=("auto", "real", "proxy"), default="auto")
-    p.add_argument("--graphs", nargs="*", type=Path, default=sorted((ROOT / "graphs").glob("*.json")))
+    p.add_argument("--graphs", nargs="*", type=Path, default=sorted(EXAMPLES_DIR.glob("*.json")))
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
     vgg = time_vgg(args.res, args.repeats)

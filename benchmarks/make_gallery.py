@@ -15,6 +15,7 @@ from pathlib import Path
 
 from diffproxy.export import export_material
 from diffproxy.graph import load_graph
+from diffproxy.graph.examples import EXAMPLES_DIR
 from diffproxy.images import atomic_write_bytes, grid, load_image, save_png
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -33,13 +34,13 @@ def section(stem: str, graph, mode: str, res: int) -> str:
         "",
         graph.description,
         "",
-        f"`graphs/{stem}.json`: generator {', '.join(f'`{g}`' for g in gens)} ({mode}); "
+        f"`{stem}` (`diffproxy/assets/graphs/{stem}.json`): generator {', '.join(f'`{g}`' for g in gens)} ({mode}); "
         f"{len(graph.nodes)} nodes; filters {', '.join(f'`{f}`' for f in filters)}.",
         "",
         f"![{graph.name}: basecolor, normal, roughness, metallic, height, render](images/gallery/{stem}.png)",
         "",
         f"Maps, render, a 2×2 tiled preview and MaterialX: "
-        f"`diffproxy render graphs/{stem}.json --res {res} --tile 2 --mode {mode} -o out/{stem}`",
+        f"`diffproxy render {stem} --res {res} --tile 2 --mode {mode} -o out/{stem}`",
         "",
     ])
 
@@ -52,12 +53,12 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     images = args.docs / "images" / "gallery"
     parts = ["# Gallery", "",
-             "The example material graphs in `graphs/`, one per pattern generator, each evaluated at "
+             "The example material graphs bundled with the package (`diffproxy graphs` lists them), one per pattern generator, each evaluated at "
              f"{args.res}² with the {args.mode} generators. Left to right: basecolor, normal (DirectX), "
              "roughness, metallic, height, and the render under the flash light of `diffproxy.render`. "
              "Regenerate this page with "
              "`python benchmarks/make_gallery.py`.", ""]
-    for path in sorted((ROOT / "graphs").glob("*.json")):
+    for path in sorted(EXAMPLES_DIR.glob("*.json")):
         graph = load_graph(path)
         with tempfile.TemporaryDirectory() as tmp:
             export_material(graph, Path(tmp) / "out", res=args.res, tile_count=1, mode=args.mode)

@@ -56,7 +56,7 @@ def synthetic_target(graph_name: str, index: int, res: int) -> tuple[Target, dic
     """Sample every optimisable parameter from its prior (seed = index) and render with real generators.
 
     Returns the target, the generator parameters it was made with, and the graph holding them all."""
-    graph = load_graph(ROOT / "graphs" / f"{graph_name}.json")
+    graph = load_graph(graph_name)
     graph.set_all_modes("real")
     ev = Evaluator(graph)
     theta = ev.parameters()
@@ -115,7 +115,7 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
             t0 = time.perf_counter()
             out = record_dir(Path(args.out), {"graph": graph_name, "target": target.source, "method": method})
             base, changes = VARIANTS.get(method, (method, {}))
-            r = run(ROOT / "graphs" / f"{graph_name}.json", target, preset=dataclasses.replace(preset, **changes),
+            r = run(graph_name, target, preset=dataclasses.replace(preset, **changes),
                     method=base, out_dir=out,
                     force=True, backbone=backbone, progress=False,
                     time_budget=ours_seconds if method == "cmaes" else None)

@@ -27,7 +27,7 @@ from diffproxy.optimize.methods import _coordinate_descent
 from diffproxy.optimize.problem import Problem
 from diffproxy.perceptual import load_backbone
 
-from recovery import GRAPHS, ROOT, ints_exact, optimised_ints, synthetic_target
+from recovery import GRAPHS, ints_exact, optimised_ints, synthetic_target
 
 
 def main(argv=None) -> int:
@@ -44,7 +44,7 @@ def main(argv=None) -> int:
     preset, backbone = get_preset(args.preset), load_backbone("auto")
     records = []
     for graph_name in args.graphs:
-        defaults = load_graph(ROOT / "graphs" / f"{graph_name}.json")
+        defaults = load_graph(graph_name)
         for index in range(args.targets):
             target, truth, graph = synthetic_target(graph_name, index, preset.res)
             counts = optimised_ints(graph)

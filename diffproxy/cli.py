@@ -15,6 +15,7 @@ from .errors import DiffproxyError
 # Each module defines `NAME`, `HELP`, `add_arguments(parser)` and `run(args) -> int | None`.
 COMMANDS = (
     "generators",
+    "graphs",
     "sample",
     "render_generator",
     "dataset",

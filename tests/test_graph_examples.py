@@ -1,17 +1,17 @@
-"""The example graphs in graphs/: one or more per generator, each evaluates, differentiates, round-trips
-and keeps its look across resolutions."""
+"""The bundled example graphs (diffproxy/assets/graphs/): one or more per generator, each evaluates,
+differentiates, round-trips and keeps its look across resolutions."""
 
 import json
-from pathlib import Path
 
 import pytest
 import torch
 import torch.nn.functional as F
 
 from diffproxy.graph import Evaluator, load_graph, save_graph
+from diffproxy.graph.examples import EXAMPLES_DIR
 from graph_standins import standin_loader
 
-GRAPH_DIR = Path(__file__).resolve().parent.parent / "graphs"
+GRAPH_DIR = EXAMPLES_DIR
 GRAPHS = sorted(GRAPH_DIR.glob("*.json"))
 PAPER_GENERATORS = {"brick", "tile_paraboloid", "tile_brick", "stripes", "scratches", "arc_pavement"}
 

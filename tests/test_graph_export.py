@@ -14,11 +14,12 @@ from diffproxy.commands import render as render_command
 from diffproxy.errors import DiffproxyError, ParamError, ResolutionError
 from diffproxy.export import export_material, materialx_document
 from diffproxy.graph import load_graph
+from diffproxy.graph.examples import EXAMPLES_DIR
 from graph_standins import standin_loader
 
 mx = pytest.importorskip("MaterialX")
 
-GRAPH = Path(__file__).resolve().parent.parent / "graphs" / "red_brick.json"
+GRAPH = EXAMPLES_DIR / "red_brick.json"
 MAPS = ("basecolor", "normal", "roughness", "metallic", "height")
 
 

@@ -29,7 +29,7 @@ def backbone():
 
 @pytest.fixture(scope="module")
 def target_png(tmp_path_factory):
-    g = load_graph("graphs/red_brick.json")
+    g = load_graph("red_brick")
     g.set_params("bricks", {"bricks_x": 6, "bricks_y": 16})
     from diffproxy.optimize.problem import Problem
     img = torch.zeros(1, 3, 32, 32)
@@ -43,7 +43,7 @@ def target_png(tmp_path_factory):
 
 def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, backbone):
     out = tmp_path / "run"
-    r = run("graphs/red_brick.json", target_png, preset=TINY, method="ours", out_dir=out, backbone=backbone,
+    r = run("red_brick", target_png, preset=TINY, method="ours", out_dir=out, backbone=backbone,
             proxy_loader=standin_loader(32), progress=False)
     assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "stage3"]
     assert r.stages["init_search"]["samples"] == TINY.init_samples
@@ -66,29 +66,29 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
 def test_folder_with_a_run_is_refused_and_resume_skips_done_stages(tmp_path, target_png, backbone):
     out = tmp_path / "run"
     kw = dict(preset=TINY, method="match", out_dir=out, backbone=backbone, progress=False)
-    first = run("graphs/red_brick.json", target_png, **kw)
+    first = run("red_brick", target_png, **kw)
     with pytest.raises(DiffproxyError, match="already holds a run"):
-        run("graphs/red_brick.json", target_png, **kw)
-    again = run("graphs/red_brick.json", target_png, resume=True, **kw)
+        run("red_brick", target_png, **kw)
+    again = run("red_brick", target_png, resume=True, **kw)
     assert again.final_params == first.final_params
     with pytest.raises(DiffproxyError, match="different run"):
-        run("graphs/red_brick.json", target_png, **{**kw, "method": "grid"}, resume=True)
-    run("graphs/red_brick.json", target_png, **kw, force=True)
+        run("red_brick", target_png, **{**kw, "method": "grid"}, resume=True)
+    run("red_brick", target_png, **kw, force=True)
 
 
 def test_match_moves_only_filters(target_png, backbone):
-    r = run("graphs/red_brick.json", target_png, preset=TINY, method="match", backbone=backbone, progress=False)
+    r = run("red_brick", target_png, preset=TINY, method="match", backbone=backbone, progress=False)
     assert r.final_params["bricks"] == r.initial_params["bricks"]
     assert r.final_loss["style"] <= r.initial_loss["style"] + 1e-6
     assert r.final_params["brick_color"] != r.initial_params["brick_color"]
 
 
 def test_cmaes_and_grid_baselines_run(target_png, backbone):
-    r = run("graphs/red_brick.json", target_png, preset=TINY, method="cmaes", backbone=backbone,
+    r = run("red_brick", target_png, preset=TINY, method="cmaes", backbone=backbone,
             time_budget=2.0, progress=False)
     assert r.stages["cmaes"]["evaluations"] > 0
     assert r.stages["cmaes"]["best_loss"] <= r.stages["cmaes"]["initial_loss"]
-    g = run("graphs/red_brick.json", target_png, preset=TINY, method="grid", backbone=backbone, progress=False)
+    g = run("red_brick", target_png, preset=TINY, method="grid", backbone=backbone, progress=False)
     assert list(g.stages) == ["stage1", "grid", "stage3"]
     assert g.stages["grid"]["best_loss"] <= g.stages["grid"]["initial_loss"]
 
@@ -97,11 +97,11 @@ def test_integer_polish_corrects_counts_a_little_off(backbone):
     from diffproxy.optimize.methods import _coordinate_descent
     from diffproxy.optimize.problem import Problem
 
-    truth = load_graph("graphs/red_brick.json")
+    truth = load_graph("red_brick")
     truth.set_params("bricks", {"bricks_x": 6, "bricks_y": 16})
     preset = dataclasses.replace(TINY, res=64, scales=(64,))
     target = Problem(truth, torch.zeros(1, 3, 64, 64), preset, backbone).render()
-    start = load_graph("graphs/red_brick.json")
+    start = load_graph("red_brick")
     start.set_params("bricks", {"bricks_x": 5, "bricks_y": 18})
     problem = Problem(start, target, preset, backbone)
     theta = problem.evaluator.parameters()
@@ -116,10 +116,10 @@ def test_the_polish_can_score_at_a_coarser_resolution(backbone):
     from diffproxy.optimize.methods import _objective
     from diffproxy.optimize.problem import Problem
 
-    truth = load_graph("graphs/red_brick.json")
+    truth = load_graph("red_brick")
     problem = Problem(truth, torch.zeros(1, 3, 32, 32), TINY, backbone)
     target = problem.render()
-    problem = Problem(load_graph("graphs/red_brick.json"), target, TINY, backbone)
+    problem = Problem(load_graph("red_brick"), target, TINY, backbone)
     assert problem.loss_at(None) == (problem.loss, 32) and problem.loss_at(64)[1] == 32
     coarse, res = problem.loss_at(16)
     assert res == 16 and coarse.target.shape == (1, 3, 16, 16) and problem.loss_at(16)[0] is coarse
@@ -133,10 +133,10 @@ def test_polish_restart_keeps_the_better_start(backbone):
     from diffproxy.optimize.methods import _best_of
     from diffproxy.optimize.problem import Problem
 
-    starts = [load_graph("graphs/red_brick.json") for _ in range(2)]
+    starts = [load_graph("red_brick") for _ in range(2)]
     starts[0].set_params("bricks", {"bricks_x": 5})
     starts[1].set_params("bricks", {"bricks_x": 6})
-    problem = Problem(load_graph("graphs/red_brick.json"), torch.zeros(1, 3, 32, 32), TINY, backbone)
+    problem = Problem(load_graph("red_brick"), torch.zeros(1, 3, 32, 32), TINY, backbone)
 
     def search(_theta):   # a stand-in search that only scores where it starts: 6 columns is the optimum
         loss = float(abs(problem.graph.params("bricks")["bricks_x"] - 6))
@@ -155,7 +155,7 @@ def test_ours_without_proxies_names_the_node_and_suggests_match(target_png, back
         raise DiffproxyError(f"no shipped proxy '{name}'")
 
     with pytest.raises(DiffproxyError, match="bricks.*match"):
-        run("graphs/red_brick.json", target_png, preset=TINY, method="ours", backbone=backbone,
+        run("red_brick", target_png, preset=TINY, method="ours", backbone=backbone,
             proxy_loader=missing, progress=False)
 
 
@@ -240,9 +240,9 @@ def test_cli_no_polish_turns_the_polish_off(monkeypatch, tmp_path, capsys):
         raise DiffproxyError("stopped by the test")
 
     monkeypatch.setattr(optimize_pkg, "run", fake_run)
-    assert cli.main(["optimize", "graphs/red_brick.json", "x.png", "-o", str(tmp_path), "--preset", "quick",
+    assert cli.main(["optimize", "red_brick", "x.png", "-o", str(tmp_path), "--preset", "quick",
                      "--no-polish"]) == 2
     assert seen["preset"].polish_radius == 0 and seen["preset"].name == "quick"
     assert "stopped by the test" in capsys.readouterr().err
-    cli.main(["optimize", "graphs/red_brick.json", "x.png", "-o", str(tmp_path)])
+    cli.main(["optimize", "red_brick", "x.png", "-o", str(tmp_path)])
     assert seen["preset"].polish_radius is None   # default: the whole artist range of each count

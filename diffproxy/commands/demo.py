@@ -6,13 +6,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..errors import DiffproxyError
-
 NAME = "demo"
 HELP = "fit the bundled brick graph to the bundled brick photo (preset fast) and print the report's path"
 
-ASSETS = Path(__file__).resolve().parent.parent / "assets"
-GRAPHS = Path(__file__).resolve().parent.parent.parent / "graphs"
+DEMO_PHOTO = Path(__file__).resolve().parent.parent / "assets" / "brick_photo.png"
+DEMO_GRAPH = "red_brick"   # a bundled example (diffproxy.graph.examples)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -24,10 +22,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..optimize import run as optimize
 
-    graph = GRAPHS / "red_brick.json"
-    if not graph.is_file():
-        raise DiffproxyError(f"bundled graph '{graph}' not found: run the demo from a source checkout")
-    result = optimize(graph, ASSETS / "brick_photo.png", preset="fast", method=args.method,
+    result = optimize(DEMO_GRAPH, DEMO_PHOTO, preset="fast", method=args.method,
                       out_dir=args.output, device=args.device, force=True)
     print(f"demo ({result.method}): feature {result.initial_loss['feature']:.4f} → {result.final_loss['feature']:.4f}, "
           f"style {result.initial_loss['style']:.4f} → {result.final_loss['style']:.4f} in {result.seconds:.0f} s")

@@ -16,6 +16,7 @@ from .. import filters, generators
 from ..errors import DiffproxyError, GraphError
 from ..images import atomic_write_bytes
 from ..params import ParamSpace
+from .examples import example_names, resolve_graph_path
 from .model import FILTER, GENERATOR, Graph, Node, is_optimisable
 from .schema import check_structure
 
@@ -23,12 +24,13 @@ GENERATOR_ONLY_FIELDS = ("mode", "seed", "proxy")
 
 
 def load_graph(path: str | os.PathLike) -> Graph:
-    """Read and validate a graph JSON file."""
-    p = Path(path)
+    """Read and validate a graph JSON file, or a bundled example given by name (`red_brick`)."""
+    p = resolve_graph_path(path)
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise GraphError(f"graph file '{p}' does not exist") from None
+        raise GraphError(f"graph file '{p}' does not exist and is no bundled example "
+                         f"(examples: {', '.join(example_names())})") from None
     except (OSError, UnicodeDecodeError) as e:
         raise GraphError(f"cannot read graph file '{p}': {e}") from None
     return parse_graph(text, source=str(p))

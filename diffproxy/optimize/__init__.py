@@ -1,7 +1,7 @@
 """Graph optimisation: the paper's three stages, baselines, presets and the run API.
 
     from diffproxy.optimize import run
-    result = run("graphs/red_brick.json", "photo.png", preset="fast", method="ours", out_dir="out/run")
+    result = run("red_brick", "photo.png", preset="fast", method="ours", out_dir="out/run")
 """
 
 from .presets import PRESETS, OptimizePreset, get_preset
