@@ -1,3 +1,8 @@
 """diffproxy: inverse procedural material modelling with differentiable proxies."""
 
-__version__ = "0.1.0"
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("diffproxy")      # one place: pyproject.toml, through the installed metadata
+except PackageNotFoundError:                # imported from a source tree that was never installed
+    __version__ = "0+unknown"

@@ -10,6 +10,8 @@ import sys
 from importlib import import_module
 from typing import Sequence
 
+from . import __version__
+from .commands.help_format import DefaultsShownFormatter
 from .errors import DiffproxyError
 
 # Each module defines `NAME`, `HELP`, `add_arguments(parser)` and `run(args) -> int | None`.
@@ -31,10 +33,11 @@ COMMANDS = (
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="diffproxy", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for mod_name in COMMANDS:
         mod = import_module(f"diffproxy.commands.{mod_name}")
-        p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
+        p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP, formatter_class=DefaultsShownFormatter)
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser

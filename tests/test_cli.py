@@ -1,6 +1,8 @@
 """Command-line conventions: bundled example graphs by name, `python -m diffproxy`, `--version`,
 help text and defaults on every option, choices built from the registries, `render --param`."""
 
+import argparse
+import importlib.metadata
 import json
 from pathlib import Path
 
@@ -32,3 +34,58 @@ def test_graphs_command_lists_every_example(capsys):
     assert cli.main(["graphs"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == len(listed) and lines[0].split()[:2] == ["ceramic_tiles", "tile_brick"]
+
+
+def _subparsers():
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return sub.choices
+
+
+def test_every_option_has_help_and_shows_its_default():
+    missing = []
+    for name, p in _subparsers().items():
+        formatter = p._get_formatter()
+        for action in p._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            text = formatter._get_help_string(action) if action.help else ""
+            if not text:
+                missing.append(f"{name} {action.dest}: no help")
+            elif action.option_strings and action.nargs != 0 and not action.required and "default" not in text:
+                missing.append(f"{name} {action.option_strings[0]}: default not shown")
+    assert not missing, missing
+
+
+def test_choices_come_from_the_registries():
+    from diffproxy.commands.device_arg import available_devices
+    from diffproxy.maskfit import METHODS as MASK_METHODS
+    from diffproxy.optimize import PRESETS
+    from diffproxy.optimize.methods import METHODS
+    from diffproxy.proxy.presets import PRESETS as PROXY_PRESETS
+
+    def choices(command, option):
+        p = _subparsers()[command]
+        return tuple(next(a for a in p._actions if option in a.option_strings).choices)
+
+    assert choices("optimize", "--preset") == tuple(PRESETS)
+    assert choices("optimize", "--method") == choices("demo", "--method") == tuple(METHODS)
+    assert choices("fit-mask", "--method") == tuple(MASK_METHODS)
+    assert choices("train", "--preset") == tuple(PROXY_PRESETS)
+    for command in ("optimize", "render", "fit-mask", "demo", "train", "proxy-eval"):
+        assert choices(command, "--device") == available_devices()
+    assert available_devices()[0] == "cpu"
+
+
+def test_python_m_and_version(capsys):
+    import subprocess
+    import sys
+
+    from diffproxy import __version__
+
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["--version"])
+    assert exit_.value.code == 0 and capsys.readouterr().out.strip() == f"diffproxy {__version__}"
+    assert __version__ == importlib.metadata.version("diffproxy")
+    out = subprocess.run([sys.executable, "-m", "diffproxy", "--version"], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == f"diffproxy {__version__}"

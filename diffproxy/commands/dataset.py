@@ -8,6 +8,7 @@ import os
 
 from ..data import write_dataset
 from ..errors import DatasetError
+from ..params import PRIORS
 
 NAME = "dataset"
 HELP = "write a sharded (θ, image) dataset of a generator; reruns resume, shard subsets merge"
@@ -26,8 +27,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="the one generator seed every image is rendered with (default 0)")
     p.add_argument("--shard-size", type=int, default=1000, help="images per shard (default 1000)")
     p.add_argument("--shards", metavar="START:STOP",
-                   help="produce only shards START..STOP-1, to split a job across machines")
-    p.add_argument("--prior", choices=("artist", "uniform"), default="artist", help="parameter prior")
+                   help="produce only shards START..STOP-1, to split a job across machines (default: all)")
+    p.add_argument("--prior", choices=PRIORS, default="artist", help="parameter prior")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

@@ -6,6 +6,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..optimize.methods import METHODS
+from .device_arg import add_device_argument
+from .optimize import METHOD_HELP
+
 NAME = "demo"
 HELP = "fit the bundled brick graph to the bundled brick photo (preset fast) and print the report's path"
 
@@ -15,8 +19,8 @@ DEMO_GRAPH = "red_brick"   # a bundled example (diffproxy.graph.examples)
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", default="out/demo", help="run folder (default out/demo)")
-    p.add_argument("--method", choices=("ours", "match", "cmaes", "grid"), default="ours")
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--method", choices=tuple(METHODS), default="ours", help=METHOD_HELP)
+    add_device_argument(p)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..maskfit import METHODS
+from .device_arg import add_device_argument
+
 NAME = "fit-mask"
 HELP = "fit PPTBF parameters to a binary mask (through the proxy, or CMA-ES / Powell on the real PPTBF)"
 
@@ -12,7 +15,8 @@ HELP = "fit PPTBF parameters to a binary mask (through the proxy, or CMA-ES / Po
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("mask", help="mask image, white = foreground (gray/RGB/RGBA, 8/16-bit; thresholded at 0.5)")
     p.add_argument("-o", "--output", required=True, help="folder for params.json, mask.png, report.html, …")
-    p.add_argument("--method", choices=("proxy", "cmaes", "powell"), default="proxy")
+    p.add_argument("--method", choices=tuple(METHODS), default="proxy",
+                   help="proxy: the paper's proxy search; cmaes, powell: on the real PPTBF")
     p.add_argument("--time-budget", type=float, metavar="S", help="seconds for the search (default 120)")
     p.add_argument("--seed", type=int, default=0, help="search seed (init samples, CMA-ES)")
     p.add_argument("--render-seed", type=int, default=0, help="PPTBF generator seed of the fitted mask")
@@ -20,20 +24,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="working-resolution cap; larger masks are area-averaged down (default 256)")
     p.add_argument("--proxy", metavar="NAME_OR_PATH", help="proxy for --method proxy (default: the shipped pptbf)")
     p.add_argument("--backbone", default="auto", help="perceptual backbone (default auto)")
-    p.add_argument("--device", default="cpu", help="cpu or cuda (proxy and loss; the PPTBF renders on the CPU)")
+    add_device_argument(p, "proxy and loss device (the PPTBF renders on the CPU)")
     p.add_argument("--resume", action="store_true", help="continue the fit held in the output folder")
     p.add_argument("--force", action="store_true", help="discard the fit held in the output folder")
 
 
 def run(args: argparse.Namespace) -> int:
-    import torch
-
-    from ..errors import DiffproxyError
     from ..maskfit import DEFAULT_BUDGET, fit_mask, load_mask
     from ..maskfit.target import DEFAULT_MAX_RES
 
-    if args.device.startswith("cuda") and not torch.cuda.is_available():
-        raise DiffproxyError("--device cuda was asked for, but CUDA is not available here")
     # a bad mask fails before anything slow (backbone, proxy) is built
     target = load_mask(args.mask, DEFAULT_MAX_RES if args.max_res is None else args.max_res)
     budget = DEFAULT_BUDGET if args.time_budget is None else args.time_budget

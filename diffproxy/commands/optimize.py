@@ -4,20 +4,27 @@ from __future__ import annotations
 
 import argparse
 
+from ..optimize import PRESETS
+from ..optimize.methods import METHODS
+from .device_arg import add_device_argument
+
 NAME = "optimize"
 HELP = "optimise a material graph's parameters to match a target (photo or SVBRDF map folder)"
+METHOD_HELP = ("ours: the paper's three stages through the proxies, plus the polish; match: filters only; "
+               "cmaes: gradient-free on the real generators; grid: coordinate-descent grid search")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("graph", help="material graph JSON")
+    p.add_argument("graph", help="material graph JSON, or a bundled example's name (see `diffproxy graphs`)")
     p.add_argument("target", help="target photo (any size; centre-cropped and resized) or a folder of maps")
     p.add_argument("-o", "--output", required=True, help="run folder (checkpoints, results, report.html)")
-    p.add_argument("--preset", default="fast", help="fast (default, minutes on a CPU), quick (64², for benchmarks) "
-                   "or paper (the published schedule)")
-    p.add_argument("--method", choices=("ours", "match", "cmaes", "grid"), default="ours")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", default="cpu", help="cpu or cuda")
-    p.add_argument("--time-budget", type=float, default=None, help="seconds, for --method cmaes")
+    p.add_argument("--preset", choices=tuple(PRESETS), default="fast",
+                   help="fast: minutes on a CPU; quick: 64², for benchmarks; paper: the published schedule")
+    p.add_argument("--method", choices=tuple(METHODS), default="ours", help=METHOD_HELP)
+    p.add_argument("--seed", type=int, default=0, help="seed of the init search and CMA-ES")
+    add_device_argument(p)
+    p.add_argument("--time-budget", type=float, default=None,
+                   help="seconds, for --method cmaes (default: the preset's cmaes_seconds)")
     p.add_argument("--no-polish", action="store_true",
                    help="ours without the polish between Stages II and III (the paper's stages alone)")
     p.add_argument("--resume", action="store_true", help="continue the run held in the output folder")

@@ -11,6 +11,8 @@ import torch
 from ..errors import DiffproxyError
 from ..images import atomic_write_bytes, ensure_writable_dir, save_png
 from ..proxy import evaluate_proxy, export, inversion_benchmark, load
+from .device_arg import add_device_argument
+from .help_format import BACKBONE_WEIGHTS_HELP
 
 NAME = "proxy-eval"
 HELP = "measure a proxy on held-out parameters: L1, SSIM, comparison grid, proxy inversion"
@@ -31,11 +33,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--inversion-steps", type=int, default=150, help="Adam steps per inversion")
     p.add_argument("--inversion-lr", type=float, default=0.03, help="Adam learning rate on normalised θ")
     p.add_argument("--backbone", default="auto", help="perceptual backbone for inversion (default auto)")
-    p.add_argument("--backbone-weights", help="torchvision-format VGG19 weights file")
+    p.add_argument("--backbone-weights", help=BACKBONE_WEIGHTS_HELP)
     p.add_argument("--l1-only", action="store_true", help="invert with L1 alone (no perceptual backbone)")
-    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
+    add_device_argument(p)
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
-    p.add_argument("-o", "--output", metavar="DIR", help="write eval.json and grid.png here")
+    p.add_argument("-o", "--output", metavar="DIR", help="write eval.json and grid.png here (default: nothing written)")
     p.add_argument("--export", action="store_true",
                    help="also ship the proxy to diffproxy/models/ with these figures in its model card")
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -45,8 +47,6 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, args.threads))
     if args.n < 1 or args.inversion < 0 or args.restarts < 1 or args.inversion_steps < 1 or args.search < 0:
         raise DiffproxyError("--n, --restarts and --inversion-steps must be ≥ 1, --inversion and --search ≥ 0")
-    if args.device == "cuda" and not torch.cuda.is_available():
-        raise DiffproxyError("--device cuda was asked for, but CUDA is not available here")
     proxy = load(args.proxy, device=args.device)
     figures, sheet = evaluate_proxy(proxy, n=args.n)
     report = {"proxy": str(args.proxy), "model": {k: proxy.card.get(k) for k in

@@ -4,31 +4,25 @@ from __future__ import annotations
 
 import argparse
 
-import torch
-
-from ..errors import DiffproxyError
 from ..export import export_material
 from ..graph import MODES, load_graph
+from .device_arg import add_device_argument
 
 NAME = "render"
 HELP = "render a material graph: PNG maps, the render, a tiled preview and a MaterialX document"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("graph", help="material graph JSON file (see docs/graph_format.md)")
+    p.add_argument("graph", help="material graph JSON file (see docs/graph_format.md) or a bundled example's name")
     p.add_argument("--res", type=int, default=None, help="output resolution (default: the graph's)")
     p.add_argument("--tile", type=int, default=2, metavar="K", help="tiled preview of K×K copies (default 2)")
     p.add_argument("--mode", choices=MODES, default=None,
                    help="run every generator node as the real generator or its proxy (default: as in the graph)")
-    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    add_device_argument(p)
     p.add_argument("-o", "--output", required=True, help="output folder")
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        torch.device(args.device)
-    except RuntimeError:
-        raise DiffproxyError(f"unknown device '{args.device}'") from None
     graph = load_graph(args.graph)
     files = export_material(graph, args.output, res=args.res, tile_count=args.tile, mode=args.mode,
                             device=args.device)

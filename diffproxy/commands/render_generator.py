@@ -13,10 +13,11 @@ HELP = "render one image of a generator (16-bit PNG)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("name", help="generator name")
-    p.add_argument("--param", action="append", metavar="NAME=VALUE", help="set a parameter (repeatable)")
-    p.add_argument("--res", type=int, default=256)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("name", help="generator name (see `diffproxy generators`)")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE",
+                   help="set a parameter, repeatable (default: the generator's defaults)")
+    p.add_argument("--res", type=int, default=256, help="image resolution")
+    p.add_argument("--seed", type=int, default=0, help="generator seed (per-tile randomness)")
     p.add_argument("-o", "--output", required=True, help="PNG file to write")
 
 

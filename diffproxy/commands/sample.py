@@ -7,6 +7,7 @@ import argparse
 from .. import generators
 from ..images import grid, save_png
 from ..errors import ParamError
+from ..params import PRIORS
 
 NAME = "sample"
 HELP = "write a contact sheet of random samples of a generator"
@@ -17,7 +18,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-n", type=int, default=64, help="number of samples (default 64)")
     p.add_argument("--seed", type=int, default=0, help="sampling seed")
     p.add_argument("--res", type=int, default=256, help="resolution of each sample")
-    p.add_argument("--prior", choices=("artist", "uniform"), default="artist")
+    p.add_argument("--prior", choices=PRIORS, default="artist",
+                   help="artist: the artist prior the proxies train on; uniform: the full ranges")
     p.add_argument("-o", "--output", required=True, help="PNG file to write")
 
 

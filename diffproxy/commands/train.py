@@ -16,6 +16,8 @@ from ..proxy.config import NetworkConfig, TrainConfig
 from ..proxy.presets import PRESETS
 from ..proxy.run_dir import RunDirectory
 from ..proxy.train import with_overrides
+from .device_arg import add_device_argument
+from .help_format import BACKBONE_WEIGHTS_HELP
 
 NAME = "train"
 HELP = "train a differentiable proxy of a generator (checkpoints, exact resume, CSV log, grids)"
@@ -27,26 +29,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", choices=tuple(PRESETS), help="network + recipe (default cpu; a resumed run keeps its own)")
     p.add_argument("--data", default="online", help="'online' (render on the fly) or a dataset folder")
     p.add_argument("--resume", action="store_true", help="continue the run in RUN_DIR (starts it if RUN_DIR is empty)")
-    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
+    add_device_argument(p)
     p.add_argument("--steps", type=int, default=10000, help="train until this step (absolute, default 10000)")
-    p.add_argument("--time-budget", type=float, metavar="S", help="stop after S seconds of this session")
+    p.add_argument("--time-budget", type=float, metavar="S", help="stop after S seconds of this session (default: no limit)")
     p.add_argument("--batch", type=int, help="batch size per device (default: the preset's)")
     p.add_argument("--lr", type=float, help="Adam learning rate (default 0.0025)")
     p.add_argument("--perceptual-every", type=int, metavar="K",
                    help="feature/style terms every K-th step, 0 = L1 only (default: the preset's)")
-    p.add_argument("--perceptual-res", type=int, metavar="R", help="resize to R before the perceptual terms")
+    p.add_argument("--perceptual-res", type=int, metavar="R", help="resize to R before the perceptual terms (default: the preset's)")
     p.add_argument("--adversarial", action=argparse.BooleanOptionalAction, default=None,
                    help="conditional critic term (default: on for stochastic generators)")
     p.add_argument("--eval-every", type=int, default=500, metavar="N", help="held-out evaluation and grid every N steps")
     p.add_argument("--eval-n", type=int, help="held-out samples per evaluation (default: the preset's, 64)")
     p.add_argument("--ckpt-every", type=int, default=1000, metavar="N", help="checkpoint every N steps")
     p.add_argument("--log-every", type=int, default=10, metavar="N", help="CSV log row every N steps")
-    p.add_argument("--init-from", metavar="CKPT", help="start from another proxy's weights (file, folder or name)")
+    p.add_argument("--init-from", metavar="CKPT", help="start from another proxy's weights (file, folder or name; default: a fresh initialisation)")
     p.add_argument("--seed", type=int, default=0, help="generator seed of the training images")
     p.add_argument("--sample-seed", type=int, default=0, help="parameter sampling (and shuffling) seed")
     p.add_argument("--init-seed", type=int, default=0, help="network initialisation seed")
     p.add_argument("--backbone", default="auto", help="perceptual backbone name (default auto)")
-    p.add_argument("--backbone-weights", help="torchvision-format VGG19 weights file")
+    p.add_argument("--backbone-weights", help=BACKBONE_WEIGHTS_HELP)
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     p.add_argument("--export", action="store_true", help="copy the best weights to diffproxy/models/ at the end")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
