@@ -89,3 +89,22 @@ def test_python_m_and_version(capsys):
     assert __version__ == importlib.metadata.version("diffproxy")
     out = subprocess.run([sys.executable, "-m", "diffproxy", "--version"], capture_output=True, text=True)
     assert out.returncode == 0 and out.stdout.strip() == f"diffproxy {__version__}"
+
+
+def test_render_param_sets_a_node_parameter_and_errors_name_it(tmp_path, capsys):
+    out = tmp_path / "r"
+    assert cli.main(["render", "red_brick", "--param", "bricks.bricks_x=7", "--param", "bricks.gap=0.2",
+                     "--res", "16", "--tile", "1", "-o", str(out)]) == 0
+    rendered = load_graph(out / "graph.json")
+    assert rendered.params("bricks")["bricks_x"] == 7 and rendered.params("bricks")["gap"] == pytest.approx(0.2)
+    assert load_graph("red_brick").params("bricks")["bricks_x"] != 7
+    capsys.readouterr()
+    for item, message in [("bricks_x=7", "expects node.param=value"),
+                          ("nowhere.bricks_x=7", "no node 'nowhere'"),
+                          ("bricks.nothing=1", "node 'bricks': unknown parameter 'nothing'"),
+                          ("bricks.bricks_x=many", "node 'bricks': parameter 'bricks_x': 'many' is not a number"),
+                          ("bricks.bricks_x=1000", "node 'bricks', field 'params.bricks_x'")]:
+        assert cli.main(["render", "red_brick", "--param", item, "--res", "16", "-o", str(tmp_path / "bad")]) == 2
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1, (item, err)
+    assert not (tmp_path / "bad").exists()

@@ -7,6 +7,7 @@ import argparse
 from ..export import export_material
 from ..graph import MODES, load_graph
 from .device_arg import add_device_argument
+from .params_arg import apply_graph_param_options
 
 NAME = "render"
 HELP = "render a material graph: PNG maps, the render, a tiled preview and a MaterialX document"
@@ -14,6 +15,8 @@ HELP = "render a material graph: PNG maps, the render, a tiled preview and a Mat
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("graph", help="material graph JSON file (see docs/graph_format.md) or a bundled example's name")
+    p.add_argument("--param", action="append", metavar="NODE.PARAM=VALUE",
+                   help="set a node's parameter before rendering, repeatable (default: the graph's values)")
     p.add_argument("--res", type=int, default=None, help="output resolution (default: the graph's)")
     p.add_argument("--tile", type=int, default=2, metavar="K", help="tiled preview of K×K copies (default 2)")
     p.add_argument("--mode", choices=MODES, default=None,
@@ -24,6 +27,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     graph = load_graph(args.graph)
+    apply_graph_param_options(graph, args.param)
     files = export_material(graph, args.output, res=args.res, tile_count=args.tile, mode=args.mode,
                             device=args.device)
     print(f"wrote {len(files)} files to {args.output}/: {', '.join(files)}")
