@@ -167,7 +167,7 @@ def _quadratic():
 
 def test_stage_resume_matches_uninterrupted_run(tmp_path):
     x, loss, proj = _quadratic()
-    run_stage("s", [x], loss, proj, steps=10, lr=0.05, progress=False)
+    run_stage("s", [x], loss, proj, steps=10, lr=0.05)
     y, loss_y, proj_y = _quadratic()
     ckpt = tmp_path / "c.safetensors"
     calls = {"n": 0}
@@ -179,11 +179,10 @@ def test_stage_resume_matches_uninterrupted_run(tmp_path):
         return loss_y()
 
     with pytest.raises(KeyboardInterrupt):
-        run_stage("s", [y], interrupting, proj_y, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2,
-                  progress=False)
+        run_stage("s", [y], interrupting, proj_y, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2)
     assert ckpt.exists()
     z, loss_z, proj_z = _quadratic()
-    run_stage("s", [z], loss_z, proj_z, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2, progress=False)
+    run_stage("s", [z], loss_z, proj_z, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2)
     torch.testing.assert_close(z, x)
 
 
@@ -196,7 +195,7 @@ def test_nan_stops_the_stage_and_keeps_the_best(tmp_path):
         out = loss()
         return {"total": out["total"] * (math.nan if calls["n"] > 4 else 1.0)}
 
-    r = run_stage("s", [x], flaky, proj, steps=20, lr=0.05, progress=False)
+    r = run_stage("s", [x], flaky, proj, steps=20, lr=0.05)
     assert r.stopped == "nan" and math.isfinite(r.best_loss)
     assert torch.isfinite(x).all()
 

@@ -23,14 +23,17 @@ from typing import Any, Callable
 
 import numpy as np
 import torch
-from tqdm import tqdm
-
 from ..coordinate_descent import coordinate_descent, joint_blocks, spec_values
 from ..graph import Graph, GraphParameters
+from ..progress import SILENT, RunProgress
 from .init_search import init_search
 from .problem import Problem
 from .rundir import RunDir
 from .stage import run_stage
+
+# A method's plan: (stage name, planned units, the stage) in run order. The units (renders scored;
+# seconds for CMA-ES) size each stage's share of the run's one progress bar.
+Plan = list[tuple[str, float, Callable[[], dict[str, Any]]]]
 
 
 def _set_generator_mode(problem: Problem, mode: str) -> None:
@@ -51,7 +54,7 @@ def _write_back(problem: Problem, theta: GraphParameters, which: str) -> None:
 
 
 def _adam_stage(problem: Problem, run: RunDir, stage: str, mode: str, which: str, loss: str, steps: int,
-                lr: float, halve: int | None, progress: bool) -> dict[str, Any]:
+                lr: float, halve: int | None, progress: RunProgress) -> dict[str, Any]:
     """One Adam stage: `which` is "f" (θ_f only) or "gf" (θ_g and θ_f); writes θ back to the graph."""
     _set_generator_mode(problem, mode)
     theta = problem.evaluator.parameters()
@@ -69,7 +72,7 @@ def _adam_stage(problem: Problem, run: RunDir, stage: str, mode: str, which: str
     return _summary(result, **extra)
 
 
-def ours(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> list[tuple[str, Callable]]:
+def ours(problem: Problem, run: RunDir, seed: int, progress: RunProgress, **_: Any) -> Plan:
     p = problem.preset
 
     def search() -> dict[str, Any]:
@@ -84,31 +87,36 @@ def ours(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> 
         return {"best_loss": min(scores), "initial_loss": scores[0], "samples": len(scores) - 1,
                 "seconds": time.perf_counter() - t0, "history": []}
 
+    polish_on = p.polish_radius != 0 and p.polish_sweeps > 0
+    starts = 1 + p.polish_restart
+
     def polish() -> dict[str, Any]:
-        if p.polish_radius == 0 or not p.polish_sweeps:
+        if not polish_on:
             return {"stopped": "off in this preset", "history": [], "seconds": 0.0}
-        starts = [problem.graph.copy()] + ([run.stage_graph("stage1")] if p.polish_restart else [])
+        graphs = [problem.graph.copy()] + ([run.stage_graph("stage1")] if p.polish_restart else [])
         return _best_of(problem, [(start, functools.partial(
             _coordinate_descent, problem, radius=p.polish_radius, floats=p.polish_floats, sweeps=p.polish_sweeps,
-            joint_limit=joint, progress=progress, res=p.polish_res)) for start in starts for joint in p.polish_joint])
+            joint_limit=joint, progress=progress, res=p.polish_res)) for start in graphs for joint in p.polish_joint])
 
+    polish_units = starts * sum(_scan_renders(problem, p.polish_radius, p.polish_floats, p.polish_sweeps, joint)
+                                for joint in p.polish_joint) if polish_on else 0
     return [
-        ("stage1", lambda: _adam_stage(problem, run, "stage1", "real", "f", "style", p.stage1_steps,
-                                       p.lr_filters, None, progress)),
-        ("init_search", search),
-        ("stage2", lambda: _adam_stage(problem, run, "stage2", "proxy", "gf", "global", p.stage2_steps,
-                                       p.lr_global, p.halve_every, progress)),
-        ("polish", polish),
-        ("stage3", lambda: _adam_stage(problem, run, "stage3", "real", "f", "style", p.stage3_steps,
-                                       p.lr_filters, None, progress)),
+        ("stage1", p.stage1_steps + 1, lambda: _adam_stage(problem, run, "stage1", "real", "f", "style",
+                                                           p.stage1_steps, p.lr_filters, None, progress)),
+        ("init_search", p.init_samples + 1, search),
+        ("stage2", p.stage2_steps + 1, lambda: _adam_stage(problem, run, "stage2", "proxy", "gf", "global",
+                                                           p.stage2_steps, p.lr_global, p.halve_every, progress)),
+        ("polish", polish_units, polish),
+        ("stage3", p.stage3_steps + 1, lambda: _adam_stage(problem, run, "stage3", "real", "f", "style",
+                                                           p.stage3_steps, p.lr_filters, None, progress)),
     ]
 
 
-def match(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> list[tuple[str, Callable]]:
+def match(problem: Problem, run: RunDir, seed: int, progress: RunProgress, **_: Any) -> Plan:
     p = problem.preset
     steps = p.stage1_steps + p.stage2_steps + p.stage3_steps
-    return [("match", lambda: _adam_stage(problem, run, "match", "real", "f", "style", steps, p.lr_filters,
-                                          None, progress))]
+    return [("match", steps + 1, lambda: _adam_stage(problem, run, "match", "real", "f", "style", steps,
+                                                     p.lr_filters, None, progress))]
 
 
 def _objective(problem: Problem, theta: GraphParameters, res: int | None = None) -> np.ndarray:
@@ -120,8 +128,8 @@ def _objective(problem: Problem, theta: GraphParameters, res: int | None = None)
     return (t["feature"] + problem.preset.style_weight * t["style"]).cpu().numpy()
 
 
-def cmaes(problem: Problem, run: RunDir, seed: int, progress: bool, time_budget: float | None = None,
-          **_: Any) -> list[tuple[str, Callable]]:
+def cmaes(problem: Problem, run: RunDir, seed: int, progress: RunProgress, time_budget: float | None = None,
+          **_: Any) -> Plan:
     import cma
 
     budget = float(time_budget or problem.preset.cmaes_seconds)
@@ -135,7 +143,6 @@ def cmaes(problem: Problem, run: RunDir, seed: int, progress: bool, time_budget:
         es = cma.CMAEvolutionStrategy(x0, 0.25, {"bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9})
         t0 = time.perf_counter()
         history, best_x, best_f = [], x0, math.inf
-        bar = tqdm(desc="cmaes", disable=not progress, leave=False, unit="gen")
         while time.perf_counter() - t0 < budget and not es.stop():
             xs = np.clip(np.array(es.ask()), 0.0, 1.0)
             xt = torch.tensor(xs, dtype=theta.theta_g.dtype, device=theta.theta_g.device)
@@ -143,21 +150,41 @@ def cmaes(problem: Problem, run: RunDir, seed: int, progress: bool, time_budget:
             es.tell(list(xs), fs.tolist())
             if fs.min() < best_f:
                 best_f, best_x = float(fs.min()), xs[int(fs.argmin())]
-            history.append({"step": len(history), "seconds": time.perf_counter() - t0, "total": best_f})
-            bar.update()
-            bar.set_postfix(best=f"{best_f:.4f}")
-        bar.close()
+            seconds = time.perf_counter() - t0
+            progress.update(seconds - (history[-1]["seconds"] if history else 0.0), best=best_f)
+            history.append({"step": len(history), "seconds": seconds, "total": best_f})
         xb = torch.tensor(best_x, dtype=theta.theta_g.dtype)
         theta.replace(theta_g=xb[:pg], theta_f=xb[pg:]).write_to(problem.graph)
         return {"best_loss": best_f, "initial_loss": history[0]["total"] if history else math.nan,
                 "steps": len(history), "seconds": time.perf_counter() - t0, "evaluations": es.countevals,
                 "history": history}
 
-    return [("cmaes", stage)]
+    return [("cmaes", budget, stage)]
+
+
+def _scan_blocks(theta: GraphParameters, radius: int | None, floats: int, joint_limit: int
+                 ) -> tuple[list[list[int]], Callable[[int, float], np.ndarray]]:
+    """The blocks of θ_g a coordinate descent scans from θ's values, and each column's candidates."""
+    specs = [r.spec for r in theta.refs_g]
+
+    def candidates(j: int, value: float) -> np.ndarray:
+        return spec_values(specs[j], value, radius, floats)
+
+    x0 = theta.theta_g.detach().cpu().double().numpy()
+    sizes = [len(candidates(j, v)) for j, v in enumerate(x0)]
+    return joint_blocks(specs, [r.node for r in theta.refs_g], sizes, joint_limit), candidates
+
+
+def _scan_renders(problem: Problem, radius: int | None, floats: int, sweeps: int, joint_limit: int) -> int:
+    """How many renders a coordinate descent from the graph's current θ_g scores at most (its plan)."""
+    theta = problem.evaluator.parameters()
+    blocks, candidates = _scan_blocks(theta, radius, floats, joint_limit)
+    x0 = theta.theta_g.detach().cpu().double().numpy()
+    return 1 + sweeps * sum(math.prod(len(candidates(j, float(x0[j]))) for j in b) for b in blocks)
 
 
 def _coordinate_descent(problem: Problem, theta: GraphParameters, radius: int | None, floats: int, sweeps: int,
-                        joint_limit: int = 1, progress: bool = False, desc: str = "polish",
+                        joint_limit: int = 1, progress: RunProgress = SILENT,
                         res: int | None = None) -> dict[str, Any]:
     """Coordinate descent over θ_g with the real generators and the Stage II objective (at `res`), from
     θ's values: counts within `radius` (None: whole artist range; a node's counts jointly up to
@@ -165,32 +192,26 @@ def _coordinate_descent(problem: Problem, theta: GraphParameters, radius: int | 
     the graph."""
     _set_generator_mode(problem, "real")
     like = theta.theta_g.detach()
-    specs = [r.spec for r in theta.refs_g]
-
-    def candidates(j: int, value: float) -> np.ndarray:
-        return spec_values(specs[j], value, radius, floats)
+    blocks, candidates = _scan_blocks(theta, radius, floats, joint_limit)
 
     def score(trial: np.ndarray) -> np.ndarray:
         t = torch.tensor(trial, dtype=like.dtype, device=like.device)
         b = problem.preset.init_batch
-        return np.concatenate([_objective(problem, theta.replace(theta_g=t[i:i + b]), res) for i in range(0, len(t), b)])
+        losses = np.concatenate([_objective(problem, theta.replace(theta_g=t[i:i + b]), res)
+                                 for i in range(0, len(t), b)])
+        progress.update(len(trial))
+        return losses
 
     x0 = like.cpu().double().numpy()
     t0 = time.perf_counter()
     initial = float(score(x0[None])[0])
     history = [{"step": 0, "seconds": 0.0, "total": initial}]
 
-    blocks = joint_blocks(specs, [r.node for r in theta.refs_g], [len(candidates(j, v)) for j, v in enumerate(x0)],
-                          joint_limit)
-    bar = tqdm(total=sweeps * len(blocks), desc=desc, disable=not progress, leave=False, unit="block")
-
     def log(best: float) -> None:
         history.append({"step": len(history), "seconds": time.perf_counter() - t0, "total": best})
-        bar.update()
-        bar.set_postfix(best=f"{best:.4f}")
+        progress.update(0, best=best)
 
     x, best, done = coordinate_descent(x0, blocks, candidates, score, initial, sweeps, log)
-    bar.close()
     theta.replace(theta_g=torch.tensor(x, dtype=like.dtype, device=like.device)).write_to(problem.graph)
     return {"best_loss": best, "initial_loss": initial, "steps": len(history) - 1,
             "seconds": time.perf_counter() - t0, "sweeps": done, "history": history}
@@ -231,21 +252,20 @@ def _best_of(problem: Problem, starts: list[tuple[Graph, Callable[[GraphParamete
             "start_losses": seen, "history": history}
 
 
-def grid(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> list[tuple[str, Callable]]:
+def grid(problem: Problem, run: RunDir, seed: int, progress: RunProgress, **_: Any) -> Plan:
     p = problem.preset
 
     def search() -> dict[str, Any]:
         theta = problem.evaluator.parameters()
         theta.project_()
-        return _coordinate_descent(problem, theta, None, p.grid_values, p.grid_sweeps, progress=progress,
-                                   desc="grid")
+        return _coordinate_descent(problem, theta, None, p.grid_values, p.grid_sweeps, progress=progress)
 
     return [
-        ("stage1", lambda: _adam_stage(problem, run, "stage1", "real", "f", "style", p.stage1_steps,
-                                       p.lr_filters, None, progress)),
-        ("grid", search),
-        ("stage3", lambda: _adam_stage(problem, run, "stage3", "real", "f", "style", p.stage3_steps,
-                                       p.lr_filters, None, progress)),
+        ("stage1", p.stage1_steps + 1, lambda: _adam_stage(problem, run, "stage1", "real", "f", "style",
+                                                           p.stage1_steps, p.lr_filters, None, progress)),
+        ("grid", _scan_renders(problem, None, p.grid_values, p.grid_sweeps, 1), search),
+        ("stage3", p.stage3_steps + 1, lambda: _adam_stage(problem, run, "stage3", "real", "f", "style",
+                                                           p.stage3_steps, p.lr_filters, None, progress)),
     ]
 
 

@@ -14,6 +14,7 @@ import torch
 from ..errors import DiffproxyError
 from ..graph import Graph, ProxyLoader, load_graph
 from ..perceptual import Backbone, load_backbone
+from ..progress import RunProgress
 from .methods import METHODS
 from .outputs import write_outputs
 from .presets import OptimizePreset, get_preset
@@ -67,8 +68,11 @@ def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | Op
     folder = out_dir if out_dir is not None else Path(_tmpdir())
     rundir = RunDir(folder, run_key(graph, target.source, method, preset.name, seed), resume, force)
     problem = Problem(graph, target.image, preset, backbone, device, proxy_loader)
-    stages = METHODS[method](problem, rundir, seed=seed, progress=progress, time_budget=time_budget)
+    bar = RunProgress(enabled=progress, desc=method)
+    stages = METHODS[method](problem, rundir, seed=seed, progress=bar, time_budget=time_budget)
     _check_proxies(problem, method)
+    bar.plan([(name, units) for name, units, _ in stages],
+             done=[name for name, _, _ in stages if rundir.done(name) is not None])
 
     t0 = time.perf_counter()
     summaries: dict[str, dict[str, Any]] = {}
@@ -79,7 +83,7 @@ def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | Op
         renders["initial"] = problem.render(res=preset.res).cpu()
     initial_loss = problem.score()
     try:
-        for name, stage in stages:
+        for name, _, stage in stages:
             done = rundir.done(name)
             if done is not None:
                 summaries[name] = done
@@ -87,12 +91,16 @@ def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | Op
                 for nid in graph.order:
                     graph.set_params(nid, restored.params(nid))
                 continue
+            bar.begin(name)
             summaries[name] = stage()
+            bar.end(name)
             with torch.no_grad():
                 renders[name] = problem.render(res=preset.res).cpu()
             rundir.complete(name, graph, summaries[name])
     except KeyboardInterrupt:
         status = "interrupted"
+    finally:
+        bar.close()
     _set_real(graph)
     final_loss = problem.score()
     result = OptimizeResult(method, preset.name, graph, _params(initial_graph), _params(graph), summaries,

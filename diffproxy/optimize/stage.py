@@ -13,9 +13,8 @@ from typing import Callable, Sequence
 import torch
 from safetensors import safe_open
 from safetensors.torch import load_file, save as st_save
-from tqdm import tqdm
-
 from ..images import atomic_write_bytes
+from ..progress import SILENT, RunProgress
 
 LossFn = Callable[[], dict[str, torch.Tensor]]
 
@@ -66,13 +65,14 @@ def _load_checkpoint(path: Path, leaves: Sequence[torch.Tensor], best: list[torc
 
 def run_stage(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project: Callable[[], None],
               steps: int, lr: float, halve_every: int | None = None, checkpoint: Path | None = None,
-              checkpoint_every: int = 25, progress: bool = True) -> StageResult:
+              checkpoint_every: int = 25, progress: RunProgress = SILENT) -> StageResult:
     """Minimise `loss_fn()["total"]` over `leaves` with Adam (β = 0.9, 0.999).
 
     `project` clamps the leaves back into [0, 1] after each step. The best leaves seen are written
     back at the end. A NaN/Inf loss or gradient stops the stage and keeps the last good state.
     If `checkpoint` exists the stage resumes from it; it is rewritten atomically every
-    `checkpoint_every` steps, and on Ctrl-C before the interrupt is re-raised.
+    `checkpoint_every` steps, and on Ctrl-C before the interrupt is re-raised. Each evaluation
+    is one unit of `progress`.
     """
     leaves = [t for t in leaves]
     t0 = time.perf_counter()
@@ -83,10 +83,10 @@ def run_stage(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, projec
         meta = _load_checkpoint(checkpoint, leaves, best, opt)
         start, history, best_loss, initial = meta["step"], meta["history"], meta["best_loss"], meta["initial_loss"]
     stopped = ""
-    bar = tqdm(range(start, steps + 1), desc=name, disable=not progress, leave=False, initial=start, total=steps + 1)
+    progress.update(start)
     step = start
     try:
-        for step in bar:
+        for step in range(start, steps + 1):
             if halve_every:
                 for g in opt.param_groups:
                     g["lr"] = lr * 0.5 ** (step // halve_every)
@@ -105,7 +105,7 @@ def run_stage(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, projec
                 best_loss = value
                 for b, t in zip(best, leaves):
                     b.copy_(t.detach())
-            bar.set_postfix(loss=f"{value:.4f}", best=f"{best_loss:.4f}")
+            progress.update(1, loss=value, best=best_loss)
             if step == steps:          # the last evaluation scores the final state; no more update
                 break
             total.backward()
@@ -125,7 +125,6 @@ def run_stage(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, projec
                                                              "best_loss": best_loss, "initial_loss": initial})
         raise
     finally:
-        bar.close()
         if best_loss < math.inf:
             with torch.no_grad():
                 for b, t in zip(best, leaves):
