@@ -28,6 +28,7 @@ COMMANDS = (
     "optimize",
     "fit_mask",
     "demo",
+    "batch",
 )
 
 

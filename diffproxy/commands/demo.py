@@ -8,7 +8,8 @@ from pathlib import Path
 
 from ..optimize.methods import METHODS
 from .device_arg import add_device_argument
-from .optimize import METHOD_HELP
+from .optimize import METHOD_HELP, report_result
+from .output_options import add_output_options
 
 NAME = "demo"
 HELP = "fit the bundled brick graph to the bundled brick photo (preset fast) and print the report's path"
@@ -21,14 +22,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", default="out/demo", help="run folder (default out/demo)")
     p.add_argument("--method", choices=tuple(METHODS), default="ours", help=METHOD_HELP)
     add_device_argument(p)
+    add_output_options(p)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..optimize import run as optimize
 
     result = optimize(DEMO_GRAPH, DEMO_PHOTO, preset="fast", method=args.method,
-                      out_dir=args.output, device=args.device, force=True)
-    print(f"demo ({result.method}): feature {result.initial_loss['feature']:.4f} → {result.final_loss['feature']:.4f}, "
-          f"style {result.initial_loss['style']:.4f} → {result.final_loss['style']:.4f} in {result.seconds:.0f} s")
-    print(f"report: {Path(args.output) / 'report.html'}")
+                      out_dir=args.output, device=args.device, force=True, progress=not args.quiet)
+    report_result(args, result)
     return 0

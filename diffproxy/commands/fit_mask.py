@@ -7,6 +7,7 @@ import sys
 
 from ..maskfit import METHODS
 from .device_arg import add_device_argument
+from .output_options import add_output_options, emit
 
 NAME = "fit-mask"
 HELP = "fit PPTBF parameters to a binary mask (through the proxy, or CMA-ES / Powell on the real PPTBF)"
@@ -27,6 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_device_argument(p, "proxy and loss device (the PPTBF renders on the CPU)")
     p.add_argument("--resume", action="store_true", help="continue the fit held in the output folder")
     p.add_argument("--force", action="store_true", help="discard the fit held in the output folder")
+    add_output_options(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,13 +41,15 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = fit_mask(target, out_dir=args.output, method=args.method, time_budget=budget, seed=args.seed,
                           proxy=args.proxy, render_seed=args.render_seed, backbone=args.backbone,
-                          resume=args.resume, force=args.force, device=args.device)
+                          resume=args.resume, force=args.force, device=args.device, progress=not args.quiet)
     except KeyboardInterrupt:
         print(f"progress saved in '{args.output}' (with the outputs of the best result so far, if any); "
               f"continue with --resume", file=sys.stderr)
         raise
-    print(f"{result.method}: loss {result.loss:.4f}, IoU {result.iou:.3f}, coverage error "
-          f"{result.coverage_error:.3f} after {result.seconds:.0f} s, {result.evaluations} real evaluations "
-          f"({result.stopped}; backbone {result.backbone})")
-    print(f"report: {result.out_dir / 'report.html'}")
+    report = result.out_dir / "report.html"
+    emit(args, {**result.to_json(), "out_dir": str(result.out_dir), "report": str(report)}, [
+        f"{result.method}: loss {result.loss:.4f}, IoU {result.iou:.3f}, coverage error "
+        f"{result.coverage_error:.3f} after {result.seconds:.0f} s, {result.evaluations} real evaluations "
+        f"({result.stopped}; backbone {result.backbone})",
+        f"report: {report}"])
     return 0

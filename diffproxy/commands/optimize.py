@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
 from ..optimize import PRESETS
 from ..optimize.methods import METHODS
 from .device_arg import add_device_argument
+from .output_options import add_output_options, emit
+
+if TYPE_CHECKING:
+    from ..optimize import OptimizeResult
 
 NAME = "optimize"
 HELP = "optimise a material graph's parameters to match a target (photo or SVBRDF map folder)"
@@ -29,6 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="ours without the polish between Stages II and III (the paper's stages alone)")
     p.add_argument("--resume", action="store_true", help="continue the run held in the output folder")
     p.add_argument("--force", action="store_true", help="discard the run held in the output folder")
+    add_output_options(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -41,9 +47,16 @@ def run(args: argparse.Namespace) -> int:
         preset = dataclasses.replace(preset, polish_radius=0)
     result = optimize(args.graph, args.target, preset=preset, method=args.method, out_dir=args.output,
                       seed=args.seed, device=args.device, resume=args.resume, force=args.force,
-                      time_budget=args.time_budget)
-    print(f"{result.method}: feature {result.initial_loss['feature']:.4f} → {result.final_loss['feature']:.4f}, "
-          f"style {result.initial_loss['style']:.4f} → {result.final_loss['style']:.4f} "
-          f"in {result.seconds:.0f} s (backbone {result.backbone})")
-    print(f"report: {result.out_dir / 'report.html'}")
+                      time_budget=args.time_budget, progress=not args.quiet)
+    report_result(args, result)
     return 0
+
+
+def report_result(args: argparse.Namespace, result: "OptimizeResult") -> None:
+    """How an optimising command ends: the run's summary (`--json`), two info lines, or nothing."""
+    report = result.out_dir / "report.html"
+    emit(args, {**result.to_json(), "out_dir": str(result.out_dir), "report": str(report)}, [
+        f"{result.method}: feature {result.initial_loss['feature']:.4f} → {result.final_loss['feature']:.4f}, "
+        f"style {result.initial_loss['style']:.4f} → {result.final_loss['style']:.4f} "
+        f"in {result.seconds:.0f} s (backbone {result.backbone})",
+        f"report: {report}"])

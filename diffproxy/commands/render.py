@@ -7,6 +7,7 @@ import argparse
 from ..export import export_material
 from ..graph import MODES, load_graph
 from .device_arg import add_device_argument
+from .output_options import add_output_options, emit
 from .params_arg import apply_graph_param_options
 
 NAME = "render"
@@ -23,6 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="run every generator node as the real generator or its proxy (default: as in the graph)")
     add_device_argument(p)
     p.add_argument("-o", "--output", required=True, help="output folder")
+    add_output_options(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -30,5 +32,6 @@ def run(args: argparse.Namespace) -> int:
     apply_graph_param_options(graph, args.param)
     files = export_material(graph, args.output, res=args.res, tile_count=args.tile, mode=args.mode,
                             device=args.device)
-    print(f"wrote {len(files)} files to {args.output}/: {', '.join(files)}")
+    emit(args, {"graph": graph.source, "output": str(args.output), "files": {k: str(v) for k, v in files.items()}},
+         [f"wrote {len(files)} files to {args.output}/: {', '.join(files)}"])
     return 0

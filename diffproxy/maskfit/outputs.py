@@ -10,7 +10,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-from dataclasses import fields
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -53,10 +52,8 @@ def write_outputs(result: "FitResult", problem: "MaskProblem") -> None:
     save_png(out / "target.png", result.target)
     save_png(out / "overlay.png", overlay(result.target, result.fitted))
     atomic_write_bytes(out / "history.csv", _history_csv(result.history))
-    summary = {f.name: getattr(result, f.name) for f in fields(result)
-               if f.name not in ("history", "target", "fitted", "out_dir")}
-    summary |= {"evaluations": result.evaluations, "generator": problem.generator.name,
-                "time_budget": problem.budget, "source": problem.target.source}
+    summary = result.to_json() | {"generator": problem.generator.name, "time_budget": problem.budget,
+                                  "source": problem.target.source}
     atomic_write_bytes(out / "fit.json", (json.dumps(summary, indent=2) + "\n").encode())
     real = [(r["seconds"], r["best"]) for r in result.history if r["kind"] == "real"]
     proxied = [(r["seconds"], r["loss"]) for r in result.history if r["kind"] == "proxy"]

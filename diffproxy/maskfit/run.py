@@ -13,7 +13,7 @@ from __future__ import annotations
 import hashlib
 import math
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +59,11 @@ class FitResult:
     def evaluations(self) -> int:
         """Real-generator evaluations made."""
         return sum(r["kind"] == "real" for r in self.history)
+
+    def to_json(self) -> dict[str, Any]:
+        """The summary (`fit.json`, `fit-mask --json`): every field but the history and the images."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.name not in ("history", "target", "fitted", "out_dir")} | {"evaluations": self.evaluations}
 
 
 def _proxy_for(gen: Generator, proxy: nn.Module | str | Path | None, device: str) -> nn.Module:

@@ -69,9 +69,7 @@ def write_outputs(result: "OptimizeResult", problem: "Problem", target: "Target"
     plot_curves(out / "loss_curves.png", {k: v for k, v in curves.items() if v}, xlabel="seconds",
                 ylabel="stage loss")
 
-    summary = {k: v for k, v in result.__dict__.items() if k not in ("graph", "out_dir")}
-    summary["stages"] = {k: {kk: vv for kk, vv in s.items() if kk != "history"} for k, s in result.stages.items()}
-    atomic_write_bytes(out / "result.json", json.dumps(summary, indent=2, default=str).encode())
+    atomic_write_bytes(out / "result.json", json.dumps(result.to_json(), indent=2, default=str).encode())
     timings = {k: s.get("seconds") for k, s in result.stages.items()} | {"total": result.seconds}
     atomic_write_bytes(out / "timings.json", json.dumps(timings, indent=2).encode())
     write_report(out / "report.html", _report(result, figures))

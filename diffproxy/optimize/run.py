@@ -41,6 +41,13 @@ class OptimizeResult:
     status: str = "complete"
     notices: list[str] = field(default_factory=list)
 
+    def to_json(self) -> dict[str, Any]:
+        """The summary (`result.json`, `optimize --json`): everything but the graph object, the
+        folder and the per-step histories (`loss_history.csv` holds those)."""
+        summary = {k: v for k, v in self.__dict__.items() if k not in ("graph", "out_dir")}
+        summary["stages"] = {k: {kk: vv for kk, vv in s.items() if kk != "history"} for k, s in self.stages.items()}
+        return summary
+
 
 def _params(graph: Graph) -> dict[str, dict[str, Any]]:
     return {nid: dict(graph.params(nid)) for nid in graph.order}

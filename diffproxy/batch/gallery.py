@@ -1,0 +1,65 @@
+"""`index.html` of a batch: one row per item (target | result render | losses), each linking to the
+item's own report. Rebuilt from the item folders alone, so any machine of a sharded batch can
+write it and it shows every shard's finished items."""
+
+from __future__ import annotations
+
+import html
+import json
+from pathlib import Path
+from typing import Any, Sequence
+
+from ..images import atomic_write_bytes
+from .items import BatchItem
+
+STYLE = ("body{font-family:system-ui,sans-serif;margin:24px;background:#fafafa;color:#222}"
+         "table{border-collapse:collapse}td,th{border:1px solid #ddd;padding:6px 10px;vertical-align:middle}"
+         "th{background:#eee}img{width:256px;height:256px;image-rendering:auto;background:#fff}"
+         "td.losses{font-size:13px;white-space:nowrap}")
+
+
+def _result(item: BatchItem) -> dict[str, Any] | None:
+    try:
+        return json.loads((item.folder / "result.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def _image_cell(item: BatchItem, out: Path, relative: str, alt: str) -> str:
+    path = item.folder / relative
+    if not path.is_file():
+        return "<td>—</td>"
+    src = html.escape(path.relative_to(out).as_posix())
+    return f"<td><img src='{src}' alt='{html.escape(alt)}'></td>"
+
+
+def _losses_cell(result: dict[str, Any] | None) -> str:
+    if result is None:
+        return "<td class='losses'>pending</td>"
+    i, f = result.get("initial_loss", {}), result.get("final_loss", {})
+    lines = [f"{k}: {i.get(k, float('nan')):.4f} → {f.get(k, float('nan')):.4f}" for k in ("feature", "style")]
+    lines.append(f"{html.escape(str(result.get('status')))}, {result.get('seconds', 0.0):.0f} s, "
+                 f"{html.escape(str(result.get('method')))} / {html.escape(str(result.get('preset')))}")
+    return "<td class='losses'>" + "<br>".join(lines) + "</td>"
+
+
+def write_gallery(out: str | Path, items: Sequence[BatchItem]) -> Path:
+    """Write `out/index.html` for `items` (all of the batch's, not one shard's)."""
+    out = Path(out)
+    rows, finished = [], 0
+    for item in items:
+        result = _result(item)
+        finished += result is not None and result.get("status") == "complete"
+        report = item.folder / "report.html"
+        link = (f"<a href='{html.escape(report.relative_to(out).as_posix())}'>{html.escape(item.name)}</a>"
+                if report.is_file() else html.escape(item.name))
+        rows.append(f"<tr><td>{link}<br><small>{html.escape(item.photo.name)} × {html.escape(item.graph)}"
+                    f"</small></td>{_image_cell(item, out, 'renders/target.png', 'target')}"
+                    f"{_image_cell(item, out, 'renders/final.png', 'result')}{_losses_cell(result)}</tr>")
+    doc = ("<!doctype html><html><head><meta charset='utf-8'><title>diffproxy batch</title>"
+           f"<style>{STYLE}</style></head><body><h1>diffproxy batch</h1>"
+           f"<p>{finished} of {len(items)} items finished.</p><table><tr><th>item (report)</th><th>target</th>"
+           "<th>result render</th><th>losses (initial → final)</th></tr>" + "\n".join(rows) + "</table></body></html>")
+    path = out / "index.html"
+    atomic_write_bytes(path, doc.encode("utf-8"))
+    return path

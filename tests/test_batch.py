@@ -1,0 +1,145 @@
+"""`diffproxy batch`: the item list, shards, per-item resume (a finished item skipped, an interrupted
+one continued from its checkpoint), the gallery, and the command's errors."""
+
+import dataclasses
+import json
+import warnings
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from diffproxy import cli
+from diffproxy.batch import ItemState, batch_items, item_state, parse_shard, run_batch, shard
+from diffproxy.batch import run as batch_run
+from diffproxy.errors import DiffproxyError
+from diffproxy.optimize import PRESETS, get_preset, run
+from diffproxy.optimize.problem import Problem
+from diffproxy.perceptual import load_backbone
+
+STEPS = 6
+TINY_QUICK = dataclasses.replace(get_preset("quick"), res=32, scales=(32,), stage1_steps=2, stage2_steps=2,
+                                 stage3_steps=2, checkpoint_every=2)      # match: 6 steps, 7 evaluations
+
+
+@pytest.fixture(scope="module")
+def backbone():
+    with warnings.catch_warnings():          # the offline fallback backbone's notice
+        warnings.simplefilter("ignore")
+        return load_backbone("auto")
+
+
+@pytest.fixture
+def photos(tmp_path):
+    folder = tmp_path / "photos"
+    folder.mkdir()
+    rng = np.random.default_rng(0)
+    for name in ("wall", "floor"):
+        Image.fromarray(rng.integers(0, 255, (48, 48, 3), dtype=np.uint8)).save(folder / f"{name}.png")
+    (folder / "notes.txt").write_text("not a photo")
+    return folder
+
+
+@pytest.fixture
+def tiny_runs(monkeypatch, backbone):
+    """Preset 'quick' at 32² and a handful of steps; the backbone built once; style-loss evaluations
+    counted, and a Ctrl-C raised at evaluation `stop`."""
+    monkeypatch.setitem(PRESETS, "quick", TINY_QUICK)
+    monkeypatch.setitem(batch_run._backbones, "cpu", backbone)
+    calls = {"n": 0, "stop": np.inf}
+    style_loss = Problem.style_loss
+
+    def counted(self, theta):
+        if calls["n"] >= calls["stop"]:
+            raise KeyboardInterrupt
+        calls["n"] += 1
+        return style_loss(self, theta)
+
+    monkeypatch.setattr(Problem, "style_loss", counted)
+    return calls
+
+
+def test_items_are_every_photo_graph_pair_and_shards_split_them(photos, tmp_path):
+    items = batch_items([photos], ["red_brick", "wood_planks"], tmp_path / "out")
+    assert [i.name for i in items] == ["floor--red_brick", "floor--wood_planks", "wall--red_brick",
+                                       "wall--wood_planks"]
+    assert all(i.folder.parent == tmp_path / "out" for i in items)
+    parts = [shard(items, i, 3) for i in range(3)]
+    assert sorted(i.name for p in parts for i in p) == sorted(i.name for i in items)
+    assert [len(p) for p in parts] == [2, 1, 1] and shard(items, 0, 1) == items
+    assert parse_shard("2/5") == (2, 5)
+    for bad in ("5/5", "1", "-1/2", "a/b"):
+        with pytest.raises(DiffproxyError, match="--shard expects i/n"):
+            parse_shard(bad)
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "wall.png").write_bytes((photos / "wall.png").read_bytes())
+    with pytest.raises(DiffproxyError, match="would share the run folder 'wall--red_brick'"):
+        batch_items([photos, other], ["red_brick"], tmp_path / "out")
+    with pytest.raises(DiffproxyError, match="missing.png' does not exist"):
+        batch_items([tmp_path / "missing.png"], ["red_brick"], tmp_path / "out")
+
+
+def test_two_photo_batch_resumes_an_interrupted_item_and_skips_finished_ones(photos, tmp_path, tiny_runs,
+                                                                             backbone, capsys):
+    out = tmp_path / "out"
+    items = batch_items([photos], ["red_brick"], out)
+    wall = items[1]
+    # an earlier session of the wall item, interrupted after 4 of its 7 evaluations
+    tiny_runs["stop"] = 4
+    with pytest.raises(KeyboardInterrupt):
+        run("red_brick", wall.photo, preset="quick", method="match", out_dir=wall.folder, backbone=backbone,
+            progress=False)
+    assert item_state(wall, "match", "quick", 0) is ItemState.PARTIAL
+    assert item_state(items[0], "match", "quick", 0) is ItemState.NEW
+
+    tiny_runs.update(n=0, stop=np.inf)
+    assert cli.main(["batch", str(photos), "-o", str(out), "--graphs", "red_brick", "--preset", "quick",
+                     "--method", "match", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    states = {o["item"]: o["state"] for o in summary["items"]}
+    assert states == {"floor--red_brick": "finished", "wall--red_brick": "resumed"}
+    # floor ran all 7 evaluations; wall continued from its checkpoint, saved at step 4 where the
+    # interrupt hit (a fresh start would have made 14)
+    assert tiny_runs["n"] == (STEPS + 1) + (STEPS + 1 - 4)
+    for item in items:
+        assert item_state(item, "match", "quick", 0) is ItemState.DONE
+        assert json.loads((item.folder / "result.json").read_text())["status"] == "complete"
+    html = (out / "index.html").read_text()
+    assert "2 of 2 items finished" in html
+    for item in items:
+        assert f"href='{item.name}/report.html'" in html and f"src='{item.name}/renders/final.png'" in html
+        assert f"src='{item.name}/renders/target.png'" in html
+
+    tiny_runs["n"] = 0
+    assert cli.main(["batch", str(photos), "-o", str(out), "--graphs", "red_brick", "--preset", "quick",
+                     "--method", "match", "--quiet"]) == 0
+    assert capsys.readouterr().out == "" and tiny_runs["n"] == 0          # both skipped, nothing rendered
+    assert cli.main(["batch", str(photos), "-o", str(out), "--graphs", "red_brick", "--preset", "quick",
+                     "--method", "match", "--jobs", "2", "--json"]) == 0      # the same through worker processes
+    assert [o["state"] for o in json.loads(capsys.readouterr().out)["items"]] == ["skipped", "skipped"]
+    # another method in the same folders: a different run, so each item fails with the run folder's error
+    assert cli.main(["batch", str(photos), "-o", str(out), "--graphs", "red_brick", "--preset", "quick",
+                     "--method", "grid", "--shard", "1/2"]) == 1
+    captured = capsys.readouterr()
+    assert "item wall--red_brick failed" in captured.err and "different run" in captured.err
+    assert "shard 1/2: 1 of 2 items: 0 finished, 0 resumed, 0 skipped, 1 failed" in captured.out
+
+
+def test_batch_rejects_auto_and_bad_jobs(photos, tmp_path, capsys):
+    assert cli.main(["batch", str(photos), "-o", str(tmp_path / "o")]) == 2
+    assert "--graphs auto: choosing a graph per photo is not available" in capsys.readouterr().err
+    with pytest.raises(DiffproxyError, match="--jobs must be ≥ 1"):
+        run_batch([], [], tmp_path / "o", method="match", preset="quick", jobs=0)
+
+
+def test_jobs_run_items_in_worker_processes(photos, tmp_path, tiny_runs, capsys):
+    out = tmp_path / "out"
+    assert cli.main(["batch", str(photos / "wall.png"), str(photos / "floor.png"), "-o", str(out), "--graphs",
+                     "red_brick", "--preset", "quick", "--method", "match", "--jobs", "2", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert [(o["item"], o["state"]) for o in summary["items"]] == [("wall--red_brick", "finished"),
+                                                                   ("floor--red_brick", "finished")]
+    assert tiny_runs["n"] == 0                 # every evaluation happened in the workers
+    for o in summary["items"]:
+        assert json.loads((out / o["item"] / "result.json").read_text())["status"] == "complete"
