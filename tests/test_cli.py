@@ -108,3 +108,81 @@ def test_render_param_sets_a_node_parameter_and_errors_name_it(tmp_path, capsys)
         err = capsys.readouterr().err
         assert message in err and len(err.strip().splitlines()) == 1, (item, err)
     assert not (tmp_path / "bad").exists()
+
+
+@pytest.fixture
+def tiny_optimize(monkeypatch, tmp_path):
+    """Presets 'fast' (the demo's) and 'quick' at 32² with a few steps, the perceptual backbone built once."""
+    import dataclasses
+    import sys
+    import warnings
+
+    import numpy as np
+    from PIL import Image
+
+    from diffproxy.optimize import PRESETS, get_preset
+    from diffproxy.perceptual import load_backbone
+
+    with warnings.catch_warnings():              # the offline fallback backbone's notice
+        warnings.simplefilter("ignore")
+        backbone = load_backbone("auto")
+    for name in ("fast", "quick"):
+        monkeypatch.setitem(PRESETS, name, dataclasses.replace(get_preset(name), res=32, scales=(32,), stage1_steps=2,
+                                                              stage2_steps=2, stage3_steps=2))
+    monkeypatch.setattr(sys.modules["diffproxy.optimize.run"], "load_backbone", lambda *a, **k: backbone)
+    photo = tmp_path / "photo.png"
+    Image.fromarray(np.random.default_rng(0).integers(0, 255, (48, 48, 3), dtype=np.uint8)).save(photo)
+    return photo
+
+
+def test_optimize_and_demo_json_and_quiet(tiny_optimize, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert cli.main(["optimize", "red_brick", str(tiny_optimize), "-o", str(out), "--preset", "quick",
+                     "--method", "match", "--json"]) == 0
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
+    assert summary == {**json.loads((out / "result.json").read_text()), "out_dir": str(out),
+                       "report": str(out / "report.html")}
+    assert summary["status"] == "complete" and summary["final_loss"]["feature"] > 0
+    assert "match match" in captured.err and "100%" in captured.err          # the one progress bar
+    assert cli.main(["optimize", "red_brick", str(tiny_optimize), "-o", str(tmp_path / "q"), "--preset", "quick",
+                     "--method", "match", "--quiet"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out == "" and "%" not in captured.err
+    assert cli.main(["demo", "-o", str(tmp_path / "demo"), "--method", "match", "--quiet", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["preset"] == "fast" and "%" not in captured.err
+
+
+def test_render_json(tmp_path, capsys):
+    assert cli.main(["render", "wood_planks", "--res", "16", "--tile", "1", "-o", str(tmp_path / "r"), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["graph"] == str(EXAMPLES_DIR / "wood_planks.json")
+    assert {"basecolor.png", "material.mtlx", "graph.json"} <= set(summary["files"])
+    assert all(Path(p).is_file() for p in summary["files"].values())
+    assert cli.main(["render", "wood_planks", "--res", "16", "-o", str(tmp_path / "s"), "--quiet"]) == 0
+    assert capsys.readouterr().out == ""
+
+
+def test_fit_mask_json(monkeypatch, tmp_path, capsys):
+    import numpy as np
+    from PIL import Image
+
+    import diffproxy.maskfit as maskfit
+    from mask_standins import MASK_STRIPES, AnalyticMaskProxy
+    from proxy_standins import StandInPerceptual
+
+    real_fit = maskfit.fit_mask
+    monkeypatch.setattr(maskfit, "fit_mask", lambda target, **kw: real_fit(
+        target, **{**kw, "generator": MASK_STRIPES, "perceptual": StandInPerceptual(), "proxy": AnalyticMaskProxy(16)}))
+    mask = tmp_path / "mask.png"
+    Image.fromarray((MASK_STRIPES.render({"threshold": 0.4, "count": 3, "horizontal": True}, 32) * 255)
+                    .astype(np.uint8)).save(mask)
+    out = tmp_path / "fit"
+    assert cli.main(["fit-mask", str(mask), "-o", str(out), "--method", "cmaes", "--time-budget", "0.5",
+                     "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    saved = json.loads((out / "fit.json").read_text())
+    assert {k: summary[k] for k in ("method", "loss", "iou", "params", "evaluations")} == \
+        {k: saved[k] for k in ("method", "loss", "iou", "params", "evaluations")}
+    assert summary["report"] == str(out / "report.html") and summary["evaluations"] > 0
