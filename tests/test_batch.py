@@ -126,11 +126,17 @@ def test_two_photo_batch_resumes_an_interrupted_item_and_skips_finished_ones(pho
     assert "shard 1/2: 1 of 2 items: 0 finished, 0 resumed, 0 skipped, 1 failed" in captured.out
 
 
-def test_batch_rejects_auto_and_bad_jobs(photos, tmp_path, capsys):
+def test_batch_rejects_auto_bad_jobs_and_a_foreign_index(photos, tmp_path, capsys):
     assert cli.main(["batch", str(photos), "-o", str(tmp_path / "o")]) == 2
     assert "--graphs auto: choosing a graph per photo is not available" in capsys.readouterr().err
     with pytest.raises(DiffproxyError, match="--jobs must be ≥ 1"):
         run_batch([], [], tmp_path / "o", method="match", preset="quick", jobs=0)
+    mine = tmp_path / "site"
+    mine.mkdir()
+    (mine / "index.html").write_text("<html>my page</html>")
+    assert cli.main(["batch", str(photos), "-o", str(mine), "--graphs", "red_brick", "--method", "match"]) == 2
+    assert "was not written by diffproxy batch" in capsys.readouterr().err
+    assert (mine / "index.html").read_text() == "<html>my page</html>" and list(mine.iterdir()) == [mine / "index.html"]
 
 
 def test_jobs_run_items_in_worker_processes(photos, tmp_path, tiny_runs, capsys):

@@ -9,9 +9,11 @@ import json
 from pathlib import Path
 from typing import Any, Sequence
 
+from ..errors import DiffproxyError
 from ..images import atomic_write_bytes
 from .items import BatchItem
 
+MARK = "<meta name='generator' content='diffproxy batch'>"   # an index.html without it is the user's: kept
 STYLE = ("body{font-family:system-ui,sans-serif;margin:24px;background:#fafafa;color:#222}"
          "table{border-collapse:collapse}td,th{border:1px solid #ddd;padding:6px 10px;vertical-align:middle}"
          "th{background:#eee}img{width:256px;height:256px;image-rendering:auto;background:#fff}"
@@ -44,8 +46,12 @@ def _losses_cell(result: dict[str, Any] | None) -> str:
 
 
 def write_gallery(out: str | Path, items: Sequence[BatchItem]) -> Path:
-    """Write `out/index.html` for `items` (all of the batch's, not one shard's)."""
+    """Write `out/index.html` for `items` (all of the batch's, not one shard's); an index.html that
+    diffproxy did not write is refused, never overwritten."""
     out = Path(out)
+    path = out / "index.html"
+    if path.is_file() and MARK not in path.read_text(encoding="utf-8", errors="replace"):
+        raise DiffproxyError(f"'{path}' exists and was not written by diffproxy batch; choose another output folder")
     rows, finished = [], 0
     for item in items:
         result = _result(item)
@@ -56,10 +62,9 @@ def write_gallery(out: str | Path, items: Sequence[BatchItem]) -> Path:
         rows.append(f"<tr><td>{link}<br><small>{html.escape(item.photo.name)} × {html.escape(item.graph)}"
                     f"</small></td>{_image_cell(item, out, 'renders/target.png', 'target')}"
                     f"{_image_cell(item, out, 'renders/final.png', 'result')}{_losses_cell(result)}</tr>")
-    doc = ("<!doctype html><html><head><meta charset='utf-8'><title>diffproxy batch</title>"
+    doc = (f"<!doctype html><html><head><meta charset='utf-8'>{MARK}<title>diffproxy batch</title>"
            f"<style>{STYLE}</style></head><body><h1>diffproxy batch</h1>"
            f"<p>{finished} of {len(items)} items finished.</p><table><tr><th>item (report)</th><th>target</th>"
            "<th>result render</th><th>losses (initial → final)</th></tr>" + "\n".join(rows) + "</table></body></html>")
-    path = out / "index.html"
     atomic_write_bytes(path, doc.encode("utf-8"))
     return path

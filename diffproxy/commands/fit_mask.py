@@ -7,7 +7,7 @@ import sys
 
 from ..maskfit import METHODS
 from .device_arg import add_device_argument
-from .output_options import add_output_options, emit
+from .output_options import add_output_options, emit_run
 
 NAME = "fit-mask"
 HELP = "fit PPTBF parameters to a binary mask (through the proxy, or CMA-ES / Powell on the real PPTBF)"
@@ -46,10 +46,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"progress saved in '{args.output}' (with the outputs of the best result so far, if any); "
               f"continue with --resume", file=sys.stderr)
         raise
-    report = result.out_dir / "report.html"
-    emit(args, {**result.to_json(), "out_dir": str(result.out_dir), "report": str(report)}, [
-        f"{result.method}: loss {result.loss:.4f}, IoU {result.iou:.3f}, coverage error "
-        f"{result.coverage_error:.3f} after {result.seconds:.0f} s, {result.evaluations} real evaluations "
-        f"({result.stopped}; backbone {result.backbone})",
-        f"report: {report}"])
+    emit_run(args, result.out_dir, result.to_json(),
+             f"{result.method}: loss {result.loss:.4f}, IoU {result.iou:.3f}, coverage error "
+             f"{result.coverage_error:.3f} after {result.seconds:.0f} s, {result.evaluations} real evaluations "
+             f"({result.stopped}; backbone {result.backbone})")
     return 0

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 from ..optimize import PRESETS
 from ..optimize.methods import METHODS
 from .device_arg import add_device_argument
-from .output_options import add_output_options, emit
+from .output_options import add_output_options, emit_run
 
 if TYPE_CHECKING:
     from ..optimize import OptimizeResult
@@ -53,10 +53,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def report_result(args: argparse.Namespace, result: "OptimizeResult") -> None:
-    """How an optimising command ends: the run's summary (`--json`), two info lines, or nothing."""
-    report = result.out_dir / "report.html"
-    emit(args, {**result.to_json(), "out_dir": str(result.out_dir), "report": str(report)}, [
-        f"{result.method}: feature {result.initial_loss['feature']:.4f} → {result.final_loss['feature']:.4f}, "
-        f"style {result.initial_loss['style']:.4f} → {result.final_loss['style']:.4f} "
-        f"in {result.seconds:.0f} s (backbone {result.backbone})",
-        f"report: {report}"])
+    """How an optimising command ends: the run's summary (`--json`), its info lines, or nothing."""
+    emit_run(args, result.out_dir, result.to_json(),
+             f"{result.method}: feature {result.initial_loss['feature']:.4f} → {result.final_loss['feature']:.4f}, "
+             f"style {result.initial_loss['style']:.4f} → {result.final_loss['style']:.4f} "
+             f"in {result.seconds:.0f} s (backbone {result.backbone})")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 from typing import Any, Sequence
 
 
@@ -21,3 +22,10 @@ def emit(args: argparse.Namespace, summary: dict[str, Any], lines: Sequence[str]
     elif not args.quiet:
         for line in lines:
             print(line)
+
+
+def emit_run(args: argparse.Namespace, out_dir: Path, summary: dict[str, Any], line: str) -> None:
+    """The end of a command that fills a run folder with a report: the summary with the folder's and
+    the report's paths, or the info line and the report's path."""
+    report = Path(out_dir) / "report.html"
+    emit(args, {**summary, "out_dir": str(out_dir), "report": str(report)}, [line, f"report: {report}"])
