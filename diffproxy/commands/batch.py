@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from ..batch import batch_items, parse_shard, run_batch, shard
 from ..errors import DiffproxyError
@@ -48,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     for o in failed:
         print(f"diffproxy batch: item {o.item} failed: {o.error}", file=sys.stderr)
     counts = {s: sum(o.state == s for o in outcomes) for s in ("finished", "resumed", "skipped", "failed")}
-    gallery = f"{args.output}/index.html"
+    gallery = str(Path(args.output) / "index.html")
     emit(args, {"output": str(args.output), "shard": f"{index}/{count}", "items": [o.to_json() for o in outcomes],
                 "counts": counts, "gallery": gallery},
          [f"shard {index}/{count}: {len(mine)} of {len(items)} items: "

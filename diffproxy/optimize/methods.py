@@ -176,7 +176,9 @@ def _scan_blocks(theta: GraphParameters, radius: int | None, floats: int, joint_
 
 
 def _scan_renders(problem: Problem, radius: int | None, floats: int, sweeps: int, joint_limit: int) -> int:
-    """How many renders a coordinate descent from the graph's current θ_g scores at most (its plan)."""
+    """The renders a coordinate descent from the graph's current θ_g scores if it runs every sweep: its
+    share of the progress bar (exact for whole-range scans; with a `radius`, counted at the current
+    values)."""
     theta = problem.evaluator.parameters()
     blocks, candidates = _scan_blocks(theta, radius, floats, joint_limit)
     x0 = theta.theta_g.detach().cpu().double().numpy()
