@@ -14,7 +14,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Literal, Sequence, get_args
 
 from tqdm import tqdm
 
@@ -22,6 +22,10 @@ from ..errors import DiffproxyError
 from ..perceptual import Backbone
 from .gallery import write_gallery
 from .items import BatchItem, ItemState, item_state
+
+
+Outcome = Literal["finished", "resumed", "skipped", "failed"]
+OUTCOMES: tuple[str, ...] = get_args(Outcome)
 
 
 @dataclass
@@ -32,7 +36,7 @@ class ItemOutcome:
     item: str
     photo: str
     graph: str
-    state: str
+    state: Outcome
     seconds: float = 0.0
     error: str = ""
     final_loss: dict[str, float] = field(default_factory=dict)

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..batch import batch_items, parse_shard, run_batch, shard
+from ..batch import OUTCOMES, batch_items, parse_shard, run_batch, shard
 from ..errors import DiffproxyError
 from ..optimize import PRESETS
 from ..optimize.methods import METHODS
@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     failed = [o for o in outcomes if o.state == "failed"]
     for o in failed:
         print(f"diffproxy batch: item {o.item} failed: {o.error}", file=sys.stderr)
-    counts = {s: sum(o.state == s for o in outcomes) for s in ("finished", "resumed", "skipped", "failed")}
+    counts = {s: sum(o.state == s for o in outcomes) for s in OUTCOMES}
     gallery = str(Path(args.output) / "index.html")
     emit(args, {"output": str(args.output), "shard": f"{index}/{count}", "items": [o.to_json() for o in outcomes],
                 "counts": counts, "gallery": gallery},
