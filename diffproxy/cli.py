@@ -10,11 +10,14 @@ import sys
 from importlib import import_module
 from typing import Sequence
 
+from . import __version__
+from .commands.help_format import DefaultsShownFormatter
 from .errors import DiffproxyError
 
 # Each module defines `NAME`, `HELP`, `add_arguments(parser)` and `run(args) -> int | None`.
 COMMANDS = (
     "generators",
+    "graphs",
     "sample",
     "render_generator",
     "dataset",
@@ -25,15 +28,17 @@ COMMANDS = (
     "optimize",
     "fit_mask",
     "demo",
+    "batch",
 )
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="diffproxy", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for mod_name in COMMANDS:
         mod = import_module(f"diffproxy.commands.{mod_name}")
-        p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
+        p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP, formatter_class=DefaultsShownFormatter)
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from diffproxy.errors import DiffproxyError
-from diffproxy.graph import load_graph
+from diffproxy.graph import load_graph, resolve_graph_path
 from diffproxy.optimize.graph_choice import rank_graphs, scoring_preset
 from diffproxy.optimize.presets import get_preset
 from diffproxy.optimize.problem import Problem
@@ -25,7 +25,7 @@ def backbone():
 
 @pytest.fixture(scope="module")
 def brick_target(backbone):
-    graph = load_graph("graphs/red_brick.json")
+    graph = load_graph("red_brick")
     with torch.no_grad():
         image = Problem(graph, torch.zeros(1, 3, 32, 32), PRESET, backbone).render()
     return Target(image, "red_brick render", [])
@@ -38,12 +38,12 @@ def test_scoring_preset_stops_after_the_init_search():
 
 
 def test_the_graph_that_made_the_target_ranks_first(brick_target, backbone):
-    ranking = rank_graphs(["graphs/scratched_metal.json", "graphs/red_brick.json", "graphs/wood_planks.json"],
+    ranking = rank_graphs(["scratched_metal", "red_brick", "wood_planks"],
                           brick_target, PRESET, backbone, progress=False, proxy_loader=standin_loader(32))
-    assert [s.name for s in ranking][0] == load_graph("graphs/red_brick.json").name
+    assert [s.name for s in ranking][0] == load_graph("red_brick").name
     assert len(ranking) == 3 and ranking[0].loss < ranking[1].loss <= ranking[2].loss
     assert ranking[0].loss == pytest.approx(ranking[0].feature + PRESET.style_weight * ranking[0].style)
-    assert set(ranking[0].placement) == set(load_graph("graphs/red_brick.json").generator_nodes())
+    assert set(ranking[0].placement) == set(load_graph("red_brick").generator_nodes())
 
 
 def test_graphs_that_cannot_be_scored_are_left_out_or_named(brick_target, backbone, capsys):
@@ -52,10 +52,34 @@ def test_graphs_that_cannot_be_scored_are_left_out_or_named(brick_target, backbo
             raise DiffproxyError(f"no proxy for {name}")
         return standin_loader(32)(name)
 
-    ranking = rank_graphs(["graphs/red_brick.json", "graphs/scratched_metal.json"], brick_target, PRESET, backbone,
+    ranking = rank_graphs(["red_brick", "scratched_metal"], brick_target, PRESET, backbone,
                           progress=False, proxy_loader=only_bricks)
-    assert [s.source for s in ranking] == ["graphs/red_brick.json"]
+    assert [s.source for s in ranking] == [str(resolve_graph_path("red_brick"))]
     assert "left out of the ranking" in capsys.readouterr().err
     with pytest.raises(DiffproxyError, match="no graph could be scored against 'red_brick render'"):
-        rank_graphs(["graphs/scratched_metal.json"], brick_target, PRESET, backbone, progress=False,
+        rank_graphs(["scratched_metal"], brick_target, PRESET, backbone, progress=False,
                     proxy_loader=only_bricks)
+
+
+def test_optimize_auto_ranks_then_optimises_the_best(tmp_path, backbone):
+    from diffproxy.optimize.graph_choice import RANKING_FILE, optimize_auto
+    from PIL import Image
+
+    graph = load_graph("red_brick")
+    with torch.no_grad():
+        image = Problem(graph, torch.zeros(1, 3, 32, 32), PRESET, backbone).render()[0]
+    photo = tmp_path / "photo.png"
+    Image.fromarray((image.permute(1, 2, 0).numpy() * 255).round().astype("uint8")).save(photo)
+    out = tmp_path / "auto"
+    ranking, results = optimize_auto(photo, out, ["wood_planks", "red_brick"], top=1, preset=PRESET, method="match",
+                                     progress=False, proxy_loader=standin_loader(32), backbone=backbone)
+    assert ranking[0].name == graph.name and len(results) == 1
+    assert (out / RANKING_FILE).is_file() and results[0].out_dir.parent == out
+    assert (results[0].out_dir / "report.html").is_file()
+    again, _ = optimize_auto(photo, out, ["wood_planks", "red_brick"], top=1, preset=PRESET, method="match",
+                             resume=True, progress=False, proxy_loader=standin_loader(32), backbone=backbone)
+    assert again == ranking                          # resumed: the stored ranking, not a new one
+    with pytest.raises(DiffproxyError, match="--top must be a positive integer"):
+        optimize_auto(photo, out, ["red_brick"], top=0, preset=PRESET)
+    with pytest.raises(DiffproxyError, match="no candidate graphs"):
+        optimize_auto(photo, out, [], preset=PRESET)

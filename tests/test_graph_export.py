@@ -14,11 +14,12 @@ from diffproxy.commands import render as render_command
 from diffproxy.errors import DiffproxyError, ParamError, ResolutionError
 from diffproxy.export import export_material, materialx_document
 from diffproxy.graph import load_graph
+from diffproxy.graph.examples import EXAMPLES_DIR
 from graph_standins import standin_loader
 
 mx = pytest.importorskip("MaterialX")
 
-GRAPH = Path(__file__).resolve().parent.parent / "graphs" / "red_brick.json"
+GRAPH = EXAMPLES_DIR / "red_brick.json"
 MAPS = ("basecolor", "normal", "roughness", "metallic", "height")
 
 
@@ -125,9 +126,9 @@ def test_render_command_writes_the_folder(tmp_path, capsys):
     assert "wrote 9 files" in capsys.readouterr().out
     with Image.open(tmp_path / "o" / "tiled.png") as im:
         assert im.size == (32, 32)
-    args = parser.parse_args([str(GRAPH), "--device", "abacus", "-o", str(tmp_path / "x")])
-    with pytest.raises(DiffproxyError, match="unknown device 'abacus'"):
-        render_command.run(args)
+    with pytest.raises(SystemExit):
+        parser.parse_args([str(GRAPH), "--device", "abacus", "-o", str(tmp_path / "x")])
+    assert "invalid choice: 'abacus'" in capsys.readouterr().err
 
 
 def test_cli_render_and_its_one_line_errors(tmp_path, capsys):

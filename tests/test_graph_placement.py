@@ -8,10 +8,10 @@ import pytest
 import torch
 
 from diffproxy.errors import GraphError
-from diffproxy.graph import Evaluator, Placement, load_graph, parse_graph, place, save_graph
+from diffproxy.graph import Evaluator, Placement, load_graph, parse_graph, place, resolve_graph_path, save_graph
 from diffproxy.graph.placement import placement_candidates
 
-GRAPH = "graphs/red_brick.json"
+GRAPH = "red_brick"
 
 
 def bricks(graph) -> torch.Tensor:
@@ -62,14 +62,14 @@ def test_placed_maps_stay_tileable():
     ({"repeat": 2.5}, "'placement.repeat': 2.5 is not of type 'integer'"),
     ({"flip": True}, "'placement.flip': unknown field")])
 def test_bad_placements_are_named(placement, message):
-    doc = json.loads(open(GRAPH).read())
+    doc = json.loads(open(resolve_graph_path(GRAPH)).read())
     doc["nodes"]["bricks"]["placement"] = placement
     with pytest.raises(GraphError, match=message):
         parse_graph(json.dumps(doc), "bad.json")
 
 
 def test_placement_on_a_filter_is_refused():
-    doc = json.loads(open(GRAPH).read())
+    doc = json.loads(open(resolve_graph_path(GRAPH)).read())
     filt = next(n for n, s in doc["nodes"].items() if s["type"] not in ("brick",))
     doc["nodes"][filt]["placement"] = {"rotate": 90}
     with pytest.raises(GraphError, match="generator nodes only"):
@@ -104,7 +104,7 @@ def test_init_search_finds_a_turned_and_repeated_pattern():
         graph.set_placement("bricks", Placement())
         problem = Problem(graph, target, preset, backbone)
         theta = problem.evaluator.parameters()
-        found = init_search(problem, theta, samples=2, batch=3, progress=False,
+        found = init_search(problem, theta, samples=2, batch=3,
                             placements=placement_candidates((1, 2)))
         assert found.placement == truth
         assert len(found.scores) == 4 and found.best_loss == pytest.approx(min(found.scores[truth]))

@@ -3,25 +3,45 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from ..errors import DiffproxyError
+from ..optimize import PRESETS
+from ..optimize.methods import METHODS
+from .device_arg import add_device_argument
+from .output_options import add_output_options, emit, emit_run
+
+if TYPE_CHECKING:
+    from ..optimize import OptimizeResult
 
 NAME = "optimize"
+AUTO = "auto"
 HELP = "optimise a material graph's parameters to match a target (photo or SVBRDF map folder)"
+METHOD_HELP = ("ours: the paper's three stages through the proxies, plus the polish; match: filters only; "
+               "cmaes: gradient-free on the real generators; grid: coordinate-descent grid search")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("graph", help="material graph JSON")
+    p.add_argument("graph", help="material graph JSON, a bundled example's name (see `diffproxy graphs`), or "
+                   "'auto': rank the candidates (--graphs) by Stage I plus the init search, then optimise the best")
     p.add_argument("target", help="target photo (any size; centre-cropped and resized) or a folder of maps")
     p.add_argument("-o", "--output", required=True, help="run folder (checkpoints, results, report.html)")
-    p.add_argument("--preset", default="fast", help="fast (default, minutes on a CPU), quick (64², for benchmarks) "
-                   "or paper (the published schedule)")
-    p.add_argument("--method", choices=("ours", "match", "cmaes", "grid"), default="ours")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", default="cpu", help="cpu or cuda")
-    p.add_argument("--time-budget", type=float, default=None, help="seconds, for --method cmaes")
+    p.add_argument("--preset", choices=tuple(PRESETS), default="fast",
+                   help="fast: minutes on a CPU; quick: 64², for benchmarks; paper: the published schedule")
+    p.add_argument("--method", choices=tuple(METHODS), default="ours", help=METHOD_HELP)
+    p.add_argument("--seed", type=int, default=0, help="seed of the init search and CMA-ES")
+    add_device_argument(p)
+    p.add_argument("--time-budget", type=float, default=None,
+                   help="seconds, for --method cmaes (default: the preset's cmaes_seconds)")
+    p.add_argument("--graphs", nargs="+", default=None, metavar="GRAPH",
+                   help="with graph 'auto': the candidates (default: every bundled example)")
+    p.add_argument("--top", type=int, default=1, help="with graph 'auto': how many of the best-ranked graphs to optimise")
     p.add_argument("--no-polish", action="store_true",
                    help="ours without the polish between Stages II and III (the paper's stages alone)")
     p.add_argument("--resume", action="store_true", help="continue the run held in the output folder")
     p.add_argument("--force", action="store_true", help="discard the run held in the output folder")
+    add_output_options(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -32,11 +52,36 @@ def run(args: argparse.Namespace) -> int:
     preset = get_preset(args.preset)
     if args.no_polish:
         preset = dataclasses.replace(preset, polish_radius=0)
+    if args.graph == AUTO:
+        return _run_auto(args, preset)
+    if args.graphs is not None:
+        raise DiffproxyError("--graphs applies to graph 'auto' only")
     result = optimize(args.graph, args.target, preset=preset, method=args.method, out_dir=args.output,
                       seed=args.seed, device=args.device, resume=args.resume, force=args.force,
-                      time_budget=args.time_budget)
-    print(f"{result.method}: feature {result.initial_loss['feature']:.4f} → {result.final_loss['feature']:.4f}, "
-          f"style {result.initial_loss['style']:.4f} → {result.final_loss['style']:.4f} "
-          f"in {result.seconds:.0f} s (backbone {result.backbone})")
-    print(f"report: {result.out_dir / 'report.html'}")
+                      time_budget=args.time_budget, progress=not args.quiet)
+    report_result(args, result)
     return 0
+
+
+def _run_auto(args: argparse.Namespace, preset) -> int:
+    from ..graph import example_names
+    from ..optimize.graph_choice import optimize_auto
+
+    ranking, results = optimize_auto(args.target, args.output, args.graphs or example_names(), args.top, preset,
+                                     args.method, args.seed, args.device, args.resume, args.force, not args.quiet,
+                                     args.time_budget)
+    lines = [f"{i:2d}. {score.name}: {score.loss:.4f} (feature {score.feature:.4f}, style {score.style:.4f})"
+             for i, score in enumerate(ranking, 1)]
+    lines += [f"{r.method} on {r.graph.name}: feature {r.final_loss['feature']:.4f}, style {r.final_loss['style']:.4f}, "
+              f"report: {Path(r.out_dir) / 'report.html'}" for r in results]
+    emit(args, {"ranking": [s.to_json() for s in ranking],
+                "runs": [{**r.to_json(), "out_dir": str(r.out_dir)} for r in results]}, lines)
+    return 0
+
+
+def report_result(args: argparse.Namespace, result: "OptimizeResult") -> None:
+    """How an optimising command ends: the run's summary (`--json`), its info lines, or nothing."""
+    emit_run(args, result.out_dir, result.to_json(),
+             f"{result.method}: feature {result.initial_loss['feature']:.4f} → {result.final_loss['feature']:.4f}, "
+             f"style {result.initial_loss['style']:.4f} → {result.final_loss['style']:.4f} "
+             f"in {result.seconds:.0f} s (backbone {result.backbone})")

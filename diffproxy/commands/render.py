@@ -4,33 +4,34 @@ from __future__ import annotations
 
 import argparse
 
-import torch
-
-from ..errors import DiffproxyError
 from ..export import export_material
 from ..graph import MODES, load_graph
+from .device_arg import add_device_argument
+from .output_options import add_output_options, emit
+from .params_arg import apply_graph_param_options
 
 NAME = "render"
 HELP = "render a material graph: PNG maps, the render, a tiled preview and a MaterialX document"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("graph", help="material graph JSON file (see docs/graph_format.md)")
+    p.add_argument("graph", help="material graph JSON file (see docs/graph_format.md) or a bundled example's name")
+    p.add_argument("--param", action="append", metavar="NODE.PARAM=VALUE",
+                   help="set a node's parameter before rendering, repeatable (default: the graph's values)")
     p.add_argument("--res", type=int, default=None, help="output resolution (default: the graph's)")
     p.add_argument("--tile", type=int, default=2, metavar="K", help="tiled preview of K×K copies (default 2)")
     p.add_argument("--mode", choices=MODES, default=None,
                    help="run every generator node as the real generator or its proxy (default: as in the graph)")
-    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    add_device_argument(p)
     p.add_argument("-o", "--output", required=True, help="output folder")
+    add_output_options(p)
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        torch.device(args.device)
-    except RuntimeError:
-        raise DiffproxyError(f"unknown device '{args.device}'") from None
     graph = load_graph(args.graph)
+    apply_graph_param_options(graph, args.param)
     files = export_material(graph, args.output, res=args.res, tile_count=args.tile, mode=args.mode,
                             device=args.device)
-    print(f"wrote {len(files)} files to {args.output}/: {', '.join(files)}")
+    emit(args, {"graph": graph.source, "output": str(args.output), "files": {k: str(v) for k, v in files.items()}},
+         [f"wrote {len(files)} files to {args.output}/: {', '.join(files)}"])
     return 0

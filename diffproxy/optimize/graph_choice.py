@@ -78,3 +78,64 @@ def rank_graphs(graphs: Sequence[Graph | str | Path], target: Target, preset: Op
         raise DiffproxyError(f"no graph could be scored against '{target.source}': " + "; ".join(failures)
                              if failures else f"no graphs to score against '{target.source}'")
     return sorted(scores, key=lambda s: (math.isnan(s.loss), s.loss))
+
+
+RANKING_FILE = "ranking.json"
+
+
+def optimize_auto(target: str | Path, out_dir: str | Path, graphs: Sequence[str | Path], top: int = 1,
+                  preset: OptimizePreset | str = "fast", method: str = "ours", seed: int = 0, device: str = "cpu",
+                  resume: bool = False, force: bool = False, progress: bool = True,
+                  time_budget: float | None = None, proxy_loader: ProxyLoader | None = None,
+                  backbone: Backbone | None = None) -> tuple[list[GraphScore], list]:
+    """Rank `graphs` against the photo, then optimise the best `top` of them, each in
+    OUT/<graph name>/; the ranking goes to OUT/ranking.json (and into each run's report).
+
+    With `resume`, a ranking already in OUT for the same target and candidates is reused.
+    """
+    import json
+
+    from ..images import atomic_write_bytes
+    from ..perceptual import load_backbone
+    from .presets import get_preset
+    from .run import run
+    from .target import load_target
+
+    if not graphs:
+        raise DiffproxyError("auto: no candidate graphs to choose from")
+    if isinstance(top, bool) or not isinstance(top, int) or top < 1:
+        raise DiffproxyError(f"--top must be a positive integer, got {top!r}")
+    preset = get_preset(preset) if isinstance(preset, str) else preset
+    out = Path(out_dir)
+    candidates = [str(g) for g in graphs]
+    ranking_path = out / RANKING_FILE
+    ranking = _stored_ranking(ranking_path, str(target), candidates) if resume else None
+    backbone = backbone or load_backbone("auto", device=device)
+    if ranking is None:
+        ranking = rank_graphs(candidates, load_target(target, preset.res), preset, backbone, seed, device, progress,
+                              proxy_loader)
+        out.mkdir(parents=True, exist_ok=True)
+        doc = {"target": str(target), "candidates": candidates, "preset": preset.name,
+               "ranking": [s.to_json() for s in ranking]}
+        atomic_write_bytes(ranking_path, (json.dumps(doc, indent=2) + "\n").encode())
+    results = [run(score.source, target, preset=preset, method=method, out_dir=out / _folder_name(score.name),
+                   seed=seed, device=device, resume=resume, force=force, progress=progress, backbone=backbone,
+                   time_budget=time_budget, proxy_loader=proxy_loader)
+               for score in ranking[:top]]
+    return ranking, results
+
+
+def _folder_name(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in name) or "graph"
+
+
+def _stored_ranking(path: Path, target: str, candidates: list[str]) -> list[GraphScore] | None:
+    import json
+
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if doc.get("target") != target or doc.get("candidates") != candidates:
+        return None
+    return [GraphScore(**s) for s in doc["ranking"]]

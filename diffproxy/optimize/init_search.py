@@ -7,9 +7,9 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import torch
-from tqdm import tqdm
 
 from ..graph import GraphParameters, Placement
+from ..progress import SILENT, RunProgress
 from .problem import Problem
 
 
@@ -27,7 +27,7 @@ class InitResult:
 
 
 def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: int, seed: int = 0,
-                progress: bool = True, placements: Sequence[Placement] = (Placement(),)) -> InitResult:
+                progress: RunProgress = SILENT, placements: Sequence[Placement] = (Placement(),)) -> InitResult:
     """Draw `samples` θ_g from the artist prior (the proxies' training distribution), render them in
     batches with the current θ_f under every placement in `placements` (applied to every generator
     node alike: the photo shows the whole material turned or at another scale), and return the
@@ -42,7 +42,6 @@ def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: i
     tried = list(dict.fromkeys([start, *placements]))
     candidates = torch.cat([theta.theta_g.detach()[None], theta.sample_g(samples, seed=seed)])
     scores: dict[Placement, list[float]] = {}
-    bar = tqdm(total=len(candidates) * len(tried), desc="init search", disable=not progress, leave=False)
     try:
         with torch.no_grad():
             for placement in tried:
@@ -53,9 +52,8 @@ def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: i
                     chunk = candidates[i:i + batch]
                     trial = theta.replace(theta_g=chunk, theta_f=theta.theta_f.detach().expand(len(chunk), -1))
                     scores[placement] += problem.loss.gray_feature(problem.render(trial)).tolist()
-                    bar.update(len(chunk))
+                    progress.update(len(chunk))
     finally:
-        bar.close()
         for nid in nodes:
             problem.graph.set_placement(nid, original[nid])
     placement, row = min(((p, min(range(len(s)), key=s.__getitem__)) for p, s in scores.items()),
