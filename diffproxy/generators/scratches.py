@@ -16,16 +16,20 @@ scatter-max combines them. The cost is the covered area, not pixels × segments.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, Mapping
 
 import numpy as np
+import torch
 
 from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
 from .hashing import hash_uniform
+from .shapes import array_namespace, lower_bound
 
 # Salts of the per-spline random numbers; each quantity owns one stream.
 _CX, _CY, _ANGLE, _LENGTH, _WIDTH, _LUM, _DISTORT, _PHASE1, _PHASE2 = range(9)
+_N_SALTS = _PHASE2 + 1
 
 WIDTH_UNIT = 0.01
 """Full line width, as a fraction of the image, of `width` = 1 (2.56 px at 256²)."""
@@ -74,44 +78,54 @@ class Segments:
     """Straight pieces of every spline, in unwrapped image-fraction coordinates.
 
     `a`, `b`: end points (S, 2) as (x, y); `ta`, `tb`: position along the spline in [0, 1];
-    `half_width`: the spline's half width at its middle; `luminance`: its peak value.
+    `half_width`: the spline's half width at its middle; `luminance`: its peak value. Numpy arrays
+    for `render`, tensors for `render_torch`.
     """
 
-    a: np.ndarray
-    b: np.ndarray
-    ta: np.ndarray
-    tb: np.ndarray
-    half_width: np.ndarray
-    luminance: np.ndarray
+    a: np.ndarray | torch.Tensor
+    b: np.ndarray | torch.Tensor
+    ta: np.ndarray | torch.Tensor
+    tb: np.ndarray | torch.Tensor
+    half_width: np.ndarray | torch.Tensor
+    luminance: np.ndarray | torch.Tensor
+
+
+def spline_draws(n: int, seed: int) -> np.ndarray:
+    """The random numbers of splines 0 … n−1: (salts, n, 1), one row per quantity's stream."""
+    return hash_uniform(seed, np.arange(n)[None, :, None], np.arange(_N_SALTS)[:, None, None])
+
+
+def spline_polylines(p: Mapping[str, Any], draws, t):
+    """Vertices (…, n, m + 1, 2), half widths and luminances (…, n, 1) of every spline.
+
+    One formula for both paths: `p` holds numbers and `draws`, `t` numpy arrays for the numpy
+    render, or (b, 1, 1) tensors and tensors for the exact torch one (a leading batch axis).
+    """
+    xp = array_namespace(draws)
+    centre_x = 0.5 + p["position_random"] * (draws[_CX] - 0.5)
+    centre_y = 0.5 + p["position_random"] * (draws[_CY] - 0.5)
+    angle = 2 * np.pi * p["rotation"] + np.pi * p["rotation_random"] * (draws[_ANGLE] - 0.5)
+    length = p["scale"] * (1.0 - p["scale_random"] * draws[_LENGTH])
+    wobble = MAX_WOBBLE * p["distortion"] * (1.0 - p["distortion_random"] * draws[_DISTORT]) * length
+    waves = 0.5 + 4.0 * p["distortion_frequency"]
+
+    phase1, phase2 = 2 * np.pi * draws[_PHASE1], 2 * np.pi * draws[_PHASE2]
+    lateral = wobble * (0.7 * xp.sin(2 * np.pi * waves * t + phase1)
+                        + 0.3 * xp.sin(2 * np.pi * 2.3 * waves * t + phase2))
+    along = (t - 0.5) * length
+    dx, dy = xp.cos(angle), xp.sin(angle)
+    x = centre_x + along * dx - lateral * dy
+    y = centre_y + along * dy + lateral * dx
+    half_width = 0.5 * WIDTH_UNIT * p["width"] * (1.0 - p["width_random"] * draws[_WIDTH])
+    luminance = 1.0 - p["luminance_random"] * draws[_LUM]
+    return xp.stack([x, y], axis=-1), half_width, luminance
 
 
 def spline_segments(p: Params, seed: int) -> Segments:
     """Build the polylines of all splines of one image, vectorised over splines and segments."""
     n, m = p["spline_number"], p["max_segments"]
-    i = np.arange(n)
-
-    def u(salt: int) -> np.ndarray:
-        return hash_uniform(seed, i, salt)[:, None]
-
-    centre_x = 0.5 + p["position_random"] * (u(_CX) - 0.5)
-    centre_y = 0.5 + p["position_random"] * (u(_CY) - 0.5)
-    angle = 2 * np.pi * p["rotation"] + np.pi * p["rotation_random"] * (u(_ANGLE) - 0.5)
-    length = p["scale"] * (1.0 - p["scale_random"] * u(_LENGTH))
-    wobble = MAX_WOBBLE * p["distortion"] * (1.0 - p["distortion_random"] * u(_DISTORT)) * length
-    waves = 0.5 + 4.0 * p["distortion_frequency"]
-
     t = np.linspace(0.0, 1.0, m + 1)[None, :]
-    phase1, phase2 = 2 * np.pi * u(_PHASE1), 2 * np.pi * u(_PHASE2)
-    lateral = wobble * (0.7 * np.sin(2 * np.pi * waves * t + phase1)
-                        + 0.3 * np.sin(2 * np.pi * 2.3 * waves * t + phase2))
-    along = (t - 0.5) * length
-    dx, dy = np.cos(angle), np.sin(angle)
-    x = centre_x + along * dx - lateral * dy
-    y = centre_y + along * dy + lateral * dx
-    points = np.stack([x, y], axis=-1)  # (n, m + 1, 2)
-
-    half_width = 0.5 * WIDTH_UNIT * p["width"] * (1.0 - p["width_random"] * u(_WIDTH))
-    luminance = 1.0 - p["luminance_random"] * u(_LUM)
+    points, half_width, luminance = spline_polylines(p, spline_draws(n, seed), t)
     return Segments(
         a=points[:, :-1].reshape(-1, 2),
         b=points[:, 1:].reshape(-1, 2),
@@ -122,54 +136,102 @@ def spline_segments(p: Params, seed: int) -> Segments:
     )
 
 
-def rasterize(seg: Segments, res: int) -> np.ndarray:
-    """Draw the segments on the torus and max-combine them: a (res, res) float64 image.
-
-    A segment's profile is (1 − s²)² across the line, s = distance / half width, where the half width
-    tapers as sin(πt) towards the spline's ends and is at least one pixel; below that the amplitude
-    shrinks by half width / one pixel, keeping the line's ink resolution independent.
-    """
-    out = np.zeros(res * res, np.float64)
-    a, b, half_width = seg.a * res, seg.b * res, seg.half_width * res  # pixel units from here on
-    keep = (half_width > 0) & (seg.luminance > 0)
+def segment_boxes(a: np.ndarray, b: np.ndarray, half_width: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each segment's pixel box (low corner and extent; pixel units in, integers out) and its
+    bucket key: segments of similar box size (powers of two per axis) share one padded box.
+    Padding pixels lie outside the margin, so they get 0 and need no mask."""
     margin = np.maximum(half_width, 1.0)[:, None]
     low = np.ceil(np.minimum(a, b) - margin - 0.5).astype(np.int64)
     extent = np.floor(np.maximum(a, b) + margin - 0.5).astype(np.int64) - low + 1
-    # Segments of similar box size (powers of two per axis) share one padded box; padding pixels lie
-    # outside the margin, so they get 0 and need no mask.
     bucket = np.ceil(np.log2(np.maximum(extent, 1))).astype(np.int64)
-    keys = bucket[:, 0] * 64 + bucket[:, 1]
+    return low, extent, bucket[:, 0] * 64 + bucket[:, 1]
+
+
+def box_chunks(extent: np.ndarray, keys: np.ndarray, keep: np.ndarray):
+    """Yield (segment indices, kx, ky): the kept segments by bucket, in chunks of bounded size."""
     for key in np.unique(keys[keep]):
         sel = np.flatnonzero(keep & (keys == key))
         kx, ky = (int(k) for k in extent[sel].max(axis=0))
         step = max(1, _CHUNK_ELEMENTS // (kx * ky))
         for i in np.array_split(sel, range(step, len(sel), step)):
-            _draw_boxes(out, res, low[i], kx, ky, a[i], b[i], seg.ta[i], seg.tb[i], half_width[i],
-                        seg.luminance[i])
+            yield i, kx, ky
+
+
+def segment_profile(px, py, seg_x, seg_y, ta, tb, half_width, luminance):
+    """Segment values at pixels offset (px, py) from the segment start (pixel units; all broadcast).
+
+    The profile is (1 − s²)² across the line, s = distance / half width, where the half width
+    tapers as sin(πt) towards the spline's ends and is at least one pixel; below that the amplitude
+    shrinks by half width / one pixel, keeping the line's ink resolution independent. Numpy arrays
+    or torch tensors (then differentiable in the end points, widths and luminances).
+    """
+    xp = array_namespace(px)
+    seg_len2 = lower_bound(seg_x * seg_x + seg_y * seg_y, 1e-12)
+    h = ((px * seg_x + py * seg_y) / seg_len2).clip(0.0, 1.0)
+    ex = px - h * seg_x
+    ey = py - h * seg_y
+    t = ta + h * (tb - ta)
+    width = half_width * xp.sin(np.pi * t)
+    drawn = lower_bound(width, 1.0)
+    s2 = (ex * ex + ey * ey) / (drawn * drawn)
+    fall = lower_bound(1.0 - s2, 0.0)
+    return luminance * (width / drawn) * (fall * fall)
+
+
+def rasterize(seg: Segments, res: int) -> np.ndarray:
+    """Draw the segments on the torus and max-combine them: a (res, res) float64 image."""
+    out = np.zeros(res * res, np.float64)
+    a, b, half_width = seg.a * res, seg.b * res, seg.half_width * res  # pixel units from here on
+    low, extent, keys = segment_boxes(a, b, half_width)
+    keep = (half_width > 0) & (seg.luminance > 0)
+    for i, kx, ky in box_chunks(extent, keys, keep):
+        col = low[i, 0, None, None] + np.arange(kx)[None, None, :]  # (S, 1, kx)
+        row = low[i, 1, None, None] + np.arange(ky)[None, :, None]  # (S, ky, 1)
+        seg_xy = b[i] - a[i]
+        value = segment_profile(col + 0.5 - a[i, 0, None, None], row + 0.5 - a[i, 1, None, None],
+                                seg_xy[:, 0, None, None], seg_xy[:, 1, None, None],
+                                *(v[i, None, None] for v in (seg.ta, seg.tb, half_width, seg.luminance)))
+        flat = (row % res) * res + (col % res)
+        hit = value > 0
+        np.maximum.at(out, flat[hit], value[hit])
     return out.reshape(res, res)
 
 
-def _draw_boxes(out: np.ndarray, res: int, low: np.ndarray, kx: int, ky: int,
-                a: np.ndarray, b: np.ndarray, ta: np.ndarray, tb: np.ndarray,
-                half_width: np.ndarray, luminance: np.ndarray) -> None:
-    """Evaluate a (kx, ky) pixel box per segment and scatter-max it into the flat image `out`."""
-    col = low[:, 0, None, None] + np.arange(kx)[None, None, :]  # (S, 1, kx)
-    row = low[:, 1, None, None] + np.arange(ky)[None, :, None]  # (S, ky, 1)
-    seg = b - a
-    seg_len2 = np.maximum((seg * seg).sum(axis=1), 1e-12)
-    px = col + 0.5 - a[:, 0, None, None]
-    py = row + 0.5 - a[:, 1, None, None]
-    h = np.clip((px * seg[:, 0, None, None] + py * seg[:, 1, None, None]) / seg_len2[:, None, None], 0.0, 1.0)
-    ex = px - h * seg[:, 0, None, None]
-    ey = py - h * seg[:, 1, None, None]
-    t = ta[:, None, None] + h * (tb - ta)[:, None, None]
-    width = half_width[:, None, None] * np.sin(np.pi * t)
-    drawn = np.maximum(width, 1.0)
-    s2 = (ex * ex + ey * ey) / (drawn * drawn)
-    value = luminance[:, None, None] * (width / drawn) * np.square(np.maximum(0.0, 1.0 - s2))
-    flat = (row % res) * res + (col % res)
-    hit = value > 0
-    np.maximum.at(out, flat[hit], value[hit])
+def rasterize_torch(seg: Segments, item: np.ndarray, batch: int, res: int) -> torch.Tensor:
+    """`rasterize` for segments held as tensors, differentiable: a (batch, res, res) image where
+    segment j lands in image `item[j]`.
+
+    Each segment's box is enumerated exactly (no padding to a bucket size), so one flat pass over
+    all box pixels replaces the numpy version's per-bucket loop. Boxes come from the detached end
+    points (a box only has to contain the profile's support, where value and slope vanish at the
+    edge). Every segment is drawn, zero-width ones too, so the image stays connected to every
+    parameter; a scatter-max combines them.
+    """
+    a, b, half_width = seg.a * res, seg.b * res, seg.half_width * res
+    device = a.device
+    low, extent, _ = segment_boxes(*(v.detach().double().cpu().numpy() for v in (a, b, half_width)))
+    per_segment = torch.cat([a, b - a, torch.stack([seg.ta, seg.tb, half_width, seg.luminance], dim=1)], dim=1)
+    size = extent[:, 0] * extent[:, 1]
+    ends = np.cumsum(size)
+    # Per segment: box corner, box width, image offset in the flat output, first pixel's number.
+    ints = np.stack([low[:, 0], low[:, 1], extent[:, 0], item * (res * res), ends - size], axis=1)
+    out = torch.zeros(batch * res * res, dtype=a.dtype, device=device)
+    first = 0
+    while first < len(size):  # chunks of whole segments, about _CHUNK_ELEMENTS pixels each
+        last = max(first + 1, int(np.searchsorted(ends, ends[first] - size[first] + _CHUNK_ELEMENTS, "right")))
+        owner = np.repeat(np.arange(first, last), size[first:last])
+        col0, row0, width, image, start = np.repeat(ints[first:last], size[first:last], axis=0).T
+        offset = np.arange(start[0], start[0] + len(owner)) - start
+        row, col = np.divmod(offset, width)
+        col += col0
+        row += row0
+        flat = image + (row % res) * res + col % res
+        f = per_segment.index_select(0, torch.from_numpy(owner).to(device))
+        pixel = torch.from_numpy(np.stack([col, row], axis=1) + 0.5).to(device=device, dtype=a.dtype)
+        value = segment_profile(pixel[:, 0] - f[:, 0], pixel[:, 1] - f[:, 1], *f[:, 2:].unbind(1))
+        out = out.scatter_reduce(0, torch.from_numpy(flat).to(device), value, "amax")
+        first = last
+    return out.reshape(batch, res, res)
 
 
 class Scratches(Generator):
@@ -182,6 +244,27 @@ class Scratches(Generator):
         k = -(-MIN_RASTER_RES // res)
         img = rasterize(spline_segments(params, seed), res * k)
         return img.reshape(res, k, res, k).mean(axis=(1, 3))
+
+    def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
+                      seed: int) -> torch.Tensor:
+        n, m = discrete["spline_number"], discrete["max_segments"]
+        batch = next(iter(continuous.values())).shape[0]
+        device = next(iter(continuous.values())).device
+        p = {name: value[:, None, None] for name, value in continuous.items()}
+        t = torch.linspace(0.0, 1.0, m + 1, device=device)[None, :]
+        draws = torch.from_numpy(spline_draws(n, seed)).to(device=device, dtype=torch.float32)
+        points, half_width, luminance = spline_polylines(p, draws, t)  # (b, n, m + 1, 2), (b, n, 1)
+        segments = Segments(
+            a=points[:, :, :-1].reshape(-1, 2),
+            b=points[:, :, 1:].reshape(-1, 2),
+            ta=t[0, :-1].repeat(batch * n),
+            tb=t[0, 1:].repeat(batch * n),
+            half_width=half_width.expand(batch, n, m).reshape(-1),
+            luminance=luminance.expand(batch, n, m).reshape(-1),
+        )
+        k = -(-MIN_RASTER_RES // res)
+        img = rasterize_torch(segments, np.repeat(np.arange(batch), n * m), batch, res * k)
+        return img.reshape(batch, res, k, res, k).mean(dim=(2, 4))
 
 
 register(Scratches())

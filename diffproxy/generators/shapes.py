@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 
 def inside(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
@@ -46,3 +47,9 @@ def ramp_integral(u, smoothness=0.0):
     else:
         area = area * (0.5 + smoothness * (c - 0.5 * c * c - 0.5))
     return area + lower_bound(u - 1.0, 0.0)
+
+
+def array_namespace(x):
+    """`torch` for a torch tensor, else `numpy`: lets one formula serve the numpy generators and
+    their exact torch versions (both spell sin, cos, where, clip, stack and concatenate alike)."""
+    return torch if isinstance(x, torch.Tensor) else np
