@@ -25,14 +25,17 @@ changing a count does not reshuffle the bricks that remain.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
+from typing import Any, Mapping
 
 import numpy as np
+import torch
 
 from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
 from .hashing import hash_uniform, random_factor
+from .shapes import array_namespace, lower_bound
 
 #: Arc radius in group units: a quarter circle whose chord is one column (½) wide.
 ARC_RADIUS = math.sqrt(2.0) / 4.0
@@ -71,6 +74,32 @@ SPACE = ParamSpace((
 
 
 @dataclass(frozen=True)
+class BrickDraws:
+    """The brick grid of the whole image, (row, column, slot), before any continuous parameter:
+    each brick's slot index, the slot count and stagger of its row, and its random numbers."""
+
+    slot: np.ndarray
+    slots: np.ndarray  # slots in the brick's row: pattern_amount, one more in staggered rows
+    odd: np.ndarray  # 1 in staggered rows
+    u_joint: np.ndarray
+    u_width: np.ndarray
+    u_height: np.ndarray
+    u_color: np.ndarray
+
+
+def brick_draws(n: int, rows_per_group: int, groups: int, seed: int) -> BrickDraws:
+    """Draw every brick of the image from hashes of its (group, parity, row, brick index)."""
+    row, col, slot = np.meshgrid(np.arange(rows_per_group * groups), np.arange(2 * groups),
+                                 np.arange(n + 2), indexing="ij")
+    row_in_group = row % rows_per_group
+    odd = row_in_group % 2
+    keys = (col // 2, row // rows_per_group, col % 2, row_in_group, slot)
+    u_joint, u_width, u_height, u_color = (hash_uniform(seed, *keys, salt)
+                                           for salt in (SALT_JOINT, SALT_WIDTH, SALT_HEIGHT, SALT_COLOR))
+    return BrickDraws(slot, n + odd, odd, u_joint, u_width, u_height, u_color)
+
+
+@dataclass(frozen=True)
 class BrickTables:
     """Per-brick values on the (row, column, slot) grid of the whole image, in slot units t
     along the arc and row units across it; looked up per pixel by a flat index."""
@@ -84,49 +113,148 @@ class BrickTables:
     luminance: np.ndarray
 
 
-def brick_tables(p: Params, groups: int, seed: int) -> BrickTables:
-    """Draw every brick of the image from hashes of its (group, parity, row, brick index)."""
-    n, rows_per_group = int(p["pattern_amount"]), int(p["arcs_amount"])
-    row, col, slot = np.meshgrid(np.arange(rows_per_group * groups), np.arange(2 * groups),
-                                 np.arange(n + 2), indexing="ij")
-    row_in_group = row % rows_per_group
-    odd = row_in_group % 2
-    keys = (col // 2, row // rows_per_group, col % 2, row_in_group, slot)
-
-    def u(salt: int) -> np.ndarray:
-        return hash_uniform(seed, *keys, salt)
-
-    slots = n + odd  # odd rows: one more brick, with halves at the arc ends
-    jitter = (u(SALT_JOINT) - 0.5) * p["global_pattern_width_random"]
-    joint = np.where((slot > 0) & (slot < slots), slot + jitter, slot).astype(np.float64)
-    right_joint = np.concatenate([joint[..., 1:], joint[..., -1:] + 1.0], axis=-1)
+def brick_tables(p: Mapping[str, Any], d: BrickDraws, n: int) -> BrickTables:
+    """Every brick's geometry and shade from its draws. One formula for both paths: numbers and
+    numpy draws for `render`, or (b, 1, 1, 1) tensors and tensor draws (tables get a leading
+    batch axis) for `render_torch`."""
+    xp = array_namespace(d.u_joint)
+    jitter = (d.u_joint - 0.5) * p["global_pattern_width_random"]
+    joint = xp.where((d.slot > 0) & (d.slot < d.slots), d.slot + jitter, d.slot)
+    right_joint = xp.concatenate([joint[..., 1:], joint[..., -1:] + 1.0], axis=-1)
     centre = 0.5 * (joint + right_joint)
-    half = 0.5 * p["pattern_width"] * p["pattern_scale"] * random_factor(u(SALT_WIDTH), p["pattern_width_random"])
+    half = 0.5 * p["pattern_width"] * p["pattern_scale"] * random_factor(d.u_width, p["pattern_width_random"])
     extent = half * (right_joint - joint)
-    along = np.clip((centre - 0.5 * odd) / n, 0.0, 1.0)  # brick centre along its arc, 0 … 1
-    squash = random_factor(0.5 - 0.5 * np.cos(2.0 * math.pi * along), p["pattern_height_decrease"])
+    along = ((centre - 0.5 * d.odd) / n).clip(0.0, 1.0)  # brick centre along its arc, 0 … 1
+    squash = random_factor(0.5 - 0.5 * xp.cos(2.0 * math.pi * along), p["pattern_height_decrease"])
     return BrickTables(
         joint=joint,
         centre=centre,
-        left=np.where(slot == 0, _OPEN, extent),
-        right=np.where(slot == slots - 1, _OPEN, extent),
+        left=xp.where(d.slot == 0, _OPEN, extent),
+        right=xp.where(d.slot == d.slots - 1, _OPEN, extent),
         gap=(right_joint - joint) - 2.0 * extent,
         half_height=0.5 * p["pattern_height"] * p["pattern_scale"] * squash
-        * random_factor(u(SALT_HEIGHT), p["pattern_height_random"]),
-        luminance=random_factor(u(SALT_COLOR), p["color_random"]),
+        * random_factor(d.u_height, p["pattern_height_random"]),
+        luminance=random_factor(d.u_color, p["color_random"]),
     )
 
 
-def _coverage(lo: np.ndarray, hi: np.ndarray, gap: np.ndarray) -> np.ndarray:
+def _coverage(lo, hi, gap):
     """Box-filter coverage, along one axis, of a brick spanning [lo, hi] (in pixels from the pixel
     centre) and of its neighbours beyond mortar of width `gap` on either side.
 
     Counting the neighbours keeps a joint thinner than a pixel as light as it should be: the
     pixel straddling it is mostly brick, on both sides (the neighbours are taken to mirror the
-    brick, which only errs in the shade of that one pixel).
+    brick, which only errs in the shade of that one pixel). Numpy arrays or torch tensors.
     """
-    own = np.minimum(hi, 0.5) - np.maximum(lo, -0.5)
-    return np.clip(own, 0.0, 1.0) + np.clip(lo - gap + 0.5, 0.0, 1.0) + np.clip(0.5 - hi - gap, 0.0, 1.0)
+    own = hi.clip(None, 0.5) - lower_bound(lo, -0.5)
+    return own.clip(0.0, 1.0) + (lo - gap + 0.5).clip(0.0, 1.0) + (0.5 - hi - gap).clip(0.0, 1.0)
+
+
+def junction_coverage(junction_px, mortar_px):
+    """Coverage across a column edge `junction_px` pixels away, behind mortar `mortar_px` wide."""
+    hi = junction_px - mortar_px
+    return _coverage(array_namespace(hi).full_like(hi, -math.inf), hi, 2.0 * mortar_px)
+
+
+def mortar_px(p: Mapping[str, Any], res: int, groups: int, n: int):
+    """Half the mortar between bricks along a row, in pixels, where the row meets a column edge."""
+    slot_len = 0.5 * math.pi * ARC_RADIUS / n  # arc length of one slot, group units
+    return 0.5 * (1.0 - p["pattern_width"] * p["pattern_scale"]) * slot_len * res / groups
+
+
+@dataclass(frozen=True)
+class PixelGeometry:
+    """Where every pixel falls in the pattern; it depends on the counts only (float32 / int32).
+
+    `base`: the flat table offset of the pixel's (row, column) (res, res); `nearest`: the integer t
+    nearest the pixel, clipped to the slots; `odd`: 1 in staggered rows; `t`: position along the
+    row in slots; `px_slot`: pixels per slot there; `rise`: position across the row from its
+    middle, in rows; `px_row`: pixels per row, per column (1, res); `junction_px`: distance to the
+    column edge in pixels, per column (res,, float64).
+    """
+
+    base: np.ndarray
+    nearest: np.ndarray
+    odd: np.ndarray
+    t: np.ndarray
+    px_slot: np.ndarray
+    rise: np.ndarray
+    px_row: np.ndarray
+    junction_px: np.ndarray
+
+
+def pixel_geometry(res: int, g: int, n: int, a: int, device: torch.device | None = None) -> PixelGeometry:
+    """Each pixel's arc row, position along it (t, by angle about the row's arc centre) and across
+    it, and the pixel footprints there: numpy arrays, or tensors on `device` when one is given
+    (the per-column quantities are numpy either way; the per-pixel ones use the same formulas)."""
+    pixel = (np.arange(res) + 0.5) / res
+
+    # Per column: which arc, the offset from its centre, the arc's height and slope.
+    u = pixel * g + BORDER_SHIFT
+    column = np.floor(2.0 * u)
+    lx = u - 0.5 * (column + 0.5)
+    col = column.astype(np.int64) % (2 * g)
+    arc = np.sqrt(ARC_RADIUS**2 - lx**2)
+    junction_px = (0.25 - np.abs(lx)) * res / g  # distance to the column edge, in pixels
+    px_row = ((res / (a * g)) / np.sqrt(1.0 + (lx / arc) ** 2)).astype(np.float32)[None, :]  # px per row
+
+    # Bands (arc rows) run from below the image's first row of arcs to past its last; small
+    # per-band tables give each band's wrapped row (as an offset into the brick tables) and
+    # whether it is staggered.
+    first_band = math.floor(-a * ARC_RADIUS - 0.5) - 1
+    rows = np.arange(first_band, a * g + 1) % (a * g)
+    stride = n + 2
+    band_base = (rows * (2 * g * stride)).astype(np.int32)
+    band_odd = ((rows % a) % 2).astype(np.int32)
+    col_base = (col * stride).astype(np.int32)[None, :]
+    xp = np if device is None else torch
+    if device is not None:
+        pixel, arc, lx, col, px_row, band_base, band_odd, col_base = (
+            torch.from_numpy(v).to(device) for v in (pixel, arc, lx, col, px_row, band_base, band_odd, col_base))
+        junction_px = torch.from_numpy(junction_px).to(device=device, dtype=torch.float32)
+
+    # Per pixel: the band and the position q ∈ [0, 1) across it.
+    w = xp.asarray(a * (pixel[:, None] * g - arc[None, :]) - 0.5 * (col % 2)[None, :], dtype=xp.float32)
+    band = xp.floor(w)
+    q = w - band
+    band_index = xp.asarray(band, dtype=xp.int32) - first_band
+    base = _lookup(band_base, band_index) + col_base
+    odd = _lookup(band_odd, band_index)
+
+    # Angle about the row's arc centre → t, the position along the row in slots.
+    rise = xp.asarray(arc, dtype=xp.float32)[None, :] + (q - np.float32(0.5)) / np.float32(a)
+    lx32 = xp.asarray(lx, dtype=xp.float32)[None, :]
+    t = (np.float32(0.75 * math.pi) - xp.arctan2(rise, lx32)) * np.float32(n / (0.5 * math.pi))
+    t = t + np.float32(0.5) * xp.asarray(odd, dtype=xp.float32)
+    px_slot = np.float32(0.5 * math.pi * res / (n * g)) * xp.sqrt(lx32 * lx32 + rise * rise)  # px per slot
+    nearest = xp.asarray(xp.round(t), dtype=xp.int32).clip(0, n + 1)
+    return PixelGeometry(base, nearest, odd, t, px_slot, q - np.float32(0.5), px_row, junction_px)
+
+
+def _lookup(table, index):
+    """table[index] for a flat numpy table or tensor (for tensors, the faster index_select)."""
+    if isinstance(table, torch.Tensor):
+        return table.index_select(0, index.reshape(-1)).reshape(index.shape)
+    return table[index]
+
+
+def shade(geo: PixelGeometry, bricks: BrickTables, junction, n: int):
+    """The image from the pixels' geometry and the flat brick tables: each pixel's brick, its box
+    coverage along and across the row, the column edge's coverage `junction` and the brick's
+    luminance. Numpy arrays, or tensors whose `geo.base` carries each batch item's table offset."""
+    xp = array_namespace(geo.t)
+    # Slot b holds t ∈ [joint_b, joint_{b+1}); joints stay within ½ slot of their integers.
+    later = xp.asarray(geo.t < _lookup(bricks.joint, geo.base + geo.nearest), dtype=xp.int32)
+    index = geo.base + xp.minimum(lower_bound(geo.nearest - later, 0), (n - 1) + geo.odd)
+
+    offset = geo.t - _lookup(bricks.centre, index)
+    px_slot = geo.px_slot
+    along = _coverage(-(_lookup(bricks.left, index) + offset) * px_slot,
+                      (_lookup(bricks.right, index) - offset) * px_slot, _lookup(bricks.gap, index) * px_slot)
+    height = _lookup(bricks.half_height, index)
+    across = _coverage((-height - geo.rise) * geo.px_row, (height - geo.rise) * geo.px_row,
+                       (1.0 - 2 * height) * geo.px_row)
+    return along * across * junction * _lookup(bricks.luminance, index)
 
 
 class ArcPavement(Generator):
@@ -142,57 +270,31 @@ class ArcPavement(Generator):
 
     def _render(self, p: Params, res: int, seed: int) -> np.ndarray:
         g, n, a = self.groups, int(p["pattern_amount"]), int(p["arcs_amount"])
-        bricks = brick_tables(p, g, seed)
-        joint, centre, left, right, gap, half_height, luminance = (
-            getattr(bricks, f).ravel().astype(np.float32)
-            for f in ("joint", "centre", "left", "right", "gap", "half_height", "luminance"))
-        pixel = (np.arange(res) + 0.5) / res
+        tables = brick_tables(p, brick_draws(n, a, g, seed), n)
+        flat = BrickTables(**{f.name: getattr(tables, f.name).ravel().astype(np.float32) for f in fields(BrickTables)})
+        geo = pixel_geometry(res, g, n, a)
+        junction = junction_coverage(geo.junction_px, mortar_px(p, res, g, n)).astype(np.float32)
+        return shade(geo, flat, junction[None, :], n)
 
-        # Per column: which arc, the offset from its centre, the arc's height and slope.
-        u = pixel * g + BORDER_SHIFT
-        column = np.floor(2.0 * u)
-        lx = u - 0.5 * (column + 0.5)
-        col = column.astype(np.int64) % (2 * g)
-        arc = np.sqrt(ARC_RADIUS**2 - lx**2)
-        junction_px = (0.25 - np.abs(lx)) * res / g  # distance to the column edge, in pixels
-        slot_len = 0.5 * math.pi * ARC_RADIUS / n  # arc length of one slot, group units
-        mortar_px = 0.5 * (1.0 - p["pattern_width"] * p["pattern_scale"]) * slot_len * res / g
-        junction = _coverage(-np.inf, junction_px - mortar_px, 2.0 * mortar_px).astype(np.float32)
-        px_row = (res / (a * g)) / np.sqrt(1.0 + (lx / arc) ** 2)  # pixels per row, across the arc
+    def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
+                      seed: int) -> torch.Tensor:
+        g, n, a = self.groups, discrete["pattern_amount"], discrete["arcs_amount"]
+        device = next(iter(continuous.values())).device
+        batch = next(iter(continuous.values())).shape[0]
 
-        # Per pixel: the band (arc row) and the position q ∈ [0, 1) across it. Bands run from
-        # below the image's first row of arcs to past its last; small per-band tables give each
-        # band's wrapped row (as an offset into the brick tables) and whether it is staggered.
-        w = (a * (pixel[:, None] * g - arc[None, :]) - 0.5 * (col % 2)[None, :]).astype(np.float32)
-        band = np.floor(w)
-        q = w - band
-        first_band = math.floor(-a * ARC_RADIUS - 0.5) - 1
-        rows = np.arange(first_band, a * g + 1) % (a * g)
-        stride = n + 2
-        band_index = band.astype(np.int32) - first_band
-        base = (rows * (2 * g * stride)).astype(np.int32)[band_index] + (col * stride).astype(np.int32)[None, :]
-        odd = ((rows % a) % 2).astype(np.int32)[band_index]
+        def tensor(x: np.ndarray) -> torch.Tensor:
+            return torch.from_numpy(x).to(device=device, dtype=torch.float32 if x.dtype.kind == "f" else torch.int32)
 
-        # Angle about the row's arc centre → t, the position along the row in slots.
-        rise = arc.astype(np.float32)[None, :] + (q - np.float32(0.5)) / np.float32(a)
-        lx32 = lx.astype(np.float32)[None, :]
-        t = (np.float32(0.75 * math.pi) - np.arctan2(rise, lx32)) * np.float32(n / (0.5 * math.pi))
-        t += np.float32(0.5) * odd
-        px_slot = np.float32(0.5 * math.pi * res / (n * g)) * np.sqrt(lx32 * lx32 + rise * rise)  # px per slot
-
-        # Slot b holds t ∈ [joint_b, joint_{b+1}); joints stay within ½ slot of their integers.
-        nearest = np.clip(np.rint(t).astype(np.int32), 0, n + 1)
-        slot = nearest - (t < joint[base + nearest])
-        index = base + np.clip(slot, 0, (n - 1) + odd)
-
-        offset = t - centre[index]
-        along = _coverage(-(left[index] + offset) * px_slot, (right[index] - offset) * px_slot,
-                          gap[index] * px_slot)
-        height, rise_in_row = half_height[index], q - np.float32(0.5)
-        px_row32 = px_row.astype(np.float32)[None, :]
-        across = _coverage((-height - rise_in_row) * px_row32, (height - rise_in_row) * px_row32,
-                           (np.float32(1.0) - 2 * height) * px_row32)
-        return along * across * junction[None, :] * luminance[index]
+        draws = brick_draws(n, a, g, seed)
+        p = {name: value[:, None, None, None] for name, value in continuous.items()}
+        tables = brick_tables(p, BrickDraws(**{f.name: tensor(getattr(draws, f.name)) for f in fields(BrickDraws)}), n)
+        flat = BrickTables(**{f.name: getattr(tables, f.name).reshape(-1) for f in fields(BrickTables)})
+        geo = pixel_geometry(res, g, n, a, device)
+        per_item = draws.slot.size  # table entries per image
+        geo = replace(geo, base=geo.base + torch.arange(0, batch * per_item, per_item, device=device,
+                                                        dtype=torch.int32)[:, None, None])
+        junction = junction_coverage(geo.junction_px[None, :], mortar_px(p, res, g, n)[:, :, 0, 0])
+        return shade(geo, flat, junction[:, None, :], n)
 
 
 register(ArcPavement())
