@@ -6,6 +6,7 @@ import pytest
 from diffproxy import generators
 from diffproxy.errors import ParamError
 from diffproxy.generators.arc_pavement import ARC_RADIUS, BORDER_SHIFT, ArcPavement
+from torch_edge_cases import assert_finite_at_range_ends
 
 PLAIN = {"pattern_width": 0.8, "pattern_height": 0.7, "pattern_height_decrease": 0.0}
 
@@ -93,3 +94,8 @@ def test_joint_jitter_moves_joints_but_keeps_the_bricks():
 def test_zero_rows_are_rejected_by_name():
     with pytest.raises(ParamError, match="arcs_amount"):
         generators.get("arc_pavement").render({"arcs_amount": 0}, 32)
+
+
+def test_torch_version_is_finite_at_the_ends_of_every_range():
+    """Zero-width and zero-height bricks, one brick per arc and one row, and the maximum counts."""
+    assert_finite_at_range_ends(generators.get("arc_pavement"), 32)

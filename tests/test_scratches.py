@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from diffproxy import generators
+from torch_edge_cases import assert_finite_at_range_ends
 
 STRAIGHT = {"distortion": 0.0, "scale_random": 0.0, "width_random": 0.0, "luminance_random": 0.0}
 
@@ -94,3 +95,8 @@ def test_seed_changes_the_pattern_and_luminance_random_dims_splines(scratches):
     assert scratches.render(wide, 256).max() == pytest.approx(1.0, abs=0.02)
     dim = scratches.render({**wide, "luminance_random": 1.0}, 256)
     assert dim.mean() < 0.8 * scratches.render(wide, 256).mean()
+
+
+def test_torch_version_is_finite_at_the_ends_of_every_range(scratches):
+    """Zero-length and zero-width lines, one spline of two segments, 512 splines of 256 segments."""
+    assert_finite_at_range_ends(scratches, 32)
