@@ -53,17 +53,8 @@ def interior(spec, value: float, step: float) -> float:
     return min(max(value, spec.low + 2 * step), spec.high - 2 * step)
 
 
-# Points across [x − h, x + h] at which the gradient is taken, and their trapezoid weights.
-FD_POINTS = torch.linspace(-1.0, 1.0, 9)
-FD_WEIGHTS = torch.tensor([0.5] + [1.0] * 7 + [0.5]) / 8
-
-
 @pytest.mark.parametrize("name", TORCH_NAMES)
 def test_gradients_match_central_differences(name):
-    """A central difference is the mean slope over [x − h, x + h], so it is compared with the
-    trapezoid mean of the autograd gradients across that interval: for a smooth image this is the
-    gradient at x to O(h²); for a piecewise-smooth one (max-combined lines have kinks, and a
-    rotation moves long lines by most of a pixel per step) it still equals the difference."""
     g = generators.get(name)
     names = continuous(g)
     assert names, f"{name} has no continuous parameter"
@@ -72,16 +63,21 @@ def test_gradients_match_central_differences(name):
     for p in g.space.sample(2, seed=4):
         for pname in names:
             spec = g.space[pname]
-            step = 1e-3 * (spec.high - spec.low)
-            x = (interior(spec, float(p[pname]), step) + step * FD_POINTS).requires_grad_()
+            # A fine step: at 48² edges and bevels are sub-pixel (brick, tile_brick), so a step of 1e-3
+            # of the range moves them across kinks of the box filter and measures curvature, not the
+            # slope; float32 rounding at this step stays below 1 % of the slopes checked.
+            step = 1e-5 * (spec.high - spec.low)
+            x = torch.tensor(interior(spec, float(p[pname]), step), dtype=torch.float32, requires_grad=True)
 
-            losses = (g.render_torch({**p, pname: x}, 48, seed=1).double() * weights).mean(dim=(1, 2))
-            losses.sum().backward()
-            mean_grad = (x.grad.double() * FD_WEIGHTS).sum().item()
-            fd = ((losses[-1] - losses[0]) / (x[-1] - x[0]).double()).item()
-            assert torch.isfinite(x.grad).all(), (pname, p)
-            assert abs(mean_grad - fd) <= 0.05 * abs(fd) + 2e-3, (pname, mean_grad, fd, p)
-            checked += abs(fd) > 1e-4
+            def loss(v):
+                return (g.render_torch({**p, pname: v}, 48, seed=1).double() * weights).mean()
+
+            loss(x).backward()
+            with torch.no_grad():
+                fd = (loss(x + step) - loss(x - step)) / (2 * step)
+            assert x.grad is not None and torch.isfinite(x.grad), (pname, p)
+            assert abs(x.grad.item() - fd.item()) <= 0.05 * abs(fd.item()) + 2e-3, (pname, x.grad.item(), fd.item(), p)
+            checked += abs(fd.item()) > 1e-4
     assert checked, f"{name}: no continuous parameter changed the image"
 
 

@@ -35,7 +35,7 @@ from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
 from .hashing import hash_uniform, random_factor
-from .shapes import array_namespace, lower_bound
+from .shapes import array_module, lower_bound
 
 #: Arc radius in group units: a quarter circle whose chord is one column (½) wide.
 ARC_RADIUS = math.sqrt(2.0) / 4.0
@@ -117,7 +117,7 @@ def brick_tables(p: Mapping[str, Any], d: BrickDraws, n: int) -> BrickTables:
     """Every brick's geometry and shade from its draws. One formula for both paths: numbers and
     numpy draws for `render`, or (b, 1, 1, 1) tensors and tensor draws (tables get a leading
     batch axis) for `render_torch`."""
-    xp = array_namespace(d.u_joint)
+    xp = array_module(d.u_joint)
     jitter = (d.u_joint - 0.5) * p["global_pattern_width_random"]
     joint = xp.where((d.slot > 0) & (d.slot < d.slots), d.slot + jitter, d.slot)
     right_joint = xp.concatenate([joint[..., 1:], joint[..., -1:] + 1.0], axis=-1)
@@ -153,7 +153,7 @@ def _coverage(lo, hi, gap):
 def junction_coverage(junction_px, mortar_px):
     """Coverage across a column edge `junction_px` pixels away, behind mortar `mortar_px` wide."""
     hi = junction_px - mortar_px
-    return _coverage(array_namespace(hi).full_like(hi, -math.inf), hi, 2.0 * mortar_px)
+    return _coverage(array_module(hi).full_like(hi, -math.inf), hi, 2.0 * mortar_px)
 
 
 def mortar_px(p: Mapping[str, Any], res: int, groups: int, n: int):
@@ -242,7 +242,7 @@ def shade(geo: PixelGeometry, bricks: BrickTables, junction, n: int):
     """The image from the pixels' geometry and the flat brick tables: each pixel's brick, its box
     coverage along and across the row, the column edge's coverage `junction` and the brick's
     luminance. Numpy arrays, or tensors whose `geo.base` carries each batch item's table offset."""
-    xp = array_namespace(geo.t)
+    xp = array_module(geo.t)
     # Slot b holds t ∈ [joint_b, joint_{b+1}); joints stay within ½ slot of their integers.
     later = xp.asarray(geo.t < _lookup(bricks.joint, geo.base + geo.nearest), dtype=xp.int32)
     index = geo.base + xp.minimum(lower_bound(geo.nearest - later, 0), (n - 1) + geo.odd)

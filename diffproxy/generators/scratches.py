@@ -25,7 +25,7 @@ from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
 from .hashing import hash_uniform
-from .shapes import array_namespace, lower_bound
+from .shapes import array_module, lower_bound
 
 # Salts of the per-spline random numbers; each quantity owns one stream.
 _CX, _CY, _ANGLE, _LENGTH, _WIDTH, _LUM, _DISTORT, _PHASE1, _PHASE2 = range(9)
@@ -101,7 +101,7 @@ def spline_polylines(p: Mapping[str, Any], draws, t):
     One formula for both paths: `p` holds numbers and `draws`, `t` numpy arrays for the numpy
     render, or (b, 1, 1) tensors and tensors for the exact torch one (a leading batch axis).
     """
-    xp = array_namespace(draws)
+    xp = array_module(draws)
     centre_x = 0.5 + p["position_random"] * (draws[_CX] - 0.5)
     centre_y = 0.5 + p["position_random"] * (draws[_CY] - 0.5)
     angle = 2 * np.pi * p["rotation"] + np.pi * p["rotation_random"] * (draws[_ANGLE] - 0.5)
@@ -165,7 +165,7 @@ def segment_profile(px, py, seg_x, seg_y, ta, tb, half_width, luminance):
     shrinks by half width / one pixel, keeping the line's ink resolution independent. Numpy arrays
     or torch tensors (then differentiable in the end points, widths and luminances).
     """
-    xp = array_namespace(px)
+    xp = array_module(px)
     seg_len2 = lower_bound(seg_x * seg_x + seg_y * seg_y, 1e-12)
     h = ((px * seg_x + py * seg_y) / seg_len2).clip(0.0, 1.0)
     ex = px - h * seg_x

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import ModuleType
+
 import numpy as np
 import torch
 
@@ -49,7 +51,7 @@ def ramp_integral(u, smoothness=0.0):
     return area + lower_bound(u - 1.0, 0.0)
 
 
-def array_namespace(x):
-    """`torch` for a torch tensor, else `numpy`: lets one formula serve the numpy generators and
-    their exact torch versions (both spell sin, cos, where, clip, stack and concatenate alike)."""
-    return torch if isinstance(x, torch.Tensor) else np
+def array_module(*values) -> ModuleType:
+    """torch when any of `values` is a tensor, else numpy: the functions (`where`, `floor`, …) one
+    formula needs to serve both a numpy generator and its exact torch version."""
+    return torch if any(isinstance(v, torch.Tensor) for v in values) else np
