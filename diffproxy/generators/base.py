@@ -10,7 +10,7 @@ import torch
 
 from ..errors import ParamError, ResolutionError
 from ..params import ParamSpace, Params
-from .torch_params import TorchValue, as_columns, batch_size, groups, merge
+from .torch_params import ParamGroup, TorchValue, as_columns, batch_size, groups, merge
 
 MIN_RES = 8
 MAX_RES = 8192
@@ -85,10 +85,14 @@ class Generator(ABC):
         tensors = [v for v in params.values() if isinstance(v, torch.Tensor)]
         where = torch.device(device) if device is not None else (tensors[0].device if tensors else torch.device("cpu"))
         columns = as_columns(self.space, params, batch or 1, where)
-        parts = [(g.index, self._render_torch(g.discrete, g.continuous, res, int(seed)))
-                 for g in groups(self.space, columns)]
-        out = merge(parts).clamp(0.0, 1.0)
+        out = self._render_torch_groups(list(groups(self.space, columns)), res, int(seed)).clamp(0.0, 1.0)
         return out if batch is not None else out[0]
+
+    def _render_torch_groups(self, parts: list[ParamGroup], res: int, seed: int) -> torch.Tensor:
+        """Render every group of a batch: (batch, res, res) in batch order. Override where groups
+        can share work that does not depend on the counts (scratches rasterise every group's
+        segments in one pass)."""
+        return merge([(g.index, self._render_torch(g.discrete, g.continuous, res, seed)) for g in parts])
 
     def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
                       seed: int) -> torch.Tensor:

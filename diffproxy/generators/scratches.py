@@ -15,7 +15,7 @@ scatter-max combines them. The cost is the covered area, not pixels × segments.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
 import numpy as np
@@ -25,6 +25,7 @@ from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
 from .hashing import hash_uniform
+from .torch_params import ParamGroup
 from .shapes import array_module, lower_bound
 
 # Salts of the per-spline random numbers; each quantity owns one stream.
@@ -201,36 +202,36 @@ def rasterize_torch(seg: Segments, item: np.ndarray, batch: int, res: int) -> to
     """`rasterize` for segments held as tensors, differentiable: a (batch, res, res) image where
     segment j lands in image `item[j]`.
 
-    Each segment's box is enumerated exactly (no padding to a bucket size), so one flat pass over
-    all box pixels replaces the numpy version's per-bucket loop. Boxes come from the detached end
-    points (a box only has to contain the profile's support, where value and slope vanish at the
-    edge). Every segment is drawn, zero-width ones too, so the image stays connected to every
-    parameter; a scatter-max combines them.
+    The same padded boxes by bucket as `rasterize`, for the segments of all images together.
+    Boxes come from the detached end points (a box only has to contain the profile's support,
+    where value and slope vanish at its edge). Every segment is drawn, zero-width ones too, so
+    the image stays connected to every parameter; a scatter-max combines them.
     """
     a, b, half_width = seg.a * res, seg.b * res, seg.half_width * res
     device = a.device
-    low, extent, _ = segment_boxes(*(v.detach().double().cpu().numpy() for v in (a, b, half_width)))
-    per_segment = torch.cat([a, b - a, torch.stack([seg.ta, seg.tb, half_width, seg.luminance], dim=1)], dim=1)
-    size = extent[:, 0] * extent[:, 1]
-    ends = np.cumsum(size)
-    # Per segment: box corner, box width, image offset in the flat output, first pixel's number.
-    ints = np.stack([low[:, 0], low[:, 1], extent[:, 0], item * (res * res), ends - size], axis=1)
+    low, extent, keys = segment_boxes(*(v.detach().double().cpu().numpy() for v in (a, b, half_width)))
+    # Per segment, gathered once per chunk: start point, direction, ta, tb, half width, luminance;
+    # box corner and the offset of the segment's image in the flat output.
+    floats = torch.cat([a, b - a, torch.stack([seg.ta, seg.tb, half_width, seg.luminance], dim=1)], dim=1)
+    ints = torch.from_numpy(np.concatenate([low, (item * (res * res))[:, None]], axis=1)).to(device)
     out = torch.zeros(batch * res * res, dtype=a.dtype, device=device)
-    first = 0
-    while first < len(size):  # chunks of whole segments, about _CHUNK_ELEMENTS pixels each
-        last = max(first + 1, int(np.searchsorted(ends, ends[first] - size[first] + _CHUNK_ELEMENTS, "right")))
-        owner = np.repeat(np.arange(first, last), size[first:last])
-        col0, row0, width, image, start = np.repeat(ints[first:last], size[first:last], axis=0).T
-        offset = np.arange(start[0], start[0] + len(owner)) - start
-        row, col = np.divmod(offset, width)
-        col += col0
-        row += row0
-        flat = image + (row % res) * res + col % res
-        f = per_segment.index_select(0, torch.from_numpy(owner).to(device))
-        pixel = torch.from_numpy(np.stack([col, row], axis=1) + 0.5).to(device=device, dtype=a.dtype)
-        value = segment_profile(pixel[:, 0] - f[:, 0], pixel[:, 1] - f[:, 1], *f[:, 2:].unbind(1))
-        out = out.scatter_reduce(0, torch.from_numpy(flat).to(device), value, "amax")
-        first = last
+    # With gradients, one out-of-place scatter at the end (a copy of the image per chunk would
+    # cost more than the chunk); without, each chunk is scattered in place as it is drawn.
+    drawn: list[tuple[torch.Tensor, torch.Tensor]] = []
+    for i, kx, ky in box_chunks(extent, keys, np.ones(len(keys), bool)):
+        pick = torch.from_numpy(i).to(device)
+        f = floats.index_select(0, pick)[:, :, None, None]
+        k = ints.index_select(0, pick)[:, :, None, None]
+        col = k[:, 0] + torch.arange(kx, device=device)[None, None, :]  # (S, 1, kx)
+        row = k[:, 1] + torch.arange(ky, device=device)[None, :, None]  # (S, ky, 1)
+        value = segment_profile(col + 0.5 - f[:, 0], row + 0.5 - f[:, 1], *f[:, 2:].unbind(1)).reshape(-1)
+        flat = (k[:, 2] + (row % res) * res + col % res).reshape(-1)
+        if value.requires_grad:
+            drawn.append((flat, value))
+        else:
+            out.scatter_reduce_(0, flat, value, "amax")
+    if drawn:
+        out = out.scatter_reduce(0, torch.cat([f for f, _ in drawn]), torch.cat([v for _, v in drawn]), "amax")
     return out.reshape(batch, res, res)
 
 
@@ -247,6 +248,27 @@ class Scratches(Generator):
 
     def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
                       seed: int) -> torch.Tensor:
+        batch = next(iter(continuous.values())).shape[0]
+        whole = ParamGroup(torch.arange(batch), discrete, continuous)
+        return self._render_torch_groups([whole], res, seed)
+
+    def _render_torch_groups(self, parts: list[ParamGroup], res: int, seed: int) -> torch.Tensor:
+        """Every group's segments, then one rasterisation for the whole batch: the counts only
+        change how many segments there are."""
+        pieces, items = [], []
+        for part in parts:
+            pieces.append(self._segments_torch(part.discrete, part.continuous, seed))
+            per_item = part.discrete["spline_number"] * part.discrete["max_segments"]
+            items.append(np.repeat(part.index.cpu().numpy(), per_item))
+        segments = Segments(*(torch.cat([getattr(s, f.name) for s in pieces]) for f in fields(Segments)))
+        batch = sum(len(part.index) for part in parts)
+        k = -(-MIN_RASTER_RES // res)
+        img = rasterize_torch(segments, np.concatenate(items), batch, res * k)
+        return img.reshape(batch, res, k, res, k).mean(dim=(2, 4))
+
+    @staticmethod
+    def _segments_torch(discrete: dict[str, int], continuous: dict[str, torch.Tensor], seed: int) -> Segments:
+        """`spline_segments` for b items sharing the counts: tensors of b·n·m segments, item-major."""
         n, m = discrete["spline_number"], discrete["max_segments"]
         batch = next(iter(continuous.values())).shape[0]
         device = next(iter(continuous.values())).device
@@ -254,7 +276,7 @@ class Scratches(Generator):
         t = torch.linspace(0.0, 1.0, m + 1, device=device)[None, :]
         draws = torch.from_numpy(spline_draws(n, seed)).to(device=device, dtype=torch.float32)
         points, half_width, luminance = spline_polylines(p, draws, t)  # (b, n, m + 1, 2), (b, n, 1)
-        segments = Segments(
+        return Segments(
             a=points[:, :, :-1].reshape(-1, 2),
             b=points[:, :, 1:].reshape(-1, 2),
             ta=t[0, :-1].repeat(batch * n),
@@ -262,9 +284,6 @@ class Scratches(Generator):
             half_width=half_width.expand(batch, n, m).reshape(-1),
             luminance=luminance.expand(batch, n, m).reshape(-1),
         )
-        k = -(-MIN_RASTER_RES // res)
-        img = rasterize_torch(segments, np.repeat(np.arange(batch), n * m), batch, res * k)
-        return img.reshape(batch, res, k, res, k).mean(dim=(2, 4))
 
 
 register(Scratches())
