@@ -1,12 +1,14 @@
 """Exact torch generators against the numpy ones: equality on artist-prior samples and speed.
 
-    .venv/bin/python benchmarks/torch_generators.py [--res 256] [--n 100] [--batch 16] [--names brick ...]
+    .venv/bin/python benchmarks/torch_generators.py [--res 256] [--n 100] [--batch 16] [--repeats 1]
+        [--names brick ...]
 
 For each generator with an exact torch version: the max |torch − numpy| over `--n` artist-prior
 samples (seed = sample index, so per-tile randomness differs per sample), and images/s at one
 torch thread for the numpy `render` one at a time, `render_torch` one at a time and
 `render_torch` on a batch of `--batch` samples (under no_grad and with a backward pass). Prints
-JSON. Timings are ratios for one run on one machine; the machine's load is not controlled.
+JSON. Timings are ratios for one run on one machine; the machine's load is not controlled
+(`--repeats` keeps the best of that many timed runs, which filters out other processes' load).
 """
 
 from __future__ import annotations
@@ -23,14 +25,18 @@ import torch
 from diffproxy import generators
 
 
-def images_per_s(fn, count: int) -> float:
+def images_per_s(fn, count: int, repeats: int = 1) -> float:
+    """Images per second of the fastest of `repeats` timed runs of `fn`, after one warm-up run."""
     fn()  # warm-up: first-call costs are not throughput
-    start = time.perf_counter()
-    fn()
-    return count / (time.perf_counter() - start)
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - start)
+    return count / best
 
 
-def measure(name: str, res: int, n: int, batch: int) -> dict[str, Any]:
+def measure(name: str, res: int, n: int, batch: int, repeats: int = 1) -> dict[str, Any]:
     g = generators.get(name)
     samples = g.space.sample(n, seed=0)
     worst = max(float(np.abs(g.render_torch(p, res, seed=i).numpy() - g.render(p, res, seed=i)).max())
@@ -44,13 +50,13 @@ def measure(name: str, res: int, n: int, batch: int) -> dict[str, Any]:
         g.render_torch(leaves, res).sum().backward()
 
     with torch.no_grad():
-        numpy_single = images_per_s(lambda: [g.render(p, res) for p in chunk], len(chunk))
-        torch_single = images_per_s(lambda: [g.render_torch(p, res) for p in chunk], len(chunk))
-        torch_batched = images_per_s(lambda: g.render_torch(stacked, res), len(chunk))
+        numpy_single = images_per_s(lambda: [g.render(p, res) for p in chunk], len(chunk), repeats)
+        torch_single = images_per_s(lambda: [g.render_torch(p, res) for p in chunk], len(chunk), repeats)
+        torch_batched = images_per_s(lambda: g.render_torch(stacked, res), len(chunk), repeats)
     return {"generator": name, "samples": n, "max_abs_diff": worst,
             "numpy_images_per_s": numpy_single, "torch_images_per_s": torch_single,
             "torch_batched_images_per_s": torch_batched,
-            "torch_batched_backward_images_per_s": images_per_s(backward, len(chunk)),
+            "torch_batched_backward_images_per_s": images_per_s(backward, len(chunk), repeats),
             "batched_over_numpy": torch_batched / numpy_single}
 
 
@@ -59,12 +65,13 @@ def main() -> None:
     ap.add_argument("--res", type=int, default=256)
     ap.add_argument("--n", type=int, default=100, help="artist-prior samples for the equality check")
     ap.add_argument("--batch", type=int, default=16, help="samples per timed batch")
+    ap.add_argument("--repeats", type=int, default=1, help="timed runs per figure (the best is kept)")
     ap.add_argument("--names", nargs="*", default=None, help="generators (default: all with a torch version)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     names = args.names or [n for n in generators.names() if generators.get(n).has_torch]
-    rows = [measure(n, args.res, args.n, args.batch) for n in names]
-    print(json.dumps({"res": args.res, "torch_threads": 1, "machine": platform.processor() or platform.machine(),
+    rows = [measure(n, args.res, args.n, args.batch, args.repeats) for n in names]
+    print(json.dumps({"res": args.res, "torch_threads": 1, "repeats": args.repeats, "machine": platform.processor() or platform.machine(),
                       "torch": torch.__version__, "results": rows}, indent=2))
 
 

@@ -20,6 +20,11 @@ across resolutions. The pattern is shifted right by BORDER_SHIFT so that the ima
 not run along a column edge. Per-brick random numbers are hashes of the
 brick's (group, column parity, row in group, brick index), so the pattern is deterministic and
 changing a count does not reshuffle the bricks that remain.
+
+The exact torch version (`render_torch`) runs the same brick-table, pixel-geometry and shading
+formulas on tensors: the coverages are clipped linear functions of the brick edges, so every
+continuous parameter moves edges (or shades) with a gradient. The counts stay discrete, and so
+does the choice of a pixel's slot (where the coverage on either side of a joint nearly agrees).
 """
 
 from __future__ import annotations
@@ -46,6 +51,8 @@ BORDER_SHIFT = 0.125
 SALT_JOINT, SALT_WIDTH, SALT_HEIGHT, SALT_COLOR = range(11, 15)
 #: Stand-in half-extent for the brick edges that the column edge replaces (end bricks).
 _OPEN = 1e3
+#: Pixels shaded per step by the torch version (a block that stays in cache).
+SHADE_BLOCK_PIXELS = 1 << 16
 
 
 def _uniformish(name: str, kind: str, low: float, high: float, default: float,
@@ -182,6 +189,13 @@ class PixelGeometry:
     px_row: np.ndarray
     junction_px: np.ndarray
 
+    def row_block(self, top: int, stop: int, table_offset: int = 0) -> PixelGeometry:
+        """Image rows top … stop − 1, with `table_offset` added to the table offsets (an image's
+        place in a batch's flat tables)."""
+        return replace(self, base=self.base[top:stop] + table_offset, nearest=self.nearest[top:stop],
+                       odd=self.odd[top:stop], t=self.t[top:stop], px_slot=self.px_slot[top:stop],
+                       rise=self.rise[top:stop])
+
 
 def pixel_geometry(res: int, g: int, n: int, a: int, device: torch.device | None = None) -> PixelGeometry:
     """Each pixel's arc row, position along it (t, by angle about the row's arc centre) and across
@@ -290,11 +304,14 @@ class ArcPavement(Generator):
         tables = brick_tables(p, BrickDraws(**{f.name: tensor(getattr(draws, f.name)) for f in fields(BrickDraws)}), n)
         flat = BrickTables(**{f.name: getattr(tables, f.name).reshape(-1) for f in fields(BrickTables)})
         geo = pixel_geometry(res, g, n, a, device)
-        per_item = draws.slot.size  # table entries per image
-        geo = replace(geo, base=geo.base + torch.arange(0, batch * per_item, per_item, device=device,
-                                                        dtype=torch.int32)[:, None, None])
         junction = junction_coverage(geo.junction_px[None, :], mortar_px(p, res, g, n)[:, :, 0, 0])
-        return shade(geo, flat, junction[:, None, :], n)
+        # Shade one block of an image's rows at a time: the chain of elementwise ops is bound by
+        # memory traffic, and blocks that stay in cache are several times faster than whole batches.
+        rows = max(1, SHADE_BLOCK_PIXELS // res)
+        per_item = draws.slot.size  # table entries per image
+        images = [torch.cat([shade(geo.row_block(top, top + rows, item * per_item), flat, junction[item][None, :], n)
+                             for top in range(0, res, rows)]) for item in range(batch)]
+        return torch.stack(images)
 
 
 register(ArcPavement())

@@ -11,6 +11,11 @@ box-filtered down (see `MIN_RASTER_RES`).
 Rasterisation gathers per segment instead of per pixel: every segment only evaluates the pixels of
 its own bounding box (in unwrapped coordinates, wrapped onto the torus when scattered), and a
 scatter-max combines them. The cost is the covered area, not pixels × segments.
+
+The exact torch version (`render_torch`) shares the spline formula and the segment profile; the
+random numbers stay numpy hashes of the spline index, and a batch's segments, whatever their
+counts, are rasterised together. The image is smooth in every continuous parameter except where
+the max switches between overlapping lines (kinks, no jumps); the counts stay discrete.
 """
 
 from __future__ import annotations
@@ -45,6 +50,10 @@ cross (the max keeps only one of them)."""
 
 _CHUNK_ELEMENTS = 1 << 20
 """Pixels evaluated per vectorised step; bounds memory, not results."""
+
+TORCH_CHUNK_ELEMENTS = 1 << 16
+"""The same for the torch version, smaller: its chain of elementwise ops is bound by memory
+traffic, and chunks that stay in cache are several times faster."""
 
 
 def _space() -> ParamSpace:
@@ -148,12 +157,13 @@ def segment_boxes(a: np.ndarray, b: np.ndarray, half_width: np.ndarray) -> tuple
     return low, extent, bucket[:, 0] * 64 + bucket[:, 1]
 
 
-def box_chunks(extent: np.ndarray, keys: np.ndarray, keep: np.ndarray):
-    """Yield (segment indices, kx, ky): the kept segments by bucket, in chunks of bounded size."""
+def box_chunks(extent: np.ndarray, keys: np.ndarray, keep: np.ndarray, elements: int = _CHUNK_ELEMENTS):
+    """Yield (segment indices, kx, ky): the kept segments by bucket, in chunks of about
+    `elements` box pixels."""
     for key in np.unique(keys[keep]):
         sel = np.flatnonzero(keep & (keys == key))
         kx, ky = (int(k) for k in extent[sel].max(axis=0))
-        step = max(1, _CHUNK_ELEMENTS // (kx * ky))
+        step = max(1, elements // (kx * ky))
         for i in np.array_split(sel, range(step, len(sel), step)):
             yield i, kx, ky
 
@@ -218,7 +228,7 @@ def rasterize_torch(seg: Segments, item: np.ndarray, batch: int, res: int) -> to
     # With gradients, one out-of-place scatter at the end (a copy of the image per chunk would
     # cost more than the chunk); without, each chunk is scattered in place as it is drawn.
     drawn: list[tuple[torch.Tensor, torch.Tensor]] = []
-    for i, kx, ky in box_chunks(extent, keys, np.ones(len(keys), bool)):
+    for i, kx, ky in box_chunks(extent, keys, np.ones(len(keys), bool), TORCH_CHUNK_ELEMENTS):
         pick = torch.from_numpy(i).to(device)
         f = floats.index_select(0, pick)[:, :, None, None]
         k = ints.index_select(0, pick)[:, :, None, None]
