@@ -6,7 +6,8 @@
 For each generator with an exact torch version: the max |torch − numpy| over `--n` artist-prior
 samples (seed = sample index, so per-tile randomness differs per sample), and images/s at one
 torch thread for the numpy `render` one at a time, `render_torch` one at a time and
-`render_torch` on a batch of `--batch` samples (under no_grad and with a backward pass). Prints
+`render_torch` on a batch of `--batch` samples (under no_grad and with a backward pass, and with
+every count set to the first sample's: one group, as when an optimiser holds the counts). Prints
 JSON. Timings are ratios for one run on one machine; the machine's load is not controlled
 (`--repeats` keeps the best of that many timed runs, which filters out other processes' load).
 """
@@ -44,6 +45,8 @@ def measure(name: str, res: int, n: int, batch: int, repeats: int = 1) -> dict[s
     chunk = samples[:batch]
     stacked = {s.name: torch.tensor([float(p[s.name]) for p in chunk]) for s in g.space}
     floats = [s.name for s in g.space if s.kind == "float"]
+    # The optimiser's case: the same batch with every count set to the first sample's (one group).
+    same_counts = {k: v if k in floats else v[:1].expand(len(chunk)) for k, v in stacked.items()}
 
     def backward() -> None:
         leaves = {k: v.clone().requires_grad_(k in floats) for k, v in stacked.items()}
@@ -53,9 +56,10 @@ def measure(name: str, res: int, n: int, batch: int, repeats: int = 1) -> dict[s
         numpy_single = images_per_s(lambda: [g.render(p, res) for p in chunk], len(chunk), repeats)
         torch_single = images_per_s(lambda: [g.render_torch(p, res) for p in chunk], len(chunk), repeats)
         torch_batched = images_per_s(lambda: g.render_torch(stacked, res), len(chunk), repeats)
+        torch_same_counts = images_per_s(lambda: g.render_torch(same_counts, res), len(chunk), repeats)
     return {"generator": name, "samples": n, "max_abs_diff": worst,
             "numpy_images_per_s": numpy_single, "torch_images_per_s": torch_single,
-            "torch_batched_images_per_s": torch_batched,
+            "torch_batched_images_per_s": torch_batched, "torch_batched_same_counts_images_per_s": torch_same_counts,
             "torch_batched_backward_images_per_s": images_per_s(backward, len(chunk), repeats),
             "batched_over_numpy": torch_batched / numpy_single}
 
