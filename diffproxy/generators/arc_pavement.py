@@ -306,7 +306,7 @@ class ArcPavement(Generator):
         geo = pixel_geometry(res, g, n, a, device)
         junction = junction_coverage(geo.junction_px[None, :], mortar_px(p, res, g, n)[:, :, 0, 0])
         # Shade one block of an image's rows at a time: the chain of elementwise ops is bound by
-        # memory traffic, and blocks that stay in cache are several times faster than whole batches.
+        # memory traffic, so a block's intermediates should stay in cache.
         rows = max(1, SHADE_BLOCK_PIXELS // res)
         per_item = draws.slot.size  # table entries per image
         images = [torch.cat([shade(geo.row_block(top, top + rows, item * per_item), flat, junction[item][None, :], n)

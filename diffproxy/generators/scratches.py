@@ -53,7 +53,7 @@ _CHUNK_ELEMENTS = 1 << 20
 
 TORCH_CHUNK_ELEMENTS = 1 << 16
 """The same for the torch version, smaller: its chain of elementwise ops is bound by memory
-traffic, and chunks that stay in cache are several times faster."""
+traffic, so a chunk's intermediates should stay in cache."""
 
 
 def _space() -> ParamSpace:
