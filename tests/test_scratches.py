@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import torch
 
 from diffproxy import generators
 from torch_edge_cases import assert_finite_at_range_ends
@@ -100,3 +101,23 @@ def test_seed_changes_the_pattern_and_luminance_random_dims_splines(scratches):
 def test_torch_version_is_finite_at_the_ends_of_every_range(scratches):
     """Zero-length and zero-width lines, one spline of two segments, 512 splines of 256 segments."""
     assert_finite_at_range_ends(scratches, 32)
+
+
+def test_torch_gradients_agree_with_float64_differences_at_a_tiny_step(scratches):
+    """Rotation and placement swing long lines across pixels, so a float32 central difference
+    has to be fine to measure the slope; run in float64, one at a step of 1e-7 agrees to 1e-5."""
+    p = scratches.space.validate(scratches.space.sample(1, seed=4)[0])
+    counts = {s.name: int(p[s.name]) for s in scratches.space if s.kind != "float"}
+    weights = torch.rand(48, 48, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    for name in ("rotation", "position_random"):
+        def loss(v: torch.Tensor) -> torch.Tensor:
+            values = {s.name: torch.tensor([float(p[s.name])], dtype=torch.float64)
+                      for s in scratches.space if s.kind == "float"}
+            return (scratches._render_torch(counts, {**values, name: v.reshape(1)}, 48, 1)[0] * weights).mean()
+
+        x = torch.tensor(float(p[name]), dtype=torch.float64, requires_grad=True)
+        loss(x).backward()
+        with torch.no_grad():
+            fd = (loss(x + 1e-7) - loss(x - 1e-7)) / 2e-7
+        assert abs(fd) > 1e-4, name
+        assert x.grad.item() == pytest.approx(fd.item(), rel=1e-5), name

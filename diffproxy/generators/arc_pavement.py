@@ -177,7 +177,7 @@ class PixelGeometry:
     nearest the pixel, clipped to the slots; `odd`: 1 in staggered rows; `t`: position along the
     row in slots; `px_slot`: pixels per slot there; `rise`: position across the row from its
     middle, in rows; `px_row`: pixels per row, per column (1, res); `junction_px`: distance to the
-    column edge in pixels, per column (res,, float64).
+    column edge in pixels, per column (res,; float64 in numpy).
     """
 
     base: np.ndarray

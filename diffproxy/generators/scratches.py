@@ -30,8 +30,8 @@ from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
 from .hashing import hash_uniform
-from .torch_params import ParamGroup
 from .shapes import array_module, lower_bound
+from .torch_params import ParamGroup
 
 # Salts of the per-spline random numbers; each quantity owns one stream.
 _CX, _CY, _ANGLE, _LENGTH, _WIDTH, _LUM, _DISTORT, _PHASE1, _PHASE2 = range(9)
@@ -227,7 +227,7 @@ def rasterize_torch(seg: Segments, item: np.ndarray, batch: int, res: int) -> to
     out = torch.zeros(batch * res * res, dtype=a.dtype, device=device)
     # With gradients, one out-of-place scatter at the end (a copy of the image per chunk would
     # cost more than the chunk); without, each chunk is scattered in place as it is drawn.
-    drawn: list[tuple[torch.Tensor, torch.Tensor]] = []
+    pending: list[tuple[torch.Tensor, torch.Tensor]] = []
     for i, kx, ky in box_chunks(extent, keys, np.ones(len(keys), bool), TORCH_CHUNK_ELEMENTS):
         pick = torch.from_numpy(i).to(device)
         f = floats.index_select(0, pick)[:, :, None, None]
@@ -237,11 +237,12 @@ def rasterize_torch(seg: Segments, item: np.ndarray, batch: int, res: int) -> to
         value = segment_profile(col + 0.5 - f[:, 0], row + 0.5 - f[:, 1], *f[:, 2:].unbind(1)).reshape(-1)
         flat = (k[:, 2] + (row % res) * res + col % res).reshape(-1)
         if value.requires_grad:
-            drawn.append((flat, value))
+            pending.append((flat, value))
         else:
             out.scatter_reduce_(0, flat, value, "amax")
-    if drawn:
-        out = out.scatter_reduce(0, torch.cat([f for f, _ in drawn]), torch.cat([v for _, v in drawn]), "amax")
+    if pending:
+        flats, values = zip(*pending)
+        out = out.scatter_reduce(0, torch.cat(flats), torch.cat(values), "amax")
     return out.reshape(batch, res, res)
 
 
