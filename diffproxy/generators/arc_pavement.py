@@ -200,7 +200,7 @@ class PixelGeometry:
 def pixel_geometry(res: int, g: int, n: int, a: int, device: torch.device | None = None) -> PixelGeometry:
     """Each pixel's arc row, position along it (t, by angle about the row's arc centre) and across
     it, and the pixel footprints there: numpy arrays, or tensors on `device` when one is given
-    (the per-column quantities are numpy either way; the per-pixel ones use the same formulas)."""
+    (the per-column quantities and the float64 row coordinate are numpy either way)."""
     pixel = (np.arange(res) + 0.5) / res
 
     # Per column: which arc, the offset from its centre, the arc's height and slope.
@@ -221,14 +221,18 @@ def pixel_geometry(res: int, g: int, n: int, a: int, device: torch.device | None
     band_base = (rows * (2 * g * stride)).astype(np.int32)
     band_odd = ((rows % a) % 2).astype(np.int32)
     col_base = (col * stride).astype(np.int32)[None, :]
-    xp = np if device is None else torch
+    # Where each pixel sits across the arc rows, in rows (float64, then float32 as in the numpy
+    # render; computed here so that devices without float64 get the same values).
+    w = (a * (pixel[:, None] * g - arc[None, :]) - 0.5 * (col % 2)[None, :]).astype(np.float32)
+    arc32, lx32 = arc.astype(np.float32)[None, :], lx.astype(np.float32)[None, :]
+    xp = np
     if device is not None:
-        pixel, arc, lx, col, px_row, band_base, band_odd, col_base = (
-            torch.from_numpy(v).to(device) for v in (pixel, arc, lx, col, px_row, band_base, band_odd, col_base))
-        junction_px = torch.from_numpy(junction_px).to(device=device, dtype=torch.float32)
+        xp = torch
+        w, arc32, lx32, px_row, band_base, band_odd, col_base = (
+            torch.from_numpy(v).to(device) for v in (w, arc32, lx32, px_row, band_base, band_odd, col_base))
+        junction_px = torch.from_numpy(junction_px.astype(np.float32)).to(device)
 
     # Per pixel: the band and the position q ∈ [0, 1) across it.
-    w = xp.asarray(a * (pixel[:, None] * g - arc[None, :]) - 0.5 * (col % 2)[None, :], dtype=xp.float32)
     band = xp.floor(w)
     q = w - band
     band_index = xp.asarray(band, dtype=xp.int32) - first_band
@@ -236,8 +240,7 @@ def pixel_geometry(res: int, g: int, n: int, a: int, device: torch.device | None
     odd = _lookup(band_odd, band_index)
 
     # Angle about the row's arc centre → t, the position along the row in slots.
-    rise = xp.asarray(arc, dtype=xp.float32)[None, :] + (q - np.float32(0.5)) / np.float32(a)
-    lx32 = xp.asarray(lx, dtype=xp.float32)[None, :]
+    rise = arc32 + (q - np.float32(0.5)) / np.float32(a)
     t = (np.float32(0.75 * math.pi) - xp.arctan2(rise, lx32)) * np.float32(n / (0.5 * math.pi))
     t = t + np.float32(0.5) * xp.asarray(odd, dtype=xp.float32)
     px_slot = np.float32(0.5 * math.pi * res / (n * g)) * xp.sqrt(lx32 * lx32 + rise * rise)  # px per slot

@@ -219,7 +219,7 @@ def rasterize_torch(seg: Segments, item: np.ndarray, batch: int, res: int) -> to
     """
     a, b, half_width = seg.a * res, seg.b * res, seg.half_width * res
     device = a.device
-    low, extent, keys = segment_boxes(*(v.detach().double().cpu().numpy() for v in (a, b, half_width)))
+    low, extent, keys = segment_boxes(*(v.detach().cpu().double().numpy() for v in (a, b, half_width)))
     # Per segment, gathered once per chunk: start point, direction, ta, tb, half width, luminance;
     # box corner and the offset of the segment's image in the flat output.
     floats = torch.cat([a, b - a, torch.stack([seg.ta, seg.tb, half_width, seg.luminance], dim=1)], dim=1)
