@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from types import ModuleType
+
 import numpy as np
+import torch
 
 
 def inside(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
@@ -46,3 +49,9 @@ def ramp_integral(u, smoothness=0.0):
     else:
         area = area * (0.5 + smoothness * (c - 0.5 * c * c - 0.5))
     return area + lower_bound(u - 1.0, 0.0)
+
+
+def array_module(*values) -> ModuleType:
+    """torch when any of `values` is a tensor, else numpy: the functions (`where`, `floor`, …) one
+    formula needs to serve both a numpy generator and its exact torch version."""
+    return torch if any(isinstance(v, torch.Tensor) for v in values) else np
