@@ -110,7 +110,7 @@ def test_torch_gradients_agree_with_float64_differences_at_a_tiny_step(scratches
     counts = {s.name: int(p[s.name]) for s in scratches.space if s.kind != "float"}
     weights = torch.rand(48, 48, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
     for name in ("rotation", "position_random"):
-        def loss(v: torch.Tensor) -> torch.Tensor:
+        def loss(v: torch.Tensor, name: str = name) -> torch.Tensor:
             values = {s.name: torch.tensor([float(p[s.name])], dtype=torch.float64)
                       for s in scratches.space if s.kind == "float"}
             return (scratches._render_torch(counts, {**values, name: v.reshape(1)}, 48, 1)[0] * weights).mean()
