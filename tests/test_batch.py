@@ -19,7 +19,8 @@ from diffproxy.perceptual import load_backbone
 
 STEPS = 6
 TINY_QUICK = dataclasses.replace(get_preset("quick"), res=32, scales=(32,), stage1_steps=2, stage2_steps=2,
-                                 stage3_steps=2, checkpoint_every=2)      # match: 6 steps, 7 evaluations
+                                 stage3_steps=2, checkpoint_every=2,      # match: 6 steps, 7 evaluations
+                                 init_samples=3, init_batch=4, placement_repeats=(1,))
 
 
 @pytest.fixture(scope="module")
@@ -126,9 +127,21 @@ def test_two_photo_batch_resumes_an_interrupted_item_and_skips_finished_ones(pho
     assert "shard 1/2: 1 of 2 items: 0 finished, 0 resumed, 0 skipped, 1 failed" in captured.out
 
 
-def test_batch_rejects_auto_bad_jobs_and_a_foreign_index(photos, tmp_path, capsys):
-    assert cli.main(["batch", str(photos), "-o", str(tmp_path / "o")]) == 2
-    assert "--graphs auto: choosing a graph per photo is not available" in capsys.readouterr().err
+def test_auto_items_rank_the_examples_once_and_keep_their_choice(photos, tmp_path, tiny_runs, monkeypatch, capsys):
+    monkeypatch.setattr("diffproxy.graph.example_names", lambda: ["wood_planks", "red_brick"])
+    out = tmp_path / "auto"
+    args = ["batch", str(photos / "wall.png"), "-o", str(out), "--preset", "quick", "--method", "match", "--json"]
+    assert cli.main(args) == 0                                           # --graphs auto is the default
+    assert [o["item"] for o in json.loads(capsys.readouterr().out)["items"]] == ["wall--auto"]
+    ranking = json.loads((out / "wall--auto.ranking.json").read_text())
+    assert [r["name"] for r in ranking["ranking"]] and ranking["candidates"] == ["wood_planks", "red_brick"]
+    chosen = json.loads((out / "wall--auto" / "result.json").read_text())
+    assert chosen["status"] == "complete" and (out / "wall--auto" / "report.html").is_file()
+    assert cli.main(args) == 0                                           # a rerun skips the finished item
+    assert [o["state"] for o in json.loads(capsys.readouterr().out)["items"]] == ["skipped"]
+
+
+def test_batch_rejects_bad_jobs_and_a_foreign_index(photos, tmp_path, capsys):
     with pytest.raises(DiffproxyError, match="--jobs must be ≥ 1"):
         run_batch([], [], tmp_path / "o", method="match", preset="quick", jobs=0)
     mine = tmp_path / "site"

@@ -7,8 +7,8 @@ item, split across machines by `--shard i/n`, with an `index.html` gallery.
 """
 
 from .gallery import write_gallery
-from .items import BatchItem, ItemState, batch_items, item_state, parse_shard, shard
+from .items import AUTO, BatchItem, ItemState, batch_items, item_state, parse_shard, shard
 from .run import OUTCOMES, ItemOutcome, run_batch, run_item
 
-__all__ = ["OUTCOMES", "BatchItem", "ItemOutcome", "ItemState", "batch_items", "item_state", "parse_shard", "run_batch",
+__all__ = ["AUTO", "OUTCOMES", "BatchItem", "ItemOutcome", "ItemState", "batch_items", "item_state", "parse_shard", "run_batch",
            "run_item", "shard", "write_gallery"]

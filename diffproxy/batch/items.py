@@ -20,6 +20,7 @@ from ..errors import DiffproxyError
 from ..graph import resolve_graph_path
 
 PHOTO_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".webp", ".bmp")
+AUTO = "auto"   # as a graph: the best bundled example for each photo, chosen when its item runs
 
 
 class ItemState(Enum):
@@ -62,7 +63,7 @@ def batch_items(photos: Sequence[str | os.PathLike], graphs: Sequence[str], out:
     items, seen = [], {}
     for photo in expand_photos(photos):
         for graph in graphs:
-            name = _safe(f"{photo.stem}--{resolve_graph_path(graph).stem}")
+            name = _safe(f"{photo.stem}--{graph if graph == AUTO else resolve_graph_path(graph).stem}")
             if name in seen:
                 raise DiffproxyError(f"photos '{seen[name]}' and '{photo}' would share the run folder '{name}' "
                                      f"(same file name): rename one or run them in separate batches")

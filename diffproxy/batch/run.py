@@ -21,7 +21,7 @@ from tqdm import tqdm
 from ..errors import DiffproxyError
 from ..perceptual import Backbone
 from .gallery import write_gallery
-from .items import BatchItem, ItemState, item_state
+from .items import AUTO, BatchItem, ItemState, item_state
 
 
 Outcome = Literal["finished", "resumed", "skipped", "failed"]
@@ -69,13 +69,27 @@ def run_item(item: BatchItem, method: str, preset: str, seed: int, device: str,
     if state is ItemState.DONE:
         return ItemOutcome(**base, state="skipped")
     t0 = time.perf_counter()
+    backbone = backbone or _backbone(device)
     try:
-        result = run(item.graph, item.photo, preset=preset, method=method, out_dir=item.folder, seed=seed,
-                     device=device, resume=True, progress=False, backbone=backbone or _backbone(device))
+        graph = _chosen_graph(item, preset, seed, device, backbone) if item.graph == AUTO else item.graph
+        result = run(graph, item.photo, preset=preset, method=method, out_dir=item.folder, seed=seed,
+                     device=device, resume=True, progress=False, backbone=backbone)
     except DiffproxyError as e:
         return ItemOutcome(**base, state="failed", seconds=time.perf_counter() - t0, error=str(e))
     return ItemOutcome(**base, state="resumed" if state is ItemState.PARTIAL else "finished",
                        seconds=time.perf_counter() - t0, final_loss=result.final_loss)
+
+
+def _chosen_graph(item: BatchItem, preset: str, seed: int, device: str, backbone: Backbone) -> str:
+    """An `auto` item's graph: the best of the bundled examples for its photo, ranked once and
+    stored beside its run folder (`<item>.ranking.json`), so a resumed item keeps its choice."""
+    from ..graph import example_names
+    from ..optimize import get_preset
+    from ..optimize.graph_choice import ranked
+
+    ranking = ranked(item.folder.with_name(f"{item.name}.ranking.json"), item.photo, example_names(),
+                     get_preset(preset), backbone, seed, device, progress=False, reuse=True)
+    return ranking[0].source
 
 
 def _init_worker() -> None:

@@ -6,8 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..batch import OUTCOMES, batch_items, parse_shard, run_batch, shard
-from ..errors import DiffproxyError
+from ..batch import AUTO, OUTCOMES, batch_items, parse_shard, run_batch, shard
 from ..optimize import PRESETS
 from ..optimize.methods import METHODS
 from .device_arg import add_device_argument
@@ -16,15 +15,15 @@ from .output_options import add_output_options, emit
 
 NAME = "batch"
 HELP = "optimise every (photo, graph) pair into OUT/<photo>--<graph>/, resumable, with an index.html gallery"
-AUTO = "auto"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("photos", nargs="+", metavar="PHOTO", help="target photos, or folders of them")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="batch folder: one run folder per item")
     p.add_argument("--graphs", nargs="+", default=[AUTO], metavar="GRAPH",
-                   help="bundled example names or graph files, each run against every photo; 'auto' (a graph "
-                   "chosen per photo) is not available in this version (default: auto)")
+                   help="bundled example names or graph files, each run against every photo; 'auto': the "
+                   "bundled example that ranks best for each photo (Stage I plus the init search, as "
+                   "`optimize auto`), chosen when the item runs and kept in OUT/<item>.ranking.json")
     p.add_argument("--jobs", type=int, default=1, help="items run in parallel worker processes, one torch thread each")
     p.add_argument("--shard", metavar="I/N", default="0/1",
                    help="run only items I, I+N, I+2N, … of the batch, so N machines (an array job) can split "
@@ -37,9 +36,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if AUTO in args.graphs:
-        raise DiffproxyError("--graphs auto: choosing a graph per photo is not available in this version; "
-                             "name the graphs to run (see `diffproxy graphs`)")
     index, count = parse_shard(args.shard)
     items = batch_items(args.photos, args.graphs, args.output)
     mine = shard(items, index, count)

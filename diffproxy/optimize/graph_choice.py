@@ -83,41 +83,52 @@ def rank_graphs(graphs: Sequence[Graph | str | Path], target: Target, preset: Op
 RANKING_FILE = "ranking.json"
 
 
+def ranked(path: Path, target: str | Path, candidates: Sequence[str | Path], preset: OptimizePreset,
+           backbone: Backbone, seed: int = 0, device: str = "cpu", progress: bool = True,
+           proxy_loader: ProxyLoader | None = None, reuse: bool = False) -> list[GraphScore]:
+    """The ranking of `candidates` against the photo at `target`, written to `path` (JSON); with
+    `reuse`, one stored there for the same target and candidates is returned instead."""
+    import json
+
+    from ..images import atomic_write_bytes
+    from .target import load_target
+
+    names = [str(g) for g in candidates]
+    if not names:
+        raise DiffproxyError("auto: no candidate graphs to choose from")
+    if reuse:
+        stored = _stored_ranking(path, str(target), names)
+        if stored is not None:
+            return stored
+    ranking = rank_graphs(names, load_target(target, preset.res), preset, backbone, seed, device, progress,
+                          proxy_loader)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    doc = {"target": str(target), "candidates": names, "preset": preset.name, "ranking": [s.to_json() for s in ranking]}
+    atomic_write_bytes(path, (json.dumps(doc, indent=2) + "\n").encode())
+    return ranking
+
+
 def optimize_auto(target: str | Path, out_dir: str | Path, graphs: Sequence[str | Path], top: int = 1,
                   preset: OptimizePreset | str = "fast", method: str = "ours", seed: int = 0, device: str = "cpu",
                   resume: bool = False, force: bool = False, progress: bool = True,
                   time_budget: float | None = None, proxy_loader: ProxyLoader | None = None,
                   backbone: Backbone | None = None) -> tuple[list[GraphScore], list]:
     """Rank `graphs` against the photo, then optimise the best `top` of them, each in
-    OUT/<graph name>/; the ranking goes to OUT/ranking.json (and into each run's report).
+    OUT/<graph name>/; the ranking goes to OUT/ranking.json.
 
     With `resume`, a ranking already in OUT for the same target and candidates is reused.
     """
-    import json
-
-    from ..images import atomic_write_bytes
     from ..perceptual import load_backbone
     from .presets import get_preset
     from .run import run
-    from .target import load_target
 
-    if not graphs:
-        raise DiffproxyError("auto: no candidate graphs to choose from")
     if isinstance(top, bool) or not isinstance(top, int) or top < 1:
         raise DiffproxyError(f"--top must be a positive integer, got {top!r}")
     preset = get_preset(preset) if isinstance(preset, str) else preset
     out = Path(out_dir)
-    candidates = [str(g) for g in graphs]
-    ranking_path = out / RANKING_FILE
-    ranking = _stored_ranking(ranking_path, str(target), candidates) if resume else None
     backbone = backbone or load_backbone("auto", device=device)
-    if ranking is None:
-        ranking = rank_graphs(candidates, load_target(target, preset.res), preset, backbone, seed, device, progress,
-                              proxy_loader)
-        out.mkdir(parents=True, exist_ok=True)
-        doc = {"target": str(target), "candidates": candidates, "preset": preset.name,
-               "ranking": [s.to_json() for s in ranking]}
-        atomic_write_bytes(ranking_path, (json.dumps(doc, indent=2) + "\n").encode())
+    ranking = ranked(out / RANKING_FILE, target, graphs, preset, backbone, seed, device, progress, proxy_loader,
+                     reuse=resume)
     results = [run(score.source, target, preset=preset, method=method, out_dir=out / _folder_name(score.name),
                    seed=seed, device=device, resume=resume, force=force, progress=progress, backbone=backbone,
                    time_budget=time_budget, proxy_loader=proxy_loader)
