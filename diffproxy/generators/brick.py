@@ -12,12 +12,13 @@ resolution, bevel 0 included. Per-brick luminance and slope come from `hash_unif
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
 from .hashing import hash_uniform
-from .shapes import ramp_integral
+from .shapes import array_module, as_float, lower_bound, ramp_integral
 
 SALT_LUMINANCE = 1
 SALT_SLOPE = 2
@@ -55,25 +56,76 @@ SPACE = ParamSpace((
 ))
 
 
-def alternating_cells(u: np.ndarray, n: int, middle: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def alternating_width(second, middle):
+    """The width of a cell, in cell units: 2·middle for the first of a pair, 2·(1 − middle) for
+    the second (`second` is 0 or 1)."""
+    return 2.0 * middle + second * (2.0 - 4.0 * middle)
+
+
+def alternating_cells(u, n: int, middle):
     """Split [0, n) into n cells whose widths alternate 2·middle, 2·(1 − middle) in pairs.
 
     If n is odd, the last cell keeps width 1, so the cells still close up on the torus. Returns
-    the cell index, the offset from the cell centre and the cell width for each u, in cell units.
+    the cell index (as floats), the offset from the cell centre and the cell width for each u, in
+    cell units. `u` and `middle` are numpy arrays and floats, or torch tensors.
     """
-    u = np.where(u >= n, u - n, u)  # float32 `x % n` of a tiny negative x rounds to exactly n
-    pair = np.floor(u * 0.5)
+    xp = array_module(u, middle)
+    u = xp.where(u >= n, u - n, u)  # float32 `x % n` of a tiny negative x rounds to exactly n
+    pair = xp.floor(u * 0.5)
     v = u - 2.0 * pair
-    second = (v >= 2.0 * middle).astype(u.dtype)
+    second = as_float(v >= 2.0 * middle, u)
     index = 2.0 * pair + second
     offset = v - (middle + second)
-    width = 2.0 * middle + second * (2.0 - 4.0 * middle)
+    width = alternating_width(second, middle)
     if n % 2:
         last = pair == n // 2
-        index = np.where(last, n - 1, index)
-        offset = np.where(last, v - 0.5, offset)
-        width = np.where(last, 1.0, width)
-    return index.astype(np.intp), offset, width
+        index = xp.where(last, n - 1, index)
+        offset = xp.where(last, v - 0.5, offset)
+        width = xp.where(last, 1.0, width)
+    return index, offset, width
+
+
+def rounded_box_profile(dx, dy, radius, mortar, bevel, smoothness, pixel: float):
+    """The bevel ramp of a brick, box-filtered over the pixel, from the pixel's signed distances
+    (dx, dy) to the straight sides of the brick's inner box, moved in by `radius`.
+
+    The ramp is of the depth inside the rounded inner box; the filter is ∫ profile between the
+    footprint's two ends in the depth coordinate. The wall is mirror-symmetric about each cell
+    edge, so a footprint end beyond the edge sees the neighbour's equal profile at the mirrored
+    depth. Arrays are numpy or torch; scalars are floats (numpy) or broadcastable tensors.
+    """
+    xp = array_module(dx, dy, radius)
+    nearer_side = xp.maximum(dx, dy)  # radius − distance to the nearer straight side
+    outside = xp.sqrt(lower_bound(dx, 0.0) ** 2 + lower_bound(dy, 0.0) ** 2)
+    depth = radius - outside - nearer_side.clip(None, 0.0)  # distance inside the rounded inner box
+    scale = 1.0 / bevel
+    beyond = (radius + (0.5 * mortar - 0.5 * pixel)) - nearer_side  # to the cell edge − ½ pixel
+    inner_end = xp.where(beyond >= 0, depth - 0.5 * pixel, -beyond - 0.5 * mortar)
+    profile = ramp_integral((depth + 0.5 * pixel) * scale, smoothness)
+    profile = profile - xp.copysign(ramp_integral(inner_end * scale, smoothness), beyond)
+    return profile * (bevel / pixel)
+
+
+def brick_shading(lum_u, cos, sin, params):
+    """Per-brick luminance times a linear ramp, lum·(1 − slope·r) with r ∈ [0, 1] across the brick,
+    split as flat + tilt_x·ramp_x + tilt_y·ramp_y (ramps in brick sizes, in [−½, ½]).
+
+    `lum_u` and the slope direction (cos, sin) are per brick, from the hashes; `params` holds
+    floats (numpy) or tensors that broadcast against them (torch). Returns (flat, tilt_x, tilt_y).
+    """
+    hmax, hmin, slope = params["height_max"], params["height_min"], params["slope"]
+    lum = hmax - params["height_variation"] * (hmax - hmin) * lum_u
+    tilt = -lum * slope / (abs(cos) + abs(sin))  # keeps r within [0, 1] for any direction
+    return lum * (1.0 - 0.5 * slope), tilt * cos, tilt * sin
+
+
+def brick_hashes(seed: int, cols: int, rows: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The random numbers of the wall, from the brick and row indices only: per brick (rows, cols)
+    the luminance uniform and the slope direction's cos and sin, and per row its shift uniform."""
+    c_ids, r_ids = np.meshgrid(np.arange(cols), np.arange(rows), indexing="xy")
+    angle = 2.0 * np.pi * hash_uniform(seed, c_ids, r_ids, SALT_SLOPE)
+    return (hash_uniform(seed, c_ids, r_ids, SALT_LUMINANCE), np.cos(angle), np.sin(angle),
+            hash_uniform(seed, np.arange(rows), SALT_ROW))
 
 
 class BrickGenerator(Generator):
@@ -85,6 +137,7 @@ class BrickGenerator(Generator):
         cols, rows = params["bricks_x"], params["bricks_y"]
         pixel = 1.0 / res
         t = (np.arange(res, dtype=np.float32) + 0.5) * np.float32(pixel)
+        lum_u, cos, sin, row_u = brick_hashes(seed, cols, rows)
 
         # Rows depend on y only; columns depend on x and the brick row only. Both are computed on
         # small arrays and meet in 2-D once. The phases put the image border through the middle of
@@ -92,18 +145,19 @@ class BrickGenerator(Generator):
         # like any other line of the tiled wall.
         row, off_y, width_y = alternating_cells((t * np.float32(rows) + np.float32(params["middle_size_y"])) % rows,
                                                 rows, params["middle_size_y"])
-        row_ids = np.arange(rows)
-        shift = row_ids * params["offset"] + params["offset_random"] * (hash_uniform(seed, row_ids, SALT_ROW) - 0.5)
+        row = row.astype(np.intp)
+        shift = np.arange(rows) * params["offset"] + params["offset_random"] * (row_u - 0.5)
         u = t[None, :] * np.float32(cols) + (0.25 - shift % 1.0).astype(np.float32)[:, None]
         col, off_x, width_x = alternating_cells(np.remainder(u, np.float32(cols)), cols, params["middle_size_x"])
+        col = col.astype(np.intp)
 
         # Geometry in image units; mortar, bevel and rounding scale with the mean brick's shorter side.
         side = min(1.0 / cols, 1.0 / rows)
         mortar = params["gap"] * side
         inner = side - mortar
         bevel = max(params["bevel"] * 0.5 * inner, 1e-3 * pixel)
-        half_x = width_x * np.float32(0.5 / cols) - np.float32(0.5 * mortar)  # inner half-extents
-        half_y = width_y * np.float32(0.5 / rows) - np.float32(0.5 * mortar)
+        half_x = width_x * (0.5 / cols) - 0.5 * mortar  # inner half-extents
+        half_y = width_y * (0.5 / rows) - 0.5 * mortar
         half_y_of_row = np.zeros(rows, np.float32)
         half_y_of_row[row] = half_y
         # A corner radius larger than a narrow brick's half-extent would break the box distance.
@@ -111,44 +165,56 @@ class BrickGenerator(Generator):
                          np.float32(params["corner_rounding"] * 0.5 * inner))[row]
         dx = (np.abs(off_x) * np.float32(1.0 / cols) - half_x)[row] + radius
         dy = (np.abs(off_y) * np.float32(1.0 / rows) - half_y)[:, None] + radius
-        nearer_side = np.maximum(dx, dy)  # radius − distance to the nearer straight side
-        outside = np.sqrt(np.maximum(dx, 0.0) ** 2 + np.maximum(dy, 0.0) ** 2)
-        depth = radius - outside - np.minimum(nearer_side, 0.0)  # distance inside the rounded inner box
+        profile = rounded_box_profile(dx, dy, radius, mortar, bevel, params["bevel_smoothness"], pixel)
 
-        # Box-filter the bevel ramp over the pixel: ∫ profile between the footprint's two ends in
-        # the depth coordinate. The wall is mirror-symmetric about each cell edge, so a footprint
-        # end beyond the edge sees the neighbour's equal profile at the mirrored depth.
-        smooth = params["bevel_smoothness"]
-        scale = np.float32(1.0 / bevel)
-        beyond = (radius + np.float32(0.5 * mortar - 0.5 * pixel)) - nearer_side  # to the cell edge − ½ pixel
-        inner_end = np.where(beyond >= 0, depth - np.float32(0.5 * pixel), -beyond - np.float32(0.5 * mortar))
-        profile = ramp_integral((depth + np.float32(0.5 * pixel)) * scale, smooth)
-        profile -= np.copysign(ramp_integral(inner_end * scale, smooth), beyond)
-        profile *= np.float32(bevel / pixel)
-
-        base, along_y = self._modulation(params, seed, col, off_x / width_x)
+        flat, tilt_x, tilt_y = brick_shading(lum_u, cos, sin, params)
+        brick = (np.arange(rows)[:, None], col)
+        base = (flat[brick] + tilt_x[brick] * (off_x / width_x)).astype(np.float32)
+        along_y = tilt_y[brick].astype(np.float32)
         profile *= base[row] + along_y[row] * (off_y / width_y)[:, None]
         return profile
 
-    @staticmethod
-    def _modulation(params: Params, seed: int, col: np.ndarray, ramp_x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per-brick luminance times a linear ramp, lum·(1 − slope·r) with r ∈ [0, 1] across the brick.
+    def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
+                      seed: int) -> torch.Tensor:
+        cols, rows = discrete["bricks_x"], discrete["bricks_y"]
+        p = {name: value[:, None, None] for name, value in continuous.items()}  # (b, 1, 1)
+        device = p["gap"].device
+        pixel = 1.0 / res
+        t = (torch.arange(res, dtype=torch.float32, device=device) + 0.5) * pixel
+        lum_u, cos, sin, row_u = (torch.from_numpy(a).to(device, torch.float32) for a in brick_hashes(seed, cols, rows))
 
-        `col` and `ramp_x` hold, per brick row and pixel column, the brick's column and the offset
-        from its centre in brick widths (in [−½, ½]). The result is split as base + along_y·ramp_y,
-        with both terms per brick row and pixel column, so only the y ramp needs 2-D work.
-        """
-        rows, cols = params["bricks_y"], params["bricks_x"]
-        c_ids, r_ids = np.meshgrid(np.arange(cols), np.arange(rows), indexing="xy")
-        hmax, hmin = params["height_max"], params["height_min"]
-        lum = hmax - params["height_variation"] * (hmax - hmin) * hash_uniform(seed, c_ids, r_ids, SALT_LUMINANCE)
-        angle = 2.0 * np.pi * hash_uniform(seed, c_ids, r_ids, SALT_SLOPE)
-        cos, sin = np.cos(angle), np.sin(angle)
-        slope = params["slope"]
-        tilt = -lum * slope / (np.abs(cos) + np.abs(sin))  # keeps r within [0, 1] for any direction
-        brick = (r_ids[:, :1], col)
-        base = (lum * (1.0 - 0.5 * slope))[brick] + (tilt * cos)[brick] * ramp_x
-        return base.astype(np.float32), (tilt * sin)[brick].astype(np.float32)
+        # The same small per-row (b, res) and per-(brick row, x) (b, rows, res) arrays as `_render`,
+        # gathered to 2-D by each pixel row's brick row.
+        row, off_y, width_y = alternating_cells((t * rows + p["middle_size_y"][:, 0]) % rows, rows,
+                                                p["middle_size_y"][:, 0])
+        row = row.long()[:, :, None].expand(-1, res, res)
+        row_ids = torch.arange(rows, dtype=torch.float32, device=device)[:, None]
+        shift = row_ids * p["offset"] + p["offset_random"] * (row_u[:, None] - 0.5)
+        u = t * cols + (0.25 - shift % 1.0)
+        col, off_x, width_x = alternating_cells(u % cols, cols, p["middle_size_x"])
+        col = col.long()
+
+        side = min(1.0 / cols, 1.0 / rows)
+        mortar = p["gap"] * side
+        inner = side - mortar
+        bevel = lower_bound(p["bevel"] * 0.5 * inner, 1e-3 * pixel)
+        half_x = width_x * (0.5 / cols) - 0.5 * mortar
+        half_y = width_y * (0.5 / rows) - 0.5 * mortar[:, 0]
+        second = torch.arange(rows, device=device) % 2
+        width_of_row = alternating_width(second.float(), p["middle_size_y"][:, 0])
+        if rows % 2:
+            width_of_row = torch.where(torch.arange(rows, device=device) == rows - 1, 1.0, width_of_row)
+        half_y_of_row = width_of_row * (0.5 / rows) - 0.5 * mortar[:, 0]
+        radius = torch.minimum(torch.minimum(half_x, half_y_of_row[:, :, None]).clip(0.0, None),
+                               p["corner_rounding"] * 0.5 * inner)
+        dx = (off_x.abs() * (1.0 / cols) - half_x + radius).gather(1, row)
+        dy = (off_y.abs() * (1.0 / rows) - half_y)[:, :, None] + radius.gather(1, row)
+        profile = rounded_box_profile(dx, dy, radius.gather(1, row), mortar, bevel, p["bevel_smoothness"], pixel)
+
+        flat, tilt_x, tilt_y = brick_shading(lum_u, cos, sin, p)  # (b, rows, cols)
+        base = flat.gather(2, col) + tilt_x.gather(2, col) * (off_x / width_x)
+        along_y = tilt_y.gather(2, col)
+        return profile * (base.gather(1, row) + along_y.gather(1, row) * (off_y / width_y)[:, :, None])
 
 
 register(BrickGenerator())

@@ -1,29 +1,38 @@
-"""Closed-form tile shapes at tile-local coordinates g ∈ [−1, 1]² (0 outside), and edge-profile integrals."""
+"""Closed-form tile shapes at tile-local coordinates g ∈ [−1, 1]² (0 outside), and edge-profile integrals.
+
+Each formula takes numpy arrays or torch tensors alike, so a generator's numpy render and its
+exact torch version share it.
+"""
 
 from __future__ import annotations
 
+from types import ModuleType
+
 import numpy as np
+import torch
 
 
-def inside(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
-    return (np.abs(gx) <= 1.0) & (np.abs(gy) <= 1.0)
+def inside(gx, gy):
+    return (abs(gx) <= 1.0) & (abs(gy) <= 1.0)
 
 
-def paraboloid(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+def paraboloid(gx, gy):
     """max(0, 1 − ‖g‖²): a dome, the Tile Generator's Paraboloid pattern."""
-    return np.maximum(0.0, 1.0 - (gx * gx + gy * gy))
+    return lower_bound(1.0 - (gx * gx + gy * gy), 0.0)
 
 
-def _cubic_band(a: np.ndarray, var: float | np.ndarray) -> np.ndarray:
-    """1 inside 1 − var, then a smooth cubic fall-off 0.25t³ − 0.75t + 0.5 to 0 at |g| = 1."""
-    var = np.maximum(var, 1e-6)
-    t = np.clip((a - (1.0 - var)) / (var / 2.0) - 1.0, -1.0, 1.0)
-    return np.where(a <= 1.0 - var, 1.0, 0.25 * t * t * t - 0.75 * t + 0.5) * (a <= 1.0)
+def _cubic_band(a, var):
+    """1 inside 1 − var, then a smooth cubic fall-off 0.25t³ − 0.75t + 0.5 to 0 at |g| = 1.
+
+    The clipped t is −1 inside 1 − var, where the cubic is exactly 1, so no branch is needed."""
+    var = lower_bound(var, 1e-6)
+    t = ((a - (1.0 - var)) / (var / 2.0) - 1.0).clip(-1.0, 1.0)
+    return (0.25 * t * t * t - 0.75 * t + 0.5) * (a <= 1.0)
 
 
-def brick(gx: np.ndarray, gy: np.ndarray, var: float | np.ndarray) -> np.ndarray:
+def brick(gx, gy, var):
     """The Tile Generator's Brick pattern: a square with a bevel band of width `var` on each axis."""
-    return _cubic_band(np.abs(gx), var) * _cubic_band(np.abs(gy), var)
+    return _cubic_band(abs(gx), var) * _cubic_band(abs(gy), var)
 
 
 def lower_bound(x, low: float):
@@ -46,3 +55,14 @@ def ramp_integral(u, smoothness=0.0):
     else:
         area = area * (0.5 + smoothness * (c - 0.5 * c * c - 0.5))
     return area + lower_bound(u - 1.0, 0.0)
+
+
+def array_module(*values) -> ModuleType:
+    """torch when any of `values` is a tensor, else numpy: the functions (`where`, `floor`, …) one
+    formula needs to serve both a numpy generator and its exact torch version."""
+    return torch if any(isinstance(v, torch.Tensor) for v in values) else np
+
+
+def as_float(mask, like):
+    """A boolean array as 0/1 in the float dtype of `like` (numpy arrays and torch tensors alike)."""
+    return mask.to(like.dtype) if isinstance(mask, torch.Tensor) else mask.astype(like.dtype)
