@@ -15,14 +15,24 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
+import torch
 
 from ..params import ParamSpace, ParamSpec, Params
 from . import register, shapes
 from .base import Generator
 from .hashing import hash_uniform, random_factor
+from .shapes import array_module, lower_bound
 
 #: Salts of the per-tile random attributes (one independent uniform per attribute and tile).
 SALT_JITTER_X, SALT_JITTER_Y, SALT_SCALE, SALT_ROTATION, SALT_LUMINANCE, SALT_MASK = range(1, 7)
+
+#: Width in u of the step that drops a tile whose mask uniform u is below random_mask: the step is
+#: 1 from u = random_mask up, so it is the hard threshold but for the tiles within this width of it,
+#: and random_mask's gradient is the step's (0 unless a tile sits on the threshold).
+MASK_STEP = 1e-6
+
+#: How far (in cells) the torch version widens its float32 tile reach, so rounding never drops a tile.
+REACH_MARGIN = 1e-3
 
 #: Narrowest bevel of the Brick pattern, in pixels: its edges stay anti-aliased (`_brick_frame`).
 AA_BEVEL_PX = 1.5
@@ -68,7 +78,11 @@ def _brick_specs() -> tuple[ParamSpec, ...]:
 class TileLayout:
     """Per-tile attributes on the (ny, nx) grid; tile (i, j) is centred at cell coordinates
     (i + row_offset[j] + jitter_x, j + jitter_y), so tile (0, 0) sits on the image corner and the
-    image border runs through tiles, not along their edges (which would look like a seam)."""
+    image border runs through tiles, not along their edges (which would look like a seam).
+
+    numpy arrays for `render`; for `render_torch`, tensors with a leading batch axis and
+    row_offset of shape (b, ny, 1).
+    """
 
     row_offset: np.ndarray  # (ny,) cells
     jitter_x: np.ndarray  # (ny, nx) cells
@@ -80,27 +94,37 @@ class TileLayout:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.luminance.shape
+        return self.luminance.shape[-2:]
+
+
+def tile_uniforms(seed: int, nx: int, ny: int) -> dict[int, np.ndarray]:
+    """One uniform per tile and salt, (ny, nx), from hashes of the tile index: they depend only on
+    the counts and the seed, so the torch version takes the same numbers."""
+    j, i = np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij")
+    return {salt: hash_uniform(seed, i, j, salt)
+            for salt in (SALT_JITTER_X, SALT_JITTER_Y, SALT_SCALE, SALT_ROTATION, SALT_LUMINANCE, SALT_MASK)}
 
 
 def tile_layout(p: Params, seed: int) -> TileLayout:
     """Draw every tile's attributes from hashes of its (wrapped) index."""
     nx, ny = int(p["x_amount"]), int(p["y_amount"])
-    j, i = np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij")
+    return place_tiles(p, tile_uniforms(seed, nx, ny), np.arange(ny))
 
-    def u(salt: int) -> np.ndarray:
-        return hash_uniform(seed, i, j, salt)
 
-    size = p["scale"] * random_factor(u(SALT_SCALE), p["scale_random"])
-    keep = u(SALT_MASK) >= p["random_mask"]
+def place_tiles(p, u: dict, row_ids) -> TileLayout:
+    """The tile attributes from the per-tile uniforms `u` (by salt) and the row indices: numpy
+    arrays and floats, or tensors that broadcast (the torch version's (b, 1, 1) parameters)."""
+    ny, nx = u[SALT_MASK].shape[-2:]
+    size = p["scale"] * random_factor(u[SALT_SCALE], p["scale_random"])
+    keep = ((u[SALT_MASK] - p["random_mask"]) / MASK_STEP + 1.0).clip(0.0, 1.0)
     return TileLayout(
-        row_offset=(np.arange(ny) * p["position_offset"]) % 1.0,
-        jitter_x=(2.0 * u(SALT_JITTER_X) - 1.0) * p["position_random"],
-        jitter_y=(2.0 * u(SALT_JITTER_Y) - 1.0) * p["position_random"],
+        row_offset=(row_ids * p["position_offset"]) % 1.0,
+        jitter_x=(2.0 * u[SALT_JITTER_X] - 1.0) * p["position_random"],
+        jitter_y=(2.0 * u[SALT_JITTER_Y] - 1.0) * p["position_random"],
         half_x=0.5 * size * (1.0 - p.get("interstice_x", 0.0)) / nx,
         half_y=0.5 * size * (1.0 - p.get("interstice_y", 0.0)) / ny,
-        angle=2.0 * math.pi * (2.0 * u(SALT_ROTATION) - 1.0) * p["rotation_random"],
-        luminance=np.where(keep, random_factor(u(SALT_LUMINANCE), p["luminance_random"]), 0.0),
+        angle=2.0 * math.pi * (2.0 * u[SALT_ROTATION] - 1.0) * p["rotation_random"],
+        luminance=keep * random_factor(u[SALT_LUMINANCE], p["luminance_random"]),
     )
 
 
@@ -136,12 +160,13 @@ class TilePattern:
 
 def _ellipse_extent(hx, hy, c, s):
     """Axis-aligned half-extent of an ellipse with half-axes (hx, hy) rotated by (cos, sin)."""
-    return np.hypot(hx * c, hy * s), np.hypot(hx * s, hy * c)
+    xp = array_module(c)
+    return xp.hypot(hx * c, hy * s), xp.hypot(hx * s, hy * c)
 
 
 def _box_extent(hx, hy, c, s):
     """Axis-aligned half-extent of a rectangle with half-sizes (hx, hy) rotated by (cos, sin)."""
-    c, s = np.abs(c), np.abs(s)
+    c, s = abs(c), abs(s)
     return hx * c + hy * s, hx * s + hy * c
 
 
@@ -164,13 +189,14 @@ def _brick_frame(p: Params, hx, hy, c, s, res: int) -> PatternFrame:
     with a = |g_a| and ρ = v/var_a, is exactly that band: ρ scales g_a (folded into the frame)
     and the constant is added after the absolute value.
     """
-    spread = np.abs(c) + np.abs(s)  # a pixel's footprint projected on a rotated tile axis
+    xp = array_module(hx)
+    spread = abs(c) + abs(s)  # a pixel's footprint projected on a rotated tile axis
     var = p["pattern_specific"]
-    var_x = np.clip(np.maximum(var, AA_BEVEL_PX * spread / (res * hx)), 0.0, 1.0)
-    var_y = np.clip(np.maximum(var, AA_BEVEL_PX * spread / (res * hy)), 0.0, 1.0)
-    shared = np.minimum(var_x, var_y)
+    var_x = xp.maximum(var, AA_BEVEL_PX * spread / (res * hx)).clip(0.0, 1.0)
+    var_y = xp.maximum(var, AA_BEVEL_PX * spread / (res * hy)).clip(0.0, 1.0)
+    shared = xp.minimum(var_x, var_y)
     rho_x, rho_y = shared / var_x, shared / var_y
-    grow_x, grow_y = 0.5 * np.maximum(var_x - var, 0.0), 0.5 * np.maximum(var_y - var, 0.0)
+    grow_x, grow_y = 0.5 * lower_bound(var_x - var, 0.0), 0.5 * lower_bound(var_y - var, 0.0)
     return PatternFrame(
         scale_x=rho_x, scale_y=rho_y, support_x=1.0 + grow_x, support_y=1.0 + grow_y,
         extras=[1.0 - rho_x * (1.0 + grow_x), 1.0 - rho_y * (1.0 + grow_y), shared],
@@ -181,10 +207,10 @@ def _brick_value(gx: np.ndarray, gy: np.ndarray, extras: Arrays) -> np.ndarray:
     """`shapes.brick` on the tile's support only: it is 0 elsewhere and its cubic band costs far
     more per pixel than selecting the few pixels one tile covers."""
     shift_x, shift_y, var = extras
-    ax, ay = np.abs(gx) + shift_x, np.abs(gy) + shift_y
-    out = np.zeros_like(gx)
+    ax, ay = abs(gx) + shift_x, abs(gy) + shift_y
+    out = array_module(gx).zeros_like(gx)
     on = shapes.inside(ax, ay)
-    out[on] = shapes.brick(np.maximum(ax[on], 0.0), np.maximum(ay[on], 0.0), var[on])
+    out[on] = shapes.brick(lower_bound(ax[on], 0.0), lower_bound(ay[on], 0.0), var[on])
     return out
 
 
@@ -249,6 +275,59 @@ class TileGenerator(Generator):
                 gx0, gx_y, gy0, gy_y, lum, *rest = (t[pick] for t in tables)
                 value = self.pattern.value(gx0 + gx_y * y, gy0 + gy_y * y, rest)
                 np.maximum(out, value * lum, out=out)
+        return out
+
+
+    def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
+                      seed: int) -> torch.Tensor:
+        """`_render`'s gather for a batch: the candidate tiles are those of the batch's widest reach,
+        a superset of each item's own, so every item keeps the exact maximum of its tiles."""
+        nx, ny = discrete["x_amount"], discrete["y_amount"]
+        p = {name: value[:, None, None] for name, value in continuous.items()}  # (b, 1, 1)
+        device = p["scale"].device
+        u = {salt: torch.from_numpy(a).to(device, torch.float32) for salt, a in tile_uniforms(seed, nx, ny).items()}
+        layout = place_tiles(p, u, torch.arange(ny, dtype=torch.float32, device=device)[:, None])
+        cos, sin = torch.cos(layout.angle), torch.sin(layout.angle)
+        half_x, half_y = lower_bound(layout.half_x, 1e-9), lower_bound(layout.half_y, 1e-9)
+        frame = self.pattern.frame(p, half_x, half_y, cos, sin, res)
+
+        with torch.no_grad():  # float32 bounds, widened by REACH_MARGIN cells against rounding
+            ext_x, ext_y = self.pattern.extent(half_x * frame.support_x, half_y * frame.support_y, cos, sin)
+            live = layout.luminance > 0
+            reach_x = float(torch.where(live, layout.jitter_x.abs() + ext_x * nx, 0.0).max()) + REACH_MARGIN
+            reach_y = float(torch.where(live, layout.jitter_y.abs() + ext_y * ny, 0.0).max()) + REACH_MARGIN
+        k_x, k_y = int(2 * reach_x) + 1, int(2 * reach_y) + 1
+
+        m00, m01 = frame.scale_x * cos / half_x, frame.scale_x * sin / half_x
+        m10, m11 = -frame.scale_y * sin / half_y, frame.scale_y * cos / half_y
+        per_tile = [m00, m01, m10, m11, layout.luminance, *frame.extras]
+        per_tile = torch.stack([t.expand_as(layout.luminance) for t in per_tile], dim=1).flatten(2)  # (b, T, ny·nx)
+        x = (torch.arange(res, dtype=torch.float32, device=device) + 0.5) / res
+        y = x[:, None]
+        base_row = torch.floor(x * ny + reach_y).long()  # per pixel row
+        first = int(base_row.min()) - k_y + 1
+        rows = torch.arange(first, int(base_row.max()) + 1, device=device)  # unwrapped tile rows
+        wrapped_rows = rows % ny
+        offset = layout.row_offset[:, wrapped_rows]  # (b, R, 1)
+        base_col = torch.floor(x * nx - offset.detach() + reach_x).long()  # (b, R, res)
+        centre_y = rows[:, None] / ny
+
+        out = x.new_zeros(offset.shape[0], res, res)
+        for dk in range(k_x):
+            cols = base_col - dk
+            tile = (wrapped_rows[:, None] * nx + cols % nx).flatten(1)  # (b, R·res) into the flat grid
+            at = per_tile.gather(2, tile[:, None, :].expand(-1, per_tile.shape[1], -1)).unflatten(2, cols.shape[1:])
+            jitter_x = layout.jitter_x.flatten(1).gather(1, tile).view_as(cols)
+            jitter_y = layout.jitter_y.flatten(1).gather(1, tile).view_as(cols)
+            dx = x - (cols + offset + jitter_x) / nx
+            cy = centre_y + jitter_y / ny
+            a00, a01, a10, a11, lum, *extras = at.unbind(1)
+            tables = [a00 * dx - a01 * cy, a01, a10 * dx - a11 * cy, a11, lum, *extras]
+            for dj in range(k_y):
+                pick = base_row - dj - first
+                gx0, gx_y, gy0, gy_y, lum_at, *rest = (t.index_select(1, pick) for t in tables)
+                value = self.pattern.value(gx0 + gx_y * y, gy0 + gy_y * y, rest)
+                out = torch.maximum(out, value * lum_at)
         return out
 
 
