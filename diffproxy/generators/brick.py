@@ -96,7 +96,9 @@ def rounded_box_profile(dx, dy, radius, mortar, bevel, smoothness, pixel: float)
     """
     xp = array_module(dx, dy, radius)
     nearer_side = xp.maximum(dx, dy)  # radius − distance to the nearer straight side
-    outside = xp.sqrt(lower_bound(dx, 0.0) ** 2 + lower_bound(dy, 0.0) ** 2)
+    # + 1e-30: sqrt's derivative stays finite inside the box, and torch's CPU sqrt of exact zeros
+    # is ~10× slower than of other values; the depths are unchanged in float32.
+    outside = xp.sqrt(lower_bound(dx, 0.0) ** 2 + lower_bound(dy, 0.0) ** 2 + 1e-30)
     depth = radius - outside - nearer_side.clip(None, 0.0)  # distance inside the rounded inner box
     scale = 1.0 / bevel
     beyond = (radius + (0.5 * mortar - 0.5 * pixel)) - nearer_side  # to the cell edge − ½ pixel
@@ -126,6 +128,12 @@ def brick_hashes(seed: int, cols: int, rows: int) -> tuple[np.ndarray, np.ndarra
     angle = 2.0 * np.pi * hash_uniform(seed, c_ids, r_ids, SALT_SLOPE)
     return (hash_uniform(seed, c_ids, r_ids, SALT_LUMINANCE), np.cos(angle), np.sin(angle),
             hash_uniform(seed, np.arange(rows), SALT_ROW))
+
+
+def constant_zero(value: torch.Tensor) -> bool:
+    """Whether a parameter is 0 for the whole batch and needs no gradient: the terms it scales can
+    then be left out, which saves full-image passes and changes no value or gradient."""
+    return not value.requires_grad and not bool(value.any())
 
 
 class BrickGenerator(Generator):
@@ -187,7 +195,13 @@ class BrickGenerator(Generator):
         # gathered to 2-D by each pixel row's brick row.
         row, off_y, width_y = alternating_cells((t * rows + p["middle_size_y"][:, 0]) % rows, rows,
                                                 p["middle_size_y"][:, 0])
-        row = row.long()[:, :, None].expand(-1, res, res)
+        batch = torch.arange(row.shape[0], device=device)[:, None]
+        pick = (batch * rows + row.long()).flatten()  # each pixel row's brick row in (b·rows)
+
+        def by_row(a: torch.Tensor) -> torch.Tensor:
+            """(b, rows, res) per brick row → (b, res, res) per pixel row: whole rows copied."""
+            return a.flatten(0, 1).index_select(0, pick).view(-1, res, res)
+
         row_ids = torch.arange(rows, dtype=torch.float32, device=device)[:, None]
         shift = row_ids * p["offset"] + p["offset_random"] * (row_u[:, None] - 0.5)
         u = t * cols + (0.25 - shift % 1.0)
@@ -205,16 +219,23 @@ class BrickGenerator(Generator):
         if rows % 2:
             width_of_row = torch.where(torch.arange(rows, device=device) == rows - 1, 1.0, width_of_row)
         half_y_of_row = width_of_row * (0.5 / rows) - 0.5 * mortar[:, 0]
-        radius = torch.minimum(torch.minimum(half_x, half_y_of_row[:, :, None]).clip(0.0, None),
-                               p["corner_rounding"] * 0.5 * inner)
-        dx = (off_x.abs() * (1.0 / cols) - half_x + radius).gather(1, row)
-        dy = (off_y.abs() * (1.0 / rows) - half_y)[:, :, None] + radius.gather(1, row)
-        profile = rounded_box_profile(dx, dy, radius.gather(1, row), mortar, bevel, p["bevel_smoothness"], pixel)
+        dx = off_x.abs() * (1.0 / cols) - half_x
+        dy = (off_y.abs() * (1.0 / rows) - half_y)[:, :, None]  # (b, res, 1) while no radius is added
+        if constant_zero(p["corner_rounding"]):
+            radius = 0.0
+        else:
+            radius = torch.minimum(torch.minimum(half_x, half_y_of_row[:, :, None]).clip(0.0, None),
+                                   p["corner_rounding"] * 0.5 * inner)
+            dx = dx + radius
+            radius = by_row(radius)
+            dy = dy + radius
+        smoothness = 0.0 if constant_zero(p["bevel_smoothness"]) else p["bevel_smoothness"]
+        profile = rounded_box_profile(by_row(dx), dy, radius, mortar, bevel, smoothness, pixel)
 
         flat, tilt_x, tilt_y = brick_shading(lum_u, cos, sin, p)  # (b, rows, cols)
         base = flat.gather(2, col) + tilt_x.gather(2, col) * (off_x / width_x)
         along_y = tilt_y.gather(2, col)
-        return profile * (base.gather(1, row) + along_y.gather(1, row) * (off_y / width_y)[:, :, None])
+        return profile * (by_row(base) + by_row(along_y) * (off_y / width_y)[:, :, None])
 
 
 register(BrickGenerator())

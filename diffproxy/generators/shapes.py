@@ -13,7 +13,7 @@ import torch
 
 
 def inside(gx, gy):
-    return (abs(gx) <= 1.0) & (abs(gy) <= 1.0)
+    return array_module(gx).maximum(abs(gx), abs(gy)) <= 1.0  # one comparison: torch's are slow
 
 
 def paraboloid(gx, gy):

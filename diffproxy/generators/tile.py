@@ -203,15 +203,26 @@ def _brick_frame(p: Params, hx, hy, c, s, res: int) -> PatternFrame:
     )
 
 
-def _brick_value(gx: np.ndarray, gy: np.ndarray, extras: Arrays) -> np.ndarray:
+def on_support(fn: Callable[..., np.ndarray], on, *arrays):
+    """fn(*arrays) where the boolean `on` holds and 0 elsewhere, evaluating `fn` on those elements
+    only (found once): numpy arrays or torch tensors, with gradients through the values."""
+    if isinstance(on, torch.Tensor):
+        index = on.flatten().nonzero().squeeze(1)
+        values = fn(*(a.flatten().index_select(0, index) for a in arrays))
+        return values.new_zeros(on.numel()).index_put((index,), values).view(on.shape)
+    index = np.flatnonzero(on)
+    out = np.zeros(on.shape, arrays[0].dtype)
+    out.ravel()[index] = fn(*(a.ravel()[index] for a in arrays))
+    return out
+
+
+def _brick_value(gx, gy, extras: Arrays):
     """`shapes.brick` on the tile's support only: it is 0 elsewhere and its cubic band costs far
     more per pixel than selecting the few pixels one tile covers."""
     shift_x, shift_y, var = extras
     ax, ay = abs(gx) + shift_x, abs(gy) + shift_y
-    out = array_module(gx).zeros_like(gx)
-    on = shapes.inside(ax, ay)
-    out[on] = shapes.brick(lower_bound(ax[on], 0.0), lower_bound(ay[on], 0.0), var[on])
-    return out
+    return on_support(lambda a, b, v: shapes.brick(lower_bound(a, 0.0), lower_bound(b, 0.0), v),
+                      shapes.inside(ax, ay), ax, ay, var)
 
 
 PARABOLOID = TilePattern(_paraboloid_frame, _paraboloid_value, _ellipse_extent)
@@ -326,7 +337,7 @@ class TileGenerator(Generator):
             for dj in range(k_y):
                 pick = base_row - dj - first
                 gx0, gx_y, gy0, gy_y, lum_at, *rest = (t.index_select(1, pick) for t in tables)
-                value = self.pattern.value(gx0 + gx_y * y, gy0 + gy_y * y, rest)
+                value = self.pattern.value(torch.addcmul(gx0, gx_y, y), torch.addcmul(gy0, gy_y, y), rest)
                 out = torch.maximum(out, value * lum_at)
         return out
 
