@@ -1,12 +1,14 @@
 """Exact torch generators against the numpy ones: equality on artist-prior samples and speed.
 
-    .venv/bin/python benchmarks/torch_generators.py [--res 256] [--n 100] [--batch 16] [--names brick ...]
+    .venv/bin/python benchmarks/torch_generators.py [--res 256] [--n 100] [--batch 16] [--names brick ...] [--shared-counts]
 
 For each generator with an exact torch version: the max |torch − numpy| over `--n` artist-prior
 samples (seed = sample index, so per-tile randomness differs per sample), and images/s at one
 torch thread for the numpy `render` one at a time, `render_torch` one at a time and
 `render_torch` on a batch of `--batch` samples (under no_grad and with a backward pass). Prints
 JSON. Timings are ratios for one run on one machine; the machine's load is not controlled.
+With --shared-counts the timed batch keeps the first sample's discrete values (counts) for every
+item, as when an optimiser varies the continuous parameters of one graph: one vectorised group.
 """
 
 from __future__ import annotations
@@ -30,12 +32,15 @@ def images_per_s(fn, count: int) -> float:
     return count / (time.perf_counter() - start)
 
 
-def measure(name: str, res: int, n: int, batch: int) -> dict[str, Any]:
+def measure(name: str, res: int, n: int, batch: int, shared_counts: bool) -> dict[str, Any]:
     g = generators.get(name)
     samples = g.space.sample(n, seed=0)
     worst = max(float(np.abs(g.render_torch(p, res, seed=i).numpy() - g.render(p, res, seed=i)).max())
                 for i, p in enumerate(samples))
     chunk = samples[:batch]
+    if shared_counts:
+        counts = {s.name: chunk[0][s.name] for s in g.space if s.kind != "float"}
+        chunk = [{**p, **counts} for p in chunk]
     stacked = {s.name: torch.tensor([float(p[s.name]) for p in chunk]) for s in g.space}
     floats = [s.name for s in g.space if s.kind == "float"]
 
@@ -47,7 +52,7 @@ def measure(name: str, res: int, n: int, batch: int) -> dict[str, Any]:
         numpy_single = images_per_s(lambda: [g.render(p, res) for p in chunk], len(chunk))
         torch_single = images_per_s(lambda: [g.render_torch(p, res) for p in chunk], len(chunk))
         torch_batched = images_per_s(lambda: g.render_torch(stacked, res), len(chunk))
-    return {"generator": name, "samples": n, "max_abs_diff": worst,
+    return {"generator": name, "samples": n, "max_abs_diff": worst, "shared_counts": shared_counts,
             "numpy_images_per_s": numpy_single, "torch_images_per_s": torch_single,
             "torch_batched_images_per_s": torch_batched,
             "torch_batched_backward_images_per_s": images_per_s(backward, len(chunk)),
@@ -60,10 +65,11 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=100, help="artist-prior samples for the equality check")
     ap.add_argument("--batch", type=int, default=16, help="samples per timed batch")
     ap.add_argument("--names", nargs="*", default=None, help="generators (default: all with a torch version)")
+    ap.add_argument("--shared-counts", action="store_true", help="time batches whose items share their counts")
     args = ap.parse_args()
     torch.set_num_threads(1)
     names = args.names or [n for n in generators.names() if generators.get(n).has_torch]
-    rows = [measure(n, args.res, args.n, args.batch) for n in names]
+    rows = [measure(n, args.res, args.n, args.batch, args.shared_counts) for n in names]
     print(json.dumps({"res": args.res, "torch_threads": 1, "machine": platform.processor() or platform.machine(),
                       "torch": torch.__version__, "results": rows}, indent=2))
 
