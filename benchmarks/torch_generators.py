@@ -1,6 +1,7 @@
 """Exact torch generators against the numpy ones: equality on artist-prior samples and speed.
 
-    .venv/bin/python benchmarks/torch_generators.py [--res 256] [--n 100] [--batch 16] [--names brick ...] [--shared-counts]
+    .venv/bin/python benchmarks/torch_generators.py [--res 256] [--n 100] [--batch 16] [--names brick ...]
+        [--shared-counts] [--cpu-time] [--repeats 1]
 
 For each generator with an exact torch version: the max |torch − numpy| over `--n` artist-prior
 samples (seed = sample index, so per-tile randomness differs per sample), and images/s at one
@@ -9,15 +10,19 @@ torch thread for the numpy `render` one at a time, `render_torch` one at a time 
 JSON. Timings are ratios for one run on one machine; the machine's load is not controlled.
 With --shared-counts the timed batch keeps the first sample's discrete values (counts) for every
 item, as when an optimiser varies the continuous parameters of one graph: one vectorised group.
+With --cpu-time and --repeats N each figure is the best of N runs by this process's CPU clock,
+which a busy shared machine disturbs far less than the wall clock.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
+import math
 import platform
 import time
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import torch
@@ -25,14 +30,20 @@ import torch
 from diffproxy import generators
 
 
-def images_per_s(fn, count: int) -> float:
-    fn()  # warm-up: first-call costs are not throughput
-    start = time.perf_counter()
+def images_per_s(fn, count: int, clock: Callable[[], float] = time.perf_counter, repeats: int = 1) -> float:
+    """`count` over the best of `repeats` timed runs, after a warm-up run (first-call costs are not
+    throughput). On a shared machine the process's CPU clock leaves out the time others take."""
     fn()
-    return count / (time.perf_counter() - start)
+    best = math.inf
+    for _ in range(repeats):
+        start = clock()
+        fn()
+        best = min(best, clock() - start)
+    return count / best
 
 
-def measure(name: str, res: int, n: int, batch: int, shared_counts: bool) -> dict[str, Any]:
+def measure(name: str, res: int, n: int, batch: int, shared_counts: bool,
+            timed: Callable[[Callable[[], Any], int], float] = images_per_s) -> dict[str, Any]:
     g = generators.get(name)
     samples = g.space.sample(n, seed=0)
     worst = max(float(np.abs(g.render_torch(p, res, seed=i).numpy() - g.render(p, res, seed=i)).max())
@@ -49,13 +60,13 @@ def measure(name: str, res: int, n: int, batch: int, shared_counts: bool) -> dic
         g.render_torch(leaves, res).sum().backward()
 
     with torch.no_grad():
-        numpy_single = images_per_s(lambda: [g.render(p, res) for p in chunk], len(chunk))
-        torch_single = images_per_s(lambda: [g.render_torch(p, res) for p in chunk], len(chunk))
-        torch_batched = images_per_s(lambda: g.render_torch(stacked, res), len(chunk))
+        numpy_single = timed(lambda: [g.render(p, res) for p in chunk], len(chunk))
+        torch_single = timed(lambda: [g.render_torch(p, res) for p in chunk], len(chunk))
+        torch_batched = timed(lambda: g.render_torch(stacked, res), len(chunk))
     return {"generator": name, "samples": n, "max_abs_diff": worst, "shared_counts": shared_counts,
             "numpy_images_per_s": numpy_single, "torch_images_per_s": torch_single,
             "torch_batched_images_per_s": torch_batched,
-            "torch_batched_backward_images_per_s": images_per_s(backward, len(chunk)),
+            "torch_batched_backward_images_per_s": timed(backward, len(chunk)),
             "batched_over_numpy": torch_batched / numpy_single}
 
 
@@ -66,11 +77,16 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=16, help="samples per timed batch")
     ap.add_argument("--names", nargs="*", default=None, help="generators (default: all with a torch version)")
     ap.add_argument("--shared-counts", action="store_true", help="time batches whose items share their counts")
+    ap.add_argument("--cpu-time", action="store_true", help="time with the process's CPU clock, not the wall clock")
+    ap.add_argument("--repeats", type=int, default=1, help="timed runs per figure; the best one counts")
     args = ap.parse_args()
     torch.set_num_threads(1)
     names = args.names or [n for n in generators.names() if generators.get(n).has_torch]
-    rows = [measure(n, args.res, args.n, args.batch, args.shared_counts) for n in names]
-    print(json.dumps({"res": args.res, "torch_threads": 1, "machine": platform.processor() or platform.machine(),
+    timed = functools.partial(images_per_s, clock=time.process_time if args.cpu_time else time.perf_counter,
+                              repeats=args.repeats)
+    rows = [measure(n, args.res, args.n, args.batch, args.shared_counts, timed) for n in names]
+    print(json.dumps({"res": args.res, "torch_threads": 1, "clock": "cpu" if args.cpu_time else "wall",
+                      "repeats": args.repeats, "machine": platform.processor() or platform.machine(),
                       "torch": torch.__version__, "results": rows}, indent=2))
 
 
