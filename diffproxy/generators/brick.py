@@ -214,16 +214,16 @@ class BrickGenerator(Generator):
         bevel = lower_bound(p["bevel"] * 0.5 * inner, 1e-3 * pixel)
         half_x = width_x * (0.5 / cols) - 0.5 * mortar
         half_y = width_y * (0.5 / rows) - 0.5 * mortar[:, 0]
-        second = torch.arange(rows, device=device) % 2
-        width_of_row = alternating_width(second.float(), p["middle_size_y"][:, 0])
-        if rows % 2:
-            width_of_row = torch.where(torch.arange(rows, device=device) == rows - 1, 1.0, width_of_row)
-        half_y_of_row = width_of_row * (0.5 / rows) - 0.5 * mortar[:, 0]
         dx = off_x.abs() * (1.0 / cols) - half_x
         dy = (off_y.abs() * (1.0 / rows) - half_y)[:, :, None]  # (b, res, 1) while no radius is added
         if constant_zero(p["corner_rounding"]):
             radius = 0.0
         else:
+            row_ids = torch.arange(rows, device=device)
+            width_of_row = alternating_width((row_ids % 2).float(), p["middle_size_y"][:, 0])
+            if rows % 2:
+                width_of_row = torch.where(row_ids == rows - 1, 1.0, width_of_row)
+            half_y_of_row = width_of_row * (0.5 / rows) - 0.5 * mortar[:, 0]
             radius = torch.minimum(torch.minimum(half_x, half_y_of_row[:, :, None]).clip(0.0, None),
                                    p["corner_rounding"] * 0.5 * inner)
             dx = dx + radius

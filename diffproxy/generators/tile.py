@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import torch
@@ -111,7 +111,7 @@ def tile_layout(p: Params, seed: int) -> TileLayout:
     return place_tiles(p, tile_uniforms(seed, nx, ny), np.arange(ny))
 
 
-def place_tiles(p, u: dict, row_ids) -> TileLayout:
+def place_tiles(p: Mapping[str, Any], u: dict[int, Any], row_ids) -> TileLayout:
     """The tile attributes from the per-tile uniforms `u` (by salt) and the row indices: numpy
     arrays and floats, or tensors that broadcast (the torch version's (b, 1, 1) parameters)."""
     ny, nx = u[SALT_MASK].shape[-2:]
@@ -287,7 +287,6 @@ class TileGenerator(Generator):
                 value = self.pattern.value(gx0 + gx_y * y, gy0 + gy_y * y, rest)
                 np.maximum(out, value * lum, out=out)
         return out
-
 
     def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
                       seed: int) -> torch.Tensor:
