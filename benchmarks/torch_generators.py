@@ -11,7 +11,7 @@ JSON. Timings are ratios for one run on one machine; the machine's load is not c
 With --shared-counts the timed batch keeps the first sample's discrete values (counts) for every
 item, as when an optimiser varies the continuous parameters of one graph: one vectorised group.
 With --cpu-time and --repeats N each figure is the best of N runs by this process's CPU clock,
-which a busy shared machine disturbs far less than the wall clock.
+which leaves out the time other processes take on a shared machine (not their use of its caches).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from diffproxy import generators
 
 def images_per_s(fn, count: int, clock: Callable[[], float] = time.perf_counter, repeats: int = 1) -> float:
     """`count` over the best of `repeats` timed runs, after a warm-up run (first-call costs are not
-    throughput). On a shared machine the process's CPU clock leaves out the time others take."""
+    throughput)."""
     fn()
     best = math.inf
     for _ in range(repeats):

@@ -64,8 +64,8 @@ def test_gradients_match_central_differences(name):
         for pname in names:
             spec = g.space[pname]
             # A fine step: at 48² edges and bevels are sub-pixel (brick, tile_brick), so a step of 1e-3
-            # of the range moves them across kinks of the box filter and measures curvature, not the
-            # slope; float32 rounding at this step stays below 1 % of the slopes checked.
+            # of the range moves them across kinks of the box filter (and brick's hard steps) and
+            # measures those, not the slope; float32 rounding at 1e-5 stays well inside the tolerance.
             step = 1e-5 * (spec.high - spec.low)
             x = torch.tensor(interior(spec, float(p[pname]), step), dtype=torch.float32, requires_grad=True)
 
