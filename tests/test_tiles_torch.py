@@ -1,5 +1,6 @@
-"""The exact torch brick and tile generators at the ends of their ranges: zero gaps and bevels,
-counts of 1 and the maximum. The images stay finite and equal to numpy's, and so do the gradients."""
+"""The exact torch brick and tile generators at the ends of their ranges (zero gaps and bevels,
+counts of 1 and the maximum): finite images equal to numpy's, and finite gradients; and a batch's
+gradients equal to its items' own."""
 
 import numpy as np
 import pytest
@@ -75,3 +76,23 @@ def test_zero_size_tiles_give_finite_gradients():
     img = g.render_torch({"scale": scale, "x_amount": 64, "y_amount": 64}, RES)
     img.sum().backward()
     assert torch.isfinite(img).all() and torch.isfinite(scale.grad)
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_batch_gradients_match_one_at_a_time(name):
+    # The torch tile engine gathers a batch's candidate tiles over its widest reach and brick
+    # gathers rows per item: each item's gradient must still be its own.
+    g = generators.get(name)
+    samples = g.space.sample(4, seed=5)
+    samples[1] = {**samples[1], **{s.name: samples[0][s.name] for s in g.space if s.kind == "int"}}  # a group of 2
+    floats = [s.name for s in g.space if s.kind == "float"]
+    weights = torch.rand(RES, RES, generator=torch.Generator().manual_seed(1))
+    batch = {s.name: torch.tensor([float(p[s.name]) for p in samples], requires_grad=s.name in floats)
+             for s in g.space}
+    (g.render_torch(batch, RES, seed=2) * weights).sum().backward()
+    for b, p in enumerate(samples):
+        leaves = {k: torch.tensor(float(p[k]), requires_grad=True) for k in floats}
+        (g.render_torch({**p, **leaves}, RES, seed=2) * weights).sum().backward()
+        for k in floats:
+            want = leaves[k].grad.item()
+            assert abs(batch[k].grad[b].item() - want) <= 1e-4 * (1.0 + abs(want)), (k, b)
