@@ -1,32 +1,36 @@
-"""Export a material graph at any resolution: PNG maps, the render, a tiled preview, MaterialX.
+"""Export a material graph at any resolution: maps (PNG, optionally EXR), the render, a tiled
+preview, MaterialX and glTF.
 
 Everything is written into a hidden staging folder beside the destination and only moved into
-place once every file is complete, so an interrupted or failed export leaves nothing half-written.
-The MaterialX document is plain XML (no library needed to write it): a `standard_surface` whose
-inputs are `image` nodes reading the exported maps.
+place once every file is complete, so an interrupted or failed export leaves nothing half-written;
+a staging folder whose process was killed (SIGKILL leaves no chance to clean up) is removed by the
+next export to the same destination.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
+import socket
 import tempfile
-import xml.etree.ElementTree as ET
 from pathlib import Path
-from typing import Mapping
+from typing import Callable, Mapping
 
 import numpy as np
 import torch
 
 from .errors import DiffproxyError, ParamError
 from .generators import check_resolution
+from .gltf import GLTF_NAME, GLTF_NORMAL_NAME, ORM_NAME, gltf_document, orm_image
 from .graph import Evaluator, Graph, ProxyLoader, save_graph
-from .images import atomic_write_bytes, ensure_writable_dir, save_png, tile
-from .render import render_svbrdf
+from .images import atomic_write_bytes, ensure_writable_dir, require_openexr, save_exr, save_png, tile
+from .mtlx import DEFAULT_HEIGHT_SCALE, NormalConvention, materialx_document, xml_name
+from .render import CONVENTIONS, render_svbrdf
 
-MAP_BITS = {"basecolor": 8, "normal": 8, "roughness": 8, "metallic": 8, "height": 16}
-MATERIALX_VERSION = "1.38"
-DEFAULT_HEIGHT_SCALE = 0.02
+MAP_BITS = {"basecolor": 8, "normal": 16, "roughness": 8, "metallic": 8, "height": 16}
+EXR_MAPS = ("normal", "roughness", "metallic", "height")   # the linear data maps; base colour is sRGB
+DEFAULT_NORMAL_CONVENTION: NormalConvention = "opengl"     # Blender's, glTF's, MaterialX's
+STAGING_OWNER = ".diffproxy-owner"                         # "host pid" of the process writing a staging folder
 
 
 def render_maps(maps: Mapping[str, torch.Tensor], normal_convention: str = "directx") -> torch.Tensor:
@@ -35,19 +39,39 @@ def render_maps(maps: Mapping[str, torch.Tensor], normal_convention: str = "dire
                          normal_convention=normal_convention)
 
 
+def convert_normal(normal: np.ndarray, source: NormalConvention, target: NormalConvention) -> np.ndarray:
+    """An (H, W, 3) normal map in [0, 1] from convention `source` to `target`: DirectX and OpenGL
+    differ only in the sign of Y, i.e. green g ↔ 1 − g."""
+    for convention in (source, target):
+        if convention not in CONVENTIONS:
+            raise ParamError(f"normal convention '{convention}' is not one of {', '.join(CONVENTIONS)}")
+    if source == target:
+        return normal
+    flipped = np.array(normal, dtype=np.float32, copy=True)
+    flipped[..., 1] = 1.0 - flipped[..., 1]
+    return flipped
+
+
 def export_material(graph: Graph, output: str | os.PathLike, res: int | None = None, tile_count: int = 2,
                     mode: str | None = None, proxy_loader: ProxyLoader | None = None,
-                    device: torch.device | str = "cpu", height_scale: float = DEFAULT_HEIGHT_SCALE) -> dict[str, Path]:
+                    device: torch.device | str = "cpu", height_scale: float = DEFAULT_HEIGHT_SCALE,
+                    normal_convention: NormalConvention = DEFAULT_NORMAL_CONVENTION,
+                    exr: bool = False) -> dict[str, Path]:
     """Evaluate `graph` at `res`² (default: its own resolution) and write the material to `output`.
 
-    Files: basecolor/normal/roughness/metallic.png (8-bit), height.png (16-bit), render.png,
-    tiled.png (the render repeated `tile_count`² times), material.mtlx and graph.json (the graph
-    as rendered). `mode` switches every generator node to "real" or "proxy" first. Returns
-    {file name: final path}.
+    Files: basecolor/roughness/metallic.png (8-bit), normal.png and height.png (16-bit), with
+    normal.png in `normal_convention` whatever the graph's own; render.png; tiled.png (the render
+    repeated `tile_count`² times); material.mtlx; material.gltf (a plane tiled `tile_count` times)
+    with orm.png (and normal_opengl.png when normal.png is DirectX); graph.json (the graph as
+    rendered); with `exr`, float32 EXR copies of the data maps. `mode` switches every generator
+    node to "real" or "proxy" first. Returns {file name: final path}.
     """
     res = check_resolution(res if res is not None else graph.resolution)
     if isinstance(tile_count, bool) or not isinstance(tile_count, int) or not 1 <= tile_count <= 16:
         raise ParamError(f"tile count must be an integer in [1, 16], got {tile_count!r}")
+    convert_normal(np.zeros((1, 1, 3), np.float32), graph.normal_convention, normal_convention)  # checks both
+    if exr:
+        require_openexr()                           # a missing package fails before the evaluation
     if mode is not None:
         graph = graph.copy()
         graph.set_all_modes(mode)
@@ -56,7 +80,9 @@ def export_material(graph: Graph, output: str | os.PathLike, res: int | None = N
         rendered = render_maps(maps, graph.normal_convention)
     images = {name: _to_numpy(img) for name, img in maps.items()}
     images["render"] = _to_numpy(rendered)
-    return _publish(Path(output), lambda staging: _write_all(staging, graph, images, tile_count, height_scale))
+    images["normal"] = convert_normal(images["normal"], graph.normal_convention, normal_convention)
+    return _publish(Path(output), lambda staging: _write_all(staging, graph, images, tile_count, height_scale,
+                                                             normal_convention, exr))
 
 
 def _to_numpy(img: torch.Tensor) -> np.ndarray:
@@ -66,24 +92,37 @@ def _to_numpy(img: torch.Tensor) -> np.ndarray:
 
 
 def _write_all(folder: Path, graph: Graph, images: Mapping[str, np.ndarray], tile_count: int,
-               height_scale: float) -> None:
+               height_scale: float, normal_convention: NormalConvention, exr: bool) -> None:
     for name, bits in MAP_BITS.items():
         save_png(folder / f"{name}.png", images[name], bits=bits)
+    if exr:
+        for name in EXR_MAPS:
+            save_exr(folder / f"{name}.exr", images[name])
     save_png(folder / "render.png", images["render"])
     save_png(folder / "tiled.png", tile(images["render"], tile_count))
-    atomic_write_bytes(folder / "material.mtlx", materialx_document(graph.normal_convention, height_scale,
-                                                                    name=_xml_name(graph.name)))
+    name = xml_name(graph.name)
+    atomic_write_bytes(folder / "material.mtlx", materialx_document(normal_convention, height_scale, name=name))
+    save_png(folder / ORM_NAME, orm_image(images["roughness"], images["metallic"]))
+    gltf_normal = "normal.png"
+    if normal_convention != "opengl":
+        gltf_normal = GLTF_NORMAL_NAME
+        save_png(folder / gltf_normal, convert_normal(images["normal"], normal_convention, "opengl"), bits=16)
+    textures = {"basecolor": "basecolor.png", "orm": ORM_NAME, "normal": gltf_normal}
+    atomic_write_bytes(folder / GLTF_NAME, gltf_document(name, tile_count, textures))
     save_graph(graph, folder / "graph.json")
 
 
-def _publish(output: Path, write) -> dict[str, Path]:
+def _publish(output: Path, write: Callable[[Path], None]) -> dict[str, Path]:
     """Run `write(staging)` in a hidden folder beside `output`, then move its files into place."""
     if output.exists() and not output.is_dir():
         raise DiffproxyError(f"output '{output}' exists and is not a folder")
     parent = ensure_writable_dir(output.absolute().parent)
+    remove_stale_staging(parent, output.name)
     staging = Path(tempfile.mkdtemp(dir=parent, prefix=f".{output.name}.", suffix=".partial"))
     try:
+        (staging / STAGING_OWNER).write_text(_owner(os.getpid()))
         write(staging)
+        (staging / STAGING_OWNER).unlink()
         names = sorted(p.name for p in staging.iterdir())
         if output.is_dir() and not any(output.iterdir()):
             output.rmdir()
@@ -99,52 +138,32 @@ def _publish(output: Path, write) -> dict[str, Path]:
     return {name: output / name for name in names}
 
 
-def _xml_name(text: str) -> str:
-    """A valid MaterialX element name from a free-form title."""
-    name = "".join(c if c.isalnum() or c == "_" else "_" for c in Path(text).stem) or "material"
-    return f"M_{name}"
+def _owner(pid: int) -> str:
+    return f"{socket.gethostname()} {pid}\n"
 
 
-def materialx_document(normal_convention: str = "directx", height_scale: float = DEFAULT_HEIGHT_SCALE,
-                       name: str = "material") -> bytes:
-    """A MaterialX document: standard_surface fed by image nodes reading the exported PNGs.
+def remove_stale_staging(parent: Path, name: str) -> list[Path]:
+    """Remove the staging folders `.{name}.*.partial` in `parent` whose writer, recorded in the
+    folder's owner file, was a process on this machine that no longer runs. Folders without that
+    file, or of a live or remote process, are left alone. Returns what was removed."""
+    removed = []
+    for folder in parent.glob(f".{name}.*.partial"):
+        try:
+            host, pid = (folder / STAGING_OWNER).read_text().split()
+            dead = host == socket.gethostname() and not _alive(int(pid))
+        except (OSError, ValueError):
+            continue
+        if dead and folder.is_dir() and not folder.is_symlink():
+            shutil.rmtree(folder, ignore_errors=True)
+            removed.append(folder)
+    return removed
 
-    MaterialX normal maps are tangent-space with +Y up (the OpenGL convention), so a DirectX map is
-    read through 1 − g before the `normalmap` node. Roughness maps directly to specular_roughness:
-    both square it into the GGX α. Height drives a displacement shader scaled by `height_scale`.
-    """
-    root = ET.Element("materialx", version=MATERIALX_VERSION)
 
-    def node(category: str, node_name: str, out_type: str, **inputs: tuple[str, str, str]) -> None:
-        el = ET.SubElement(root, category, name=node_name, type=out_type)
-        for input_name, (kind, attr, value) in inputs.items():
-            extra = {"colorspace": "srgb_texture"} if input_name == "file" and out_type == "color3" else {}
-            ET.SubElement(el, "input", name=input_name, type=kind, **{attr: value}, **extra)
-
-    def image(map_name: str, out_type: str) -> str:
-        node("image", f"{map_name}_image", out_type, file=("filename", "value", f"{map_name}.png"),
-             uaddressmode=("string", "value", "periodic"), vaddressmode=("string", "value", "periodic"))
-        return f"{map_name}_image"
-
-    image("basecolor", "color3")
-    image("roughness", "float")
-    image("metallic", "float")
-    normal = image("normal", "vector3")
-    if normal_convention == "directx":
-        node("multiply", "normal_flip_y", "vector3", in1=("vector3", "nodename", normal),
-             in2=("vector3", "value", "1, -1, 1"))
-        node("add", "normal_opengl", "vector3", in1=("vector3", "nodename", "normal_flip_y"),
-             in2=("vector3", "value", "0, 1, 0"))
-        normal = "normal_opengl"
-    node("normalmap", "normal_map", "vector3", **{"in": ("vector3", "nodename", normal)})
-    image("height", "float")
-    node("displacement", "height_displacement", "displacementshader",
-         displacement=("float", "nodename", "height_image"), scale=("float", "value", f"{height_scale:g}"))
-    node("standard_surface", "surface", "surfaceshader", base=("float", "value", "1"),
-         base_color=("color3", "nodename", "basecolor_image"),
-         specular_roughness=("float", "nodename", "roughness_image"),
-         metalness=("float", "nodename", "metallic_image"), normal=("vector3", "nodename", "normal_map"))
-    node("surfacematerial", name, "material", surfaceshader=("surfaceshader", "nodename", "surface"),
-         displacementshader=("displacementshader", "nodename", "height_displacement"))
-    ET.indent(root)
-    return b'<?xml version="1.0"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

@@ -1,13 +1,15 @@
-"""Image files and grids: 8/16-bit PNG writing, robust reading, contact sheets.
+"""Image files and grids: 8/16-bit PNG and float EXR writing, robust reading, contact sheets.
 
-Lives at the bottom of the layer stack (numpy + Pillow only) so that datasets, training and
-reports can all write pictures.
+Lives at the bottom of the layer stack (numpy + Pillow; OpenEXR when installed) so that datasets,
+training and reports can all write pictures.
 """
 
 from __future__ import annotations
 
 import os
+import struct
 import tempfile
+import zlib
 from pathlib import Path
 from typing import Sequence
 
@@ -55,25 +57,101 @@ def to_uint(img: np.ndarray, bits: int = 8) -> np.ndarray:
     return np.rint(np.clip(img, 0.0, 1.0) * top).astype(np.uint8 if bits == 8 else np.uint16)
 
 
-def save_png(path: str | os.PathLike, img: np.ndarray, bits: int = 8) -> Path:
-    """Save a [0, 1] gray (H, W) or RGB (H, W, 3) float image as PNG, atomically. 16-bit: gray only."""
-    import io
-
+def _hwc(img: np.ndarray) -> np.ndarray:
+    """(H, W) or (H, W, 3) from (H, W), (H, W, 1), (1|3, H, W) or (H, W, 3)."""
     img = np.asarray(img)
     if img.ndim == 3 and img.shape[0] in (1, 3) and img.shape[-1] not in (1, 3):
         img = np.moveaxis(img, 0, -1)
     if img.ndim == 3 and img.shape[-1] == 1:
         img = img[..., 0]
+    return img
+
+
+def encode_png(img: np.ndarray, bits: int = 8) -> bytes:
+    """PNG bytes of a [0, 1] gray (H, W) or RGB (H, W, 3) float image, 8 or 16 bits per channel."""
+    img = _hwc(img)
+    if img.ndim not in (2, 3) or (img.ndim == 3 and img.shape[-1] != 3):
+        raise ImageError(f"PNG export needs a gray or RGB image, got shape {img.shape}")
     if bits == 16:
-        if img.ndim != 2:
-            raise ImageError("16-bit PNG export supports grayscale images only")
-        pil = Image.fromarray(to_uint(img, 16))
-    else:
-        pil = Image.fromarray(to_uint(img, 8))
+        return _encode_png16(img)
+    import io
+
     buf = io.BytesIO()
-    pil.save(buf, format="PNG")
-    atomic_write_bytes(path, buf.getvalue())
+    Image.fromarray(to_uint(img, 8)).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+_PNG_ROWS_PER_CHUNK = 64
+
+
+def _encode_png16(img: np.ndarray) -> bytes:
+    """A 16-bit gray or RGB PNG (Pillow writes 16-bit gray only), compressed a band of rows at a
+    time so that memory stays small and Ctrl-C is seen between bands."""
+    h, w = img.shape[:2]
+    colour_type = 0 if img.ndim == 2 else 2
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    z = zlib.compressobj(6)
+    idat = []
+    for y in range(0, h, _PNG_ROWS_PER_CHUNK):
+        band = to_uint(img[y:y + _PNG_ROWS_PER_CHUNK], 16).astype(">u2").reshape(-1, w * (1 if img.ndim == 2 else 3))
+        rows = np.concatenate([np.zeros((len(band), 1), np.uint8), band.view(np.uint8)], axis=1)  # filter 0
+        idat.append(z.compress(rows.tobytes()))
+    idat.append(z.flush())
+    header = struct.pack(">IIBBBBB", w, h, 16, colour_type, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", b"".join(idat)) + chunk(b"IEND", b"")
+
+
+def save_png(path: str | os.PathLike, img: np.ndarray, bits: int = 8) -> Path:
+    """Save a [0, 1] gray (H, W) or RGB (H, W, 3) float image as an 8- or 16-bit PNG, atomically."""
+    atomic_write_bytes(path, encode_png(img, bits))
     return Path(path)
+
+
+def save_exr(path: str | os.PathLike, img: np.ndarray) -> Path:
+    """Save a gray (H, W) or RGB (H, W, 3) image as float32 EXR (values kept as they are, not
+    clipped), atomically; needs the optional OpenEXR package."""
+    exr = require_openexr()
+    img = np.ascontiguousarray(_hwc(img), dtype=np.float32)
+    channels = {"Y" if img.ndim == 2 else "RGB": img}
+    path = Path(path)
+    ensure_writable_dir(path.parent)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        with exr.File({"compression": exr.ZIP_COMPRESSION, "type": exr.scanlineimage}, channels) as f:
+            f.write(tmp)
+        os.chmod(tmp, 0o666 & ~_UMASK)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def load_exr(path: str | os.PathLike) -> np.ndarray:
+    """A float32 EXR written by `save_exr`: (H, W) for a Y channel, (H, W, 3) for RGB."""
+    exr = require_openexr()
+    try:
+        with exr.File(str(path)) as f:          # the channels' pixels live only while the file is open
+            channels = {name: np.array(c.pixels, dtype=np.float32) for name, c in f.channels().items()}
+    except Exception as e:  # OpenEXR raises bare Exception/RuntimeError for unreadable files
+        raise ImageError(f"cannot read EXR '{path}': {e}") from None
+    for name in ("RGB", "Y"):
+        if name in channels:
+            return channels[name]
+    raise ImageError(f"EXR '{path}' has neither an RGB nor a Y channel (has {', '.join(channels)})")
+
+
+def require_openexr():
+    try:
+        import OpenEXR
+    except ImportError:
+        raise ImageError("EXR output needs the OpenEXR package: pip install 'diffproxy[export]'") from None
+    return OpenEXR
 
 
 def load_image(path: str | os.PathLike, mode: str = "RGB") -> np.ndarray:

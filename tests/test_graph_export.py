@@ -1,8 +1,15 @@
-"""Export: PNG maps (8/16-bit), render, tiled preview, a MaterialX document that validates, the
-`render` command, and no half-written output on failure."""
+"""Export: PNG maps (8/16-bit), EXR, normal conventions, render, tiled preview, a MaterialX
+document that validates, the `render` command, no half-written output on failure, stale staging
+folders removed."""
 
 import argparse
 import json
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -12,14 +19,21 @@ from PIL import Image
 from diffproxy import export
 from diffproxy.commands import render as render_command
 from diffproxy.errors import DiffproxyError, ParamError, ResolutionError
-from diffproxy.export import export_material, materialx_document
+from diffproxy.export import STAGING_OWNER, convert_normal, export_material, materialx_document, remove_stale_staging
 from diffproxy.graph import load_graph
+from diffproxy.images import load_exr
 from graph_standins import standin_loader
 
 mx = pytest.importorskip("MaterialX")
 
 GRAPH = Path(__file__).resolve().parent.parent / "graphs" / "red_brick.json"
 MAPS = ("basecolor", "normal", "roughness", "metallic", "height")
+WRITTEN = {f"{m}.png" for m in MAPS} | {"render.png", "tiled.png", "orm.png", "material.mtlx", "material.gltf",
+                                       "graph.json"}
+
+
+def png_bit_depth(path: Path) -> int:
+    return (path.read_bytes())[24]                     # IHDR's bit-depth byte
 
 
 def validate_materialx(path: Path) -> "mx.Document":
@@ -36,8 +50,8 @@ def validate_materialx(path: Path) -> "mx.Document":
 def test_export_writes_every_file_at_the_requested_resolution(tmp_path):
     out = tmp_path / "brick"
     files = export_material(load_graph(GRAPH), out, res=32, tile_count=3)
-    assert set(files) == {f"{m}.png" for m in MAPS} | {"render.png", "tiled.png", "material.mtlx", "graph.json"}
-    for name in ("basecolor", "normal", "render"):
+    assert set(files) == WRITTEN
+    for name in ("basecolor", "normal", "render", "orm"):
         with Image.open(out / f"{name}.png") as im:
             assert im.mode == "RGB" and im.size == (32, 32)
     for name in ("roughness", "metallic"):
@@ -45,6 +59,7 @@ def test_export_writes_every_file_at_the_requested_resolution(tmp_path):
             assert im.mode == "L" and im.size == (32, 32)
     with Image.open(out / "height.png") as im:
         assert im.mode.startswith("I") and np.asarray(im).max() > 255          # 16-bit values
+    assert png_bit_depth(out / "normal.png") == 16 and png_bit_depth(out / "height.png") == 16
     with Image.open(out / "tiled.png") as im, Image.open(out / "render.png") as single:
         tiled = np.asarray(im)
         assert tiled.shape == (96, 96, 3)
@@ -122,7 +137,7 @@ def test_render_command_writes_the_folder(tmp_path, capsys):
     render_command.add_arguments(parser)
     args = parser.parse_args([str(GRAPH), "--res", "16", "--tile", "2", "--mode", "real", "-o", str(tmp_path / "o")])
     assert render_command.run(args) == 0
-    assert "wrote 9 files" in capsys.readouterr().out
+    assert f"wrote {len(WRITTEN)} files" in capsys.readouterr().out
     with Image.open(tmp_path / "o" / "tiled.png") as im:
         assert im.size == (32, 32)
     args = parser.parse_args([str(GRAPH), "--device", "abacus", "-o", str(tmp_path / "x")])
@@ -140,3 +155,117 @@ def test_cli_render_and_its_one_line_errors(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "diffproxy render: error:" in err and "node 'a'" in err
     assert not (tmp_path / "d").exists()
+
+
+def test_convert_normal_flips_green_only_between_conventions():
+    n = np.random.default_rng(0).random((4, 5, 3)).astype(np.float32)
+    dx = convert_normal(n, "opengl", "directx")
+    np.testing.assert_allclose(dx[..., 1], 1.0 - n[..., 1])
+    np.testing.assert_array_equal(dx[..., [0, 2]], n[..., [0, 2]])
+    np.testing.assert_allclose(convert_normal(dx, "directx", "opengl"), n, atol=1e-7)
+    assert convert_normal(n, "directx", "directx") is n
+    with pytest.raises(ParamError, match="'sideways'"):
+        convert_normal(n, "opengl", "sideways")
+
+
+def decoded_normal(path: Path) -> np.ndarray:
+    """A 16-bit RGB PNG's high bytes as [0, 1] floats (Pillow reads 48-bit PNG as 8-bit RGB)."""
+    with Image.open(path) as im:
+        return np.asarray(im, dtype=np.float32) / 255.0
+
+
+def test_normal_png_is_written_in_the_requested_convention(tmp_path):
+    graph = load_graph(GRAPH)
+    assert graph.normal_convention == "directx"
+    export_material(graph, tmp_path / "gl", res=16)                      # default: OpenGL
+    export_material(graph, tmp_path / "dx", res=16, normal_convention="directx")
+    gl, dx = decoded_normal(tmp_path / "gl" / "normal.png"), decoded_normal(tmp_path / "dx" / "normal.png")
+    assert np.abs(gl[..., 1] - 0.5).max() > 0.01                          # the bricks' bevels tilt it
+    np.testing.assert_allclose(gl[..., 1], 1.0 - dx[..., 1], atol=1.5 / 255)
+    np.testing.assert_array_equal(gl[..., [0, 2]], dx[..., [0, 2]])
+    np.testing.assert_array_equal(decoded_normal(tmp_path / "dx" / "normal_opengl.png"), gl)
+    assert not (tmp_path / "gl" / "normal_opengl.png").exists()
+    np.testing.assert_array_equal(np.asarray(Image.open(tmp_path / "gl" / "render.png")),
+                                  np.asarray(Image.open(tmp_path / "dx" / "render.png")))   # same look
+
+
+def test_exr_maps_round_trip_the_float_values(tmp_path):
+    pytest.importorskip("OpenEXR")
+    files = export_material(load_graph(GRAPH), tmp_path / "e", res=16, exr=True)
+    assert {"height.exr", "normal.exr", "roughness.exr", "metallic.exr"} <= set(files)
+    height, normal = load_exr(tmp_path / "e" / "height.exr"), load_exr(tmp_path / "e" / "normal.exr")
+    assert height.dtype == np.float32 and height.shape == (16, 16) and normal.shape == (16, 16, 3)
+    with Image.open(tmp_path / "e" / "height.png") as im:
+        np.testing.assert_allclose(height, np.asarray(im, dtype=np.float64) / 65535, atol=0.5 / 65535 + 1e-7)
+    np.testing.assert_allclose(normal, decoded_normal(tmp_path / "e" / "normal.png"), atol=1 / 255 + 1e-6)
+
+
+def test_exr_without_openexr_is_one_clear_error(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "OpenEXR", None)                  # import fails as if absent
+    with pytest.raises(DiffproxyError, match=r"needs the OpenEXR package: pip install 'diffproxy\[export\]'"):
+        export_material(load_graph(GRAPH), tmp_path / "e", res=16, exr=True)
+    assert not (tmp_path / "e").exists()
+
+
+def test_stale_staging_of_a_dead_process_is_removed_and_others_are_kept(tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    host = os.uname().nodename
+    stale, live, unmarked, other = (tmp_path / f".out.{k}.partial" for k in ("a1", "b2", "c3", "d4"))
+    for folder, owner in ((stale, f"{host} {dead.pid}"), (live, f"{host} {os.getpid()}"), (unmarked, None),
+                          (other, f"elsewhere {dead.pid}")):
+        folder.mkdir()
+        (folder / "height.png").write_bytes(b"half")
+        if owner:
+            (folder / STAGING_OWNER).write_text(owner)
+    (tmp_path / ".out.x.partial.keep").mkdir()
+    export_material(load_graph(GRAPH), tmp_path / "out", res=16)
+    assert not stale.exists()
+    assert live.is_dir() and unmarked.is_dir() and other.is_dir() and (tmp_path / ".out.x.partial.keep").is_dir()
+    assert remove_stale_staging(tmp_path, "out") == []
+
+
+def test_a_staging_folder_left_by_sigkill_is_removed_by_the_next_export(tmp_path):
+    code = ("import os, signal, diffproxy.export as e\n"
+            "from diffproxy.graph import load_graph\n"
+            "def killed(*a, **k): os.kill(os.getpid(), signal.SIGKILL)\n"
+            "e.materialx_document = killed\n"
+            f"e.export_material(load_graph({str(GRAPH)!r}), {str(tmp_path / 'out')!r}, res=16)\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, env=_env())
+    assert proc.returncode == -signal.SIGKILL
+    assert len(list(tmp_path.glob(".out.*.partial"))) == 1
+    export_material(load_graph(GRAPH), tmp_path / "out", res=16)
+    assert list(tmp_path.glob(".out.*.partial")) == [] and (tmp_path / "out" / "material.gltf").is_file()
+
+
+def _env() -> dict[str, str]:
+    return {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(GRAPH.parent.parent)}
+
+
+def test_ctrl_c_during_a_large_export_is_answered_within_two_seconds(tmp_path):
+    """SIGINT while big maps are being encoded: the command answers with its one line at once and
+    leaves no staging folder. (The process's exit after that line is torch's own teardown.)"""
+    graph = tmp_path / "stripes.json"
+    graph.write_text('{"resolution": 64, "nodes": {"s": {"type": "stripes", "mode": "real"}},'
+                     ' "outputs": {"height": "s", "basecolor": "s", "roughness": "s"}}')
+    code = ("import sys, diffproxy.images as i\n"
+            "encode = i.encode_png\n"
+            "def announced(*a, **k):\n"
+            "    print('encoding', flush=True); return encode(*a, **k)\n"
+            "i.encode_png = announced\n"
+            "from diffproxy import cli\n"
+            f"sys.exit(cli.main(['render', {str(graph)!r}, '--res', '1024', '-o', {str(tmp_path / 'big')!r}]))\n")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=_env())
+    try:
+        assert proc.stdout.readline() == "encoding\n"
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        ready, _, _ = select.select([proc.stderr], [], [], 10)
+        answered = time.monotonic() - sent
+        assert ready and proc.stderr.readline() == "diffproxy render: interrupted\n"
+        assert proc.wait(timeout=30) == 130 and proc.stderr.read() == ""
+    finally:
+        proc.kill()
+    assert answered < 2.0, f"took {answered:.1f} s to answer"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["stripes.json"]
