@@ -24,8 +24,8 @@ from .generators import check_resolution
 from .gltf import GLTF_NAME, GLTF_NORMAL_NAME, ORM_NAME, gltf_document, orm_image
 from .graph import Evaluator, Graph, ProxyLoader, save_graph
 from .images import atomic_write_bytes, ensure_writable_dir, require_openexr, save_exr, save_png, tile
-from .mtlx import DEFAULT_HEIGHT_SCALE, NormalConvention, materialx_document, xml_name
-from .render import CONVENTIONS, render_svbrdf
+from .mtlx import DEFAULT_HEIGHT_SCALE, materialx_document, xml_name
+from .render import CONVENTIONS, NormalConvention, render_svbrdf
 
 MAP_BITS = {"basecolor": 8, "normal": 16, "roughness": 8, "metallic": 8, "height": 16}
 EXR_MAPS = ("normal", "roughness", "metallic", "height")   # the linear data maps; base colour is sRGB

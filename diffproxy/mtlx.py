@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import functools
 from pathlib import Path
-from typing import Literal
 
 from .errors import DiffproxyError
+from .render import NormalConvention
 
-NormalConvention = Literal["opengl", "directx"]
 DEFAULT_HEIGHT_SCALE = 0.02
 
 

@@ -10,6 +10,7 @@ term saturates.
 from __future__ import annotations
 
 import math
+from typing import Literal, get_args
 
 import torch
 from torch import Tensor
@@ -20,7 +21,8 @@ GAMMA = 2.2
 DIELECTRIC_F0 = 0.04
 MIN_ALPHA = 1e-3  # GGX with α = 0 is a delta; this keeps D and its gradient finite
 OUTPUT_EPS = 1e-6
-CONVENTIONS = ("directx", "opengl")
+NormalConvention = Literal["directx", "opengl"]   # the sign of a normal map's green channel (Y)
+CONVENTIONS: tuple[NormalConvention, ...] = get_args(NormalConvention)
 
 
 def _check(name: str, img: Tensor, channels: tuple[int, ...], ref: Tensor | None) -> None:

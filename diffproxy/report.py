@@ -1,22 +1,36 @@
-"""Self-contained HTML reports: images, loss curves and parameter tables, side by side."""
+"""Self-contained HTML reports: images, loss curves, parameter tables and links, in one file.
+
+Every figure is embedded as a data: URI, so `report.html` can be mailed or attached on its own;
+each image also links to its file beside the report. Small renders (64² under the `quick`
+preset) are enlarged by a whole factor with `image-rendering: pixelated`, so their pixels stay
+sharp instead of being blurred by the browser's smooth scaling.
+"""
 
 from __future__ import annotations
 
+import base64
 import html
 import io
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
+from PIL import Image, UnidentifiedImageError
+
 from .images import atomic_write_bytes
+
+FIGURE_PX = 256       # the size a figure is shown at (at least), CSS pixels
+WIDE_FIGURE_PX = 512  # the same for wide figures (tiled previews)
 
 
 @dataclass
 class Figure:
-    """One captioned image; `path` is relative to the report's folder."""
+    """One captioned image; `path` is relative to the report's folder. `wide` ones are shown larger."""
 
     path: str
     caption: str
+    wide: bool = False
 
 
 @dataclass
@@ -27,12 +41,24 @@ class Table:
 
 
 @dataclass
+class GroupedTable:
+    """A table whose rows come in titled groups (a material graph's parameters, node by node);
+    each row is (cells, highlighted)."""
+
+    title: str
+    header: Sequence[str]
+    groups: Sequence[tuple[str, Sequence[tuple[Sequence[object], bool]]]]
+
+
+@dataclass
 class Report:
     title: str
     summary: dict[str, object] = field(default_factory=dict)
     figure_rows: list[tuple[str, list[Figure]]] = field(default_factory=list)
-    tables: list[Table] = field(default_factory=list)
+    tables: list[Table | GroupedTable] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    links: list[tuple[str, str]] = field(default_factory=list)   # (label, path relative to the report)
+    warning: str | None = None                                    # shown in a box above everything
 
 
 def plot_curves(path: Path, curves: dict[str, Sequence[tuple[float, float]]], xlabel: str = "step",
@@ -68,34 +94,80 @@ def _fmt(v: object) -> str:
     return html.escape(str(v))
 
 
-def render_html(report: Report) -> str:
-    parts = [
-        "<!doctype html><html><head><meta charset='utf-8'>",
-        f"<title>{html.escape(report.title)}</title><style>",
-        "body{font-family:system-ui,sans-serif;margin:24px;background:#fafafa;color:#222}",
-        "figure{display:inline-block;margin:6px;text-align:center}figure img{width:192px;height:192px;"
-        "image-rendering:auto;border:1px solid #ccc;background:#fff}figure.wide img{width:auto;height:auto;max-width:720px}",
-        "figcaption{font-size:12px;color:#555}table{border-collapse:collapse;margin:8px 0;font-size:13px}",
-        "td,th{border:1px solid #ddd;padding:3px 8px;text-align:right}th{background:#eee}",
-        "td:first-child,th:first-child{text-align:left}h2{margin-top:28px}",
-        "</style></head><body>",
-        f"<h1>{html.escape(report.title)}</h1>",
-    ]
+def display_size(width: int, height: int, target: int) -> tuple[int, int, bool]:
+    """(width, height, pixelated) to show an image at: a whole-number enlargement to at least
+    `target` px on its longer side when smaller (pixelated, so no blur), else its own size."""
+    scale = max(1, math.ceil(target / max(width, height, 1)))
+    return width * scale, height * scale, scale > 1
+
+
+def _figure_html(folder: Path, figure: Figure) -> str:
+    src = html.escape(figure.path, quote=True)
+    caption = f"<figcaption>{html.escape(figure.caption)}</figcaption>"
+    try:
+        data = (folder / figure.path).read_bytes()
+        with Image.open(io.BytesIO(data)) as im:
+            natural, kind = im.size, (im.format or "png").lower()
+    except (OSError, UnidentifiedImageError):
+        return f"<figure class='missing'><div>missing: {src}</div>{caption}</figure>"
+    w, h, pixelated = display_size(*natural, WIDE_FIGURE_PX if figure.wide else FIGURE_PX)
+    uri = f"data:image/{kind};base64,{base64.b64encode(data).decode('ascii')}"
+    cls = " class='pixelated'" if pixelated else ""
+    return (f"<figure><a href='{src}'><img{cls} src='{uri}' width='{w}' height='{h}' "
+            f"alt='{html.escape(figure.caption, quote=True)}' title='{src} ({natural[0]}×{natural[1]})'></a>"
+            f"{caption}</figure>")
+
+
+def _table_html(table: Table | GroupedTable) -> list[str]:
+    head = "".join(f"<th>{html.escape(str(h))}</th>" for h in table.header)
+    parts = [f"<h2>{html.escape(table.title)}</h2><table><tr>{head}</tr>"]
+    if isinstance(table, GroupedTable):
+        for group, rows in table.groups:
+            parts.append(f"<tr class='group'><th colspan='{len(table.header)}'>{html.escape(group)}</th></tr>")
+            parts.extend(f"<tr{' class=changed' if highlighted else ''}>" + "".join(f"<td>{_fmt(c)}</td>" for c in cells)
+                         + "</tr>" for cells, highlighted in rows)
+    else:
+        parts.extend("<tr>" + "".join(f"<td>{_fmt(c)}</td>" for c in row) + "</tr>" for row in table.rows)
+    parts.append("</table>")
+    return parts
+
+
+STYLE = (
+    "body{font-family:system-ui,sans-serif;margin:24px;background:#fafafa;color:#222;max-width:1400px}"
+    "figure{display:inline-block;margin:6px;text-align:center;vertical-align:top}"
+    "figure img{border:1px solid #ccc;background:#fff;max-width:100%;height:auto}"
+    "img.pixelated{image-rendering:pixelated;image-rendering:crisp-edges}"
+    "figure.missing div{width:192px;height:96px;border:1px dashed #c33;color:#c33;font-size:12px}"
+    "figcaption{font-size:12px;color:#555;max-width:260px;margin:auto}"
+    "table{border-collapse:collapse;margin:8px 0;font-size:13px}"
+    "td,th{border:1px solid #ddd;padding:3px 8px;text-align:right}th{background:#eee}"
+    "td:first-child,th:first-child{text-align:left}tr.group th{text-align:left;background:#dde6f0}"
+    "tr.changed td{background:#fff6d6;font-weight:600}h2{margin-top:28px}"
+    ".warning{border:2px solid #d08000;background:#fff3dc;padding:10px 14px;margin:12px 0;max-width:900px}"
+    "ul.links{padding-left:18px}ul.links li{display:inline-block;margin-right:18px}"
+)
+
+
+def render_html(report: Report, folder: Path) -> str:
+    """The report as one HTML document; figures are read from (and link into) `folder`."""
+    parts = ["<!doctype html><html><head><meta charset='utf-8'>",
+             f"<title>{html.escape(report.title)}</title><style>{STYLE}</style></head><body>",
+             f"<h1>{html.escape(report.title)}</h1>"]
+    if report.warning:
+        parts.append(f"<p class='warning'><strong>Note:</strong> {html.escape(report.warning)}</p>")
+    if report.links:
+        parts.append("<ul class='links'>" + "".join(
+            f"<li><a href='{html.escape(path, quote=True)}'>{html.escape(label)}</a></li>"
+            for label, path in report.links) + "</ul>")
     if report.summary:
         parts.append("<table>" + "".join(f"<tr><th>{html.escape(k)}</th><td>{_fmt(v)}</td></tr>"
                                          for k, v in report.summary.items()) + "</table>")
     for title, figs in report.figure_rows:
         parts.append(f"<h2>{html.escape(title)}</h2><div>")
-        for f in figs:
-            cls = " class='wide'" if "curve" in f.path or "tiled" in f.path else ""
-            parts.append(f"<figure{cls}><img src='{html.escape(f.path)}' alt='{html.escape(f.caption)}'>"
-                         f"<figcaption>{html.escape(f.caption)}</figcaption></figure>")
+        parts.extend(_figure_html(folder, f) for f in figs)
         parts.append("</div>")
     for t in report.tables:
-        parts.append(f"<h2>{html.escape(t.title)}</h2><table><tr>" +
-                     "".join(f"<th>{html.escape(str(h))}</th>" for h in t.header) + "</tr>")
-        parts.extend("<tr>" + "".join(f"<td>{_fmt(c)}</td>" for c in row) + "</tr>" for row in t.rows)
-        parts.append("</table>")
+        parts.extend(_table_html(t))
     if report.notes:
         parts.append("<h2>Notes</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in report.notes) + "</ul>")
     parts.append("</body></html>")
@@ -103,7 +175,7 @@ def render_html(report: Report) -> str:
 
 
 def write_report(path: str | Path, report: Report) -> Path:
-    """Write the report atomically; images are referenced relative to its folder."""
+    """Write the report atomically, its figures (files beside it) embedded."""
     path = Path(path)
-    atomic_write_bytes(path, render_html(report).encode("utf-8"))
+    atomic_write_bytes(path, render_html(report, path.parent).encode("utf-8"))
     return path

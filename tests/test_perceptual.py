@@ -1,6 +1,7 @@
 """Perceptual module: weight loading and its errors, the offline fallbacks, Gram, and the losses."""
 
 import argparse
+import warnings
 
 import pytest
 import torch
@@ -8,7 +9,7 @@ from safetensors.torch import save_file
 
 from diffproxy import perceptual
 from diffproxy.errors import CheckpointError, ImageError, ParamError
-from diffproxy.perceptual import (FALLBACK, REQUIRED_LAYERS, PerceptualLoss, build_fallback, gram, load_backbone,
+from diffproxy.perceptual import (FALLBACK, REQUIRED_LAYERS, PerceptualLoss, build_fallback, gram, is_fallback, load_backbone,
                                   vgg19_features)
 from diffproxy.perceptual import weights as weights_module
 
@@ -110,10 +111,13 @@ def test_unreadable_foreign_or_absent_files_are_checkpoint_errors(tmp_path, monk
         load_backbone("auto")
 
 
-def test_offline_auto_falls_back_and_imagenet_by_name_fails(no_weights_anywhere):
-    with pytest.warns(UserWarning, match=FALLBACK):
+def test_offline_auto_falls_back_with_one_stderr_line_and_imagenet_by_name_fails(no_weights_anywhere, capsys):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                     # a note on stderr, not a Python warning
         backbone = load_backbone("auto")
-    assert backbone.name == FALLBACK
+    assert backbone.name == FALLBACK and is_fallback(FALLBACK) and not is_fallback("vgg19-imagenet")
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("diffproxy: note: ") and f"'{FALLBACK}'" in err
     with pytest.raises(CheckpointError, match="DIFFPROXY_VGG19_WEIGHTS"):
         load_backbone("vgg19-imagenet")
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from .render import add_normal_convention
+
 NAME = "optimize"
 HELP = "optimise a material graph's parameters to match a target (photo or SVBRDF map folder)"
 
@@ -20,6 +22,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--time-budget", type=float, default=None, help="seconds, for --method cmaes")
     p.add_argument("--no-polish", action="store_true",
                    help="ours without the polish between Stages II and III (the paper's stages alone)")
+    add_normal_convention(p)
     p.add_argument("--resume", action="store_true", help="continue the run held in the output folder")
     p.add_argument("--force", action="store_true", help="discard the run held in the output folder")
 
@@ -34,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
         preset = dataclasses.replace(preset, polish_radius=0)
     result = optimize(args.graph, args.target, preset=preset, method=args.method, out_dir=args.output,
                       seed=args.seed, device=args.device, resume=args.resume, force=args.force,
-                      time_budget=args.time_budget)
+                      time_budget=args.time_budget, normal_convention=args.normal_convention)
     print(f"{result.method}: feature {result.initial_loss['feature']:.4f} → {result.final_loss['feature']:.4f}, "
           f"style {result.initial_loss['style']:.4f} → {result.final_loss['style']:.4f} "
           f"in {result.seconds:.0f} s (backbone {result.backbone})")

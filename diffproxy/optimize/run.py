@@ -12,8 +12,10 @@ from typing import Any
 import torch
 
 from ..errors import DiffproxyError
+from ..export import DEFAULT_NORMAL_CONVENTION
 from ..graph import Graph, ProxyLoader, load_graph
 from ..perceptual import Backbone, load_backbone
+from ..render import NormalConvention
 from .methods import METHODS
 from .outputs import write_outputs
 from .presets import OptimizePreset, get_preset
@@ -48,13 +50,15 @@ def _params(graph: Graph) -> dict[str, dict[str, Any]]:
 def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | OptimizePreset = "fast",
         method: str = "ours", out_dir: str | Path | None = None, seed: int = 0, device: str = "cpu",
         resume: bool = False, force: bool = False, progress: bool = True, backbone: Backbone | None = None,
-        time_budget: float | None = None, proxy_loader: ProxyLoader | None = None) -> OptimizeResult:
+        time_budget: float | None = None, proxy_loader: ProxyLoader | None = None,
+        normal_convention: NormalConvention = DEFAULT_NORMAL_CONVENTION) -> OptimizeResult:
     """Optimise `graph` so its render matches `target` and return the result.
 
     `method`: "ours" (the paper's three stages), "match" (filters only), "cmaes" (gradient-free,
     real generators, `time_budget` seconds) or "grid" (coordinate-descent grid search). With
     `out_dir` every stage is checkpointed there, the run can be resumed, and the folder receives
-    the optimised graph, maps, renders, loss history, timings and `report.html`.
+    the optimised graph, maps (normal.png in `normal_convention`), renders, loss history, timings
+    and `report.html`.
     """
     if method not in METHODS:
         raise DiffproxyError(f"unknown method '{method}' (known: {', '.join(METHODS)})")
@@ -100,7 +104,7 @@ def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | Op
                             Path(folder) if out_dir is not None else None, status, target.notices)
     rundir.set(status=status)
     if out_dir is not None:
-        write_outputs(result, problem, target, initial_graph, renders)
+        write_outputs(result, problem, target, initial_graph, renders, normal_convention)
     else:
         shutil.rmtree(folder, ignore_errors=True)   # checkpoints of a folder-less run are not kept
     if status == "interrupted":

@@ -11,7 +11,7 @@ from .calibration import LayerScales, calibration_images
 from .fallback import FALLBACK, build_fallback, random_vgg19
 from .gabor import GaborPyramid
 from .gram import gram
-from .load import load_backbone
+from .load import fallback_note, is_fallback, load_backbone
 from .losses import FEATURE_LAYERS, STYLE_LAYERS, PerceptualFeatures, PerceptualLoss
 from .vgg19 import LAYER_INDEX, VGG19Backbone, vgg19_features
 from .weights import ENV_VAR, IMAGENET_URL, hub_cache_path, read_state_dict, vgg19_trunk_state
@@ -19,6 +19,6 @@ from .weights import ENV_VAR, IMAGENET_URL, hub_cache_path, read_state_dict, vgg
 __all__ = [
     "Backbone", "ENV_VAR", "FALLBACK", "FEATURE_LAYERS", "GaborPyramid", "IMAGENET_MEAN", "IMAGENET_STD",
     "IMAGENET_URL", "LAYER_INDEX", "LayerScales", "PerceptualFeatures", "PerceptualLoss", "REQUIRED_LAYERS",
-    "STYLE_LAYERS", "VGG19Backbone", "build_fallback", "calibration_images", "gram", "hub_cache_path",
+    "STYLE_LAYERS", "VGG19Backbone", "build_fallback", "calibration_images", "fallback_note", "gram", "is_fallback", "hub_cache_path",
     "load_backbone", "random_vgg19", "read_state_dict", "vgg19_features", "vgg19_trunk_state",
 ]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-import warnings
+import sys
 
 import torch
 
@@ -14,6 +14,18 @@ from .vgg19 import VGG19Backbone
 from .weights import ENV_VAR, download_weights, hub_cache_path, locate_weights, read_state_dict, vgg19_trunk_state
 
 IMAGENET_POOLING = {"vgg19-imagenet": "max", "vgg19-imagenet-avgpool": "avg"}
+
+
+def is_fallback(name: str) -> bool:
+    """Whether the backbone called `name` is an offline fallback rather than the ImageNet VGG19."""
+    return name not in IMAGENET_POOLING
+
+
+def fallback_note(name: str) -> str:
+    """The one sentence reports and the command line show when a fallback backbone was used."""
+    return (f"the perceptual losses used '{name}', an offline fallback backbone, not the paper's ImageNet "
+            f"VGG19 (its weights vgg19-dcbb9e9d.pth were not found: set ${ENV_VAR}); its losses are not "
+            f"comparable with ImageNet-VGG runs (docs/perceptual_fallback.md)")
 
 
 def _imagenet_state(weights: str | os.PathLike | None) -> tuple[dict, str] | None:
@@ -53,8 +65,7 @@ def load_backbone(name: str = "auto", weights: str | os.PathLike | None = None,
             raise CheckpointError(
                 f"no VGG19 ImageNet weights for '{name}': pass weights=PATH, set ${ENV_VAR}, or put "
                 f"vgg19-dcbb9e9d.pth in {hub_cache_path().parent} (downloading it failed: offline?)")
-        warnings.warn(f"VGG19 ImageNet weights not found and not downloadable: using the offline "
-                      f"fallback backbone '{FALLBACK}'", stacklevel=2)
+        print(f"diffproxy: note: {fallback_note(FALLBACK)}", file=sys.stderr)
         return build_fallback(FALLBACK).to(device)
     if weights is not None:
         raise ParamError(f"a weights file applies to 'auto' and {sorted(IMAGENET_POOLING)} only, not to '{name}'")

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import os
 import socket
+import sys
 import threading
-import warnings
 from pathlib import Path
 from typing import Mapping
 from urllib.parse import urlparse
@@ -83,7 +83,7 @@ def download_weights(url: str = IMAGENET_URL) -> dict[str, Tensor] | None:
     try:
         return torch.hub.load_state_dict_from_url(url, progress=False, check_hash=True, weights_only=True)
     except Exception as e:  # network, hash or disk failure: the caller falls back
-        warnings.warn(f"downloading VGG19 weights from {url} failed: {e}", stacklevel=2)
+        print(f"diffproxy: note: downloading VGG19 weights from {url} failed: {e}", file=sys.stderr)
         return None
 
 
