@@ -73,11 +73,11 @@ def materialx_document(normal_convention: NormalConvention = "opengl", height_sc
     connect(material, "surfaceshader", surface)
     connect(material, "displacementshader", displacement)
 
-    _validate(doc)
+    validate_document(doc)
     return mx.writeToXmlString(doc).encode("utf-8")
 
 
-def _validate(doc) -> None:
+def validate_document(doc) -> None:
     """Validate `doc` with the standard node definitions imported (then drop them again)."""
     import MaterialX as mx
 

@@ -91,6 +91,8 @@ def plot_curves(path: Path, curves: dict[str, Sequence[tuple[float, float]]], xl
 def _fmt(v: object) -> str:
     if isinstance(v, float):
         return f"{v:.4g}"
+    if isinstance(v, (list, tuple)):
+        return "(" + ", ".join(_fmt(x) for x in v) + ")"
     return html.escape(str(v))
 
 

@@ -269,3 +269,23 @@ def test_ctrl_c_during_a_large_export_is_answered_within_two_seconds(tmp_path):
         proc.kill()
     assert answered < 2.0, f"took {answered:.1f} s to answer"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["stripes.json"]
+
+
+def test_materialx_that_does_not_validate_is_refused():
+    from diffproxy.mtlx import validate_document
+    doc = mx.createDocument()
+    surface = doc.addNode("standard_surface", "surface", "surfaceshader")
+    surface.addInput("base_color", "color3").setNodeName("no_such_node")
+    with pytest.raises(DiffproxyError, match="does not validate"):
+        validate_document(doc)
+
+
+def test_render_command_options_for_convention_and_exr(tmp_path):
+    parser = argparse.ArgumentParser()
+    render_command.add_arguments(parser)
+    args = parser.parse_args([str(GRAPH), "-o", str(tmp_path)])
+    assert args.normal_convention == "opengl" and args.exr is False
+    args = parser.parse_args([str(GRAPH), "-o", str(tmp_path), "--normal-convention", "directx", "--exr"])
+    assert args.normal_convention == "directx" and args.exr is True
+    with pytest.raises(SystemExit):
+        parser.parse_args([str(GRAPH), "-o", str(tmp_path), "--normal-convention", "vulkan"])

@@ -60,6 +60,11 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     assert reloaded.params("bricks") == r.graph.params("bricks")
     html = (out / "report.html").read_text()
     assert "after Stage II" in html and r.backbone in html
+    assert "src='renders/" not in html and html.count("src='data:image/png;base64,") >= 10  # self-contained
+    for linked in ("graph.json", "material/material.mtlx", "material/material.gltf", "renders/stage2.png"):
+        assert f"href='{linked}'" in html and (out / linked).is_file()
+    assert "<th colspan='3'>bricks (brick)</th>" in html and "class='warning'" in html  # a stand-in backbone
+    assert not (out / "material" / "normal_opengl.png").exists()     # normal.png is OpenGL already
     assert not list(out.glob("checkpoints/*.safetensors"))      # completed stages clean up
 
 
@@ -73,7 +78,8 @@ def test_folder_with_a_run_is_refused_and_resume_skips_done_stages(tmp_path, tar
     assert again.final_params == first.final_params
     with pytest.raises(DiffproxyError, match="different run"):
         run("graphs/red_brick.json", target_png, **{**kw, "method": "grid"}, resume=True)
-    run("graphs/red_brick.json", target_png, **kw, force=True)
+    run("graphs/red_brick.json", target_png, **kw, force=True, normal_convention="directx")
+    assert (out / "material" / "normal_opengl.png").is_file()        # glTF's copy of a DirectX normal.png
 
 
 def test_match_moves_only_filters(target_png, backbone):
@@ -236,7 +242,7 @@ def test_cli_no_polish_turns_the_polish_off(monkeypatch, tmp_path, capsys):
     seen = {}
 
     def fake_run(graph, target, preset, **kw):
-        seen["preset"] = preset
+        seen["preset"], seen["normal_convention"] = preset, kw["normal_convention"]
         raise DiffproxyError("stopped by the test")
 
     monkeypatch.setattr(optimize_pkg, "run", fake_run)
@@ -246,3 +252,6 @@ def test_cli_no_polish_turns_the_polish_off(monkeypatch, tmp_path, capsys):
     assert "stopped by the test" in capsys.readouterr().err
     cli.main(["optimize", "graphs/red_brick.json", "x.png", "-o", str(tmp_path)])
     assert seen["preset"].polish_radius is None   # default: the whole artist range of each count
+    assert seen["normal_convention"] == "opengl"
+    cli.main(["optimize", "graphs/red_brick.json", "x.png", "-o", str(tmp_path), "--normal-convention", "directx"])
+    assert seen["normal_convention"] == "directx"

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..generators.base import MAX_RES
 from ..images import atomic_write_bytes, save_png
+from ..perceptual import fallback_note, is_fallback
 from ..report import Figure, Report, Table, plot_curves, write_report
 
 if TYPE_CHECKING:
@@ -76,8 +77,10 @@ def _report(result: "FitResult", problem: "MaskProblem", summary: dict) -> Repor
         summary={k: summary[k] for k in keys},
         figure_rows=[("Masks", [Figure("target.png", "target"), Figure("mask.png", "fitted (real generator)"),
                                 Figure("overlay.png", "white both, red target only, blue fit only")]),
-                     ("Fitted at 2×", [Figure("mask_2x.png", f"{min(2 * result.res, MAX_RES)}²")]),
-                     ("Loss", [Figure("loss_curve.png", "loss against time")])],
+                     ("Fitted at 2×", [Figure("mask_2x.png", f"{min(2 * result.res, MAX_RES)}²", wide=True)]),
+                     ("Loss", [Figure("loss_curve.png", "loss against time", wide=True)])],
         tables=[Table("Fitted parameters (raw units)", ("parameter", "value", "artist range"), rows)],
         notes=result.notices,
+        links=[("parameters (JSON)", "params.json"), ("fit summary (JSON)", "fit.json"), ("history (CSV)", "history.csv")],
+        warning=fallback_note(result.backbone) if is_fallback(result.backbone) else None,
     )

@@ -14,7 +14,9 @@ import torch
 from ..export import export_material
 from ..graph import Graph, save_graph
 from ..images import atomic_write_bytes, save_png, tile
-from ..report import Figure, Report, Table, plot_curves, write_report
+from ..perceptual import fallback_note, is_fallback
+from ..render import NormalConvention
+from ..report import Figure, GroupedTable, Report, Table, plot_curves, write_report
 
 if TYPE_CHECKING:
     from .problem import Problem
@@ -43,12 +45,12 @@ def _history_rows(result: "OptimizeResult") -> list[dict[str, Any]]:
 
 
 def write_outputs(result: "OptimizeResult", problem: "Problem", target: "Target", initial: Graph,
-                  renders: dict[str, torch.Tensor]) -> None:
+                  renders: dict[str, torch.Tensor], normal_convention: NormalConvention) -> None:
     out = Path(result.out_dir)
     save_graph(result.graph, out / "graph.json")
     save_graph(initial, out / "initial_graph.json")
     export_material(result.graph, out / "material", res=problem.preset.res, tile_count=2, mode="real",
-                    device=problem.device)
+                    device=problem.device, normal_convention=normal_convention)
     save_png(out / "renders" / "target.png", _image(target.image.cpu()))
     with torch.no_grad():
         final = problem.render().cpu()
@@ -77,13 +79,23 @@ def write_outputs(result: "OptimizeResult", problem: "Problem", target: "Target"
     write_report(out / "report.html", _report(result, figures))
 
 
-def _report(result: "OptimizeResult", figures: list[Figure]) -> Report:
-    params = []
+LINKS = (("optimised graph (JSON)", "graph.json"), ("initial graph", "initial_graph.json"),
+         ("MaterialX", "material/material.mtlx"), ("glTF", "material/material.gltf"),
+         ("loss history (CSV)", "loss_history.csv"), ("result (JSON)", "result.json"), ("timings", "timings.json"))
+
+
+def _parameter_groups(result: "OptimizeResult") -> list[tuple[str, list[tuple[tuple[object, ...], bool]]]]:
+    """Every parameter, node by node in graph order: (name, before, after), changed or not."""
+    groups = []
     for nid, before in result.initial_params.items():
         after = result.final_params.get(nid, {})
-        for name, v in before.items():
-            if after.get(name) != v:
-                params.append((nid, name, v, after.get(name)))
+        rows = [((name, v, after.get(name)), after.get(name) != v) for name, v in before.items()]
+        if rows:
+            groups.append((f"{nid} ({result.graph.nodes[nid].type})", rows))
+    return groups
+
+
+def _report(result: "OptimizeResult", figures: list[Figure]) -> Report:
     stage_rows = [(k, s.get("initial_loss", math.nan), s.get("best_loss", math.nan), s.get("steps", ""),
                    s.get("seconds", 0.0), "skipped" if s.get("skipped") else s.get("stopped", ""))
                   for k, s in result.stages.items()]
@@ -94,9 +106,12 @@ def _report(result: "OptimizeResult", figures: list[Figure]) -> Report:
                  "backbone": result.backbone, "wall time (s)": result.seconds,
                  "initial feature / style": f"{result.initial_loss['feature']:.4f} / {result.initial_loss['style']:.4f}",
                  "final feature / style": f"{result.final_loss['feature']:.4f} / {result.final_loss['style']:.4f}"},
-        figure_rows=[("Renders", figures), ("Final, tiled 2×2", [Figure("renders/final_tiled.png", "2×2")]),
-                     ("Final maps", maps), ("Loss curves", [Figure("loss_curves.png", "stage losses")])],
+        figure_rows=[("Renders", figures), ("Final, tiled 2×2", [Figure("renders/final_tiled.png", "2×2", wide=True)]),
+                     ("Final maps", maps), ("Loss curves", [Figure("loss_curves.png", "stage losses", wide=True)])],
         tables=[Table("Stages", ("stage", "initial loss", "best loss", "steps", "seconds", "note"), stage_rows),
-                Table("Parameters changed", ("node", "parameter", "before", "after"), params)],
+                GroupedTable("Parameters before and after (changed ones highlighted)", ("parameter", "before", "after"),
+                             _parameter_groups(result))],
         notes=result.notices,
+        links=list(LINKS),
+        warning=fallback_note(result.backbone) if is_fallback(result.backbone) else None,
     )
