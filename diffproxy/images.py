@@ -6,12 +6,13 @@ training and reports can all write pictures.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import struct
 import tempfile
 import zlib
 from pathlib import Path
-from typing import Sequence
+from typing import Iterator, Sequence
 
 import numpy as np
 from PIL import Image, UnidentifiedImageError
@@ -34,14 +35,16 @@ def ensure_writable_dir(path: str | os.PathLike) -> Path:
     return p
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write to a temporary file beside `path` and rename it into place, so readers never see half."""
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[str]:
+    """A temporary file name beside `path` to write to; renamed into place when the block ends
+    without error (removed otherwise), so readers never see half a file."""
     path = Path(path)
     ensure_writable_dir(path.parent)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
+        yield tmp
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the usual permissions
         os.replace(tmp, path)
     except BaseException:
@@ -50,11 +53,25 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         raise
 
 
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write `data` to `path` atomically (see `atomic_path`)."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        f.write(data)
+
+
+_ROWS_PER_BAND = 64
+
+
 def to_uint(img: np.ndarray, bits: int = 8) -> np.ndarray:
-    """[0, 1] floats → uint8 or uint16 with rounding."""
-    img = np.nan_to_num(np.asarray(img, dtype=np.float64), nan=0.0)
+    """[0, 1] floats → uint8 or uint16 with rounding (NaN → 0), a band of rows at a time so that a
+    large map needs no full-size float64 temporaries and Ctrl-C is seen between bands."""
+    img = np.atleast_1d(np.asarray(img))
     top = (1 << bits) - 1
-    return np.rint(np.clip(img, 0.0, 1.0) * top).astype(np.uint8 if bits == 8 else np.uint16)
+    out = np.empty(img.shape, np.uint8 if bits == 8 else np.uint16)
+    for y in range(0, img.shape[0], _ROWS_PER_BAND):
+        band = np.nan_to_num(np.asarray(img[y:y + _ROWS_PER_BAND], dtype=np.float64), nan=0.0)
+        out[y:y + _ROWS_PER_BAND] = np.rint(np.clip(band, 0.0, 1.0) * top)
+    return out
 
 
 def _hwc(img: np.ndarray) -> np.ndarray:
@@ -81,9 +98,6 @@ def encode_png(img: np.ndarray, bits: int = 8) -> bytes:
     return buf.getvalue()
 
 
-_PNG_ROWS_PER_CHUNK = 64
-
-
 def _encode_png16(img: np.ndarray) -> bytes:
     """A 16-bit gray or RGB PNG (Pillow writes 16-bit gray only), compressed a band of rows at a
     time so that memory stays small and Ctrl-C is seen between bands."""
@@ -95,8 +109,8 @@ def _encode_png16(img: np.ndarray) -> bytes:
 
     z = zlib.compressobj(6)
     idat = []
-    for y in range(0, h, _PNG_ROWS_PER_CHUNK):
-        band = to_uint(img[y:y + _PNG_ROWS_PER_CHUNK], 16).astype(">u2").reshape(-1, w * (1 if img.ndim == 2 else 3))
+    for y in range(0, h, _ROWS_PER_BAND):
+        band = to_uint(img[y:y + _ROWS_PER_BAND], 16).astype(">u2").reshape(-1, w * (1 if img.ndim == 2 else 3))
         rows = np.concatenate([np.zeros((len(band), 1), np.uint8), band.view(np.uint8)], axis=1)  # filter 0
         idat.append(z.compress(rows.tobytes()))
     idat.append(z.flush())
@@ -116,20 +130,10 @@ def save_exr(path: str | os.PathLike, img: np.ndarray) -> Path:
     exr = require_openexr()
     img = np.ascontiguousarray(_hwc(img), dtype=np.float32)
     channels = {"Y" if img.ndim == 2 else "RGB": img}
-    path = Path(path)
-    ensure_writable_dir(path.parent)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        with exr.File({"compression": exr.ZIP_COMPRESSION, "type": exr.scanlineimage}, channels) as f:
-            f.write(tmp)
-        os.chmod(tmp, 0o666 & ~_UMASK)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    with atomic_path(path) as tmp, exr.File({"compression": exr.ZIP_COMPRESSION, "type": exr.scanlineimage},
+                                             channels) as f:
+        f.write(tmp)
+    return Path(path)
 
 
 def load_exr(path: str | os.PathLike) -> np.ndarray:
