@@ -39,12 +39,16 @@ def render_maps(maps: Mapping[str, torch.Tensor], normal_convention: str = "dire
                          normal_convention=normal_convention)
 
 
+def check_convention(convention: str) -> None:
+    if convention not in CONVENTIONS:
+        raise ParamError(f"normal convention '{convention}' is not one of {', '.join(CONVENTIONS)}")
+
+
 def convert_normal(normal: np.ndarray, source: NormalConvention, target: NormalConvention) -> np.ndarray:
     """An (H, W, 3) normal map in [0, 1] from convention `source` to `target`: DirectX and OpenGL
     differ only in the sign of Y, i.e. green g ↔ 1 − g."""
-    for convention in (source, target):
-        if convention not in CONVENTIONS:
-            raise ParamError(f"normal convention '{convention}' is not one of {', '.join(CONVENTIONS)}")
+    check_convention(source)
+    check_convention(target)
     if source == target:
         return normal
     flipped = np.array(normal, dtype=np.float32, copy=True)
@@ -69,7 +73,7 @@ def export_material(graph: Graph, output: str | os.PathLike, res: int | None = N
     res = check_resolution(res if res is not None else graph.resolution)
     if isinstance(tile_count, bool) or not isinstance(tile_count, int) or not 1 <= tile_count <= 16:
         raise ParamError(f"tile count must be an integer in [1, 16], got {tile_count!r}")
-    convert_normal(np.zeros((1, 1, 3), np.float32), graph.normal_convention, normal_convention)  # checks both
+    check_convention(normal_convention)
     if exr:
         require_openexr()                           # a missing package fails before the evaluation
     if mode is not None:

@@ -127,6 +127,9 @@ def test_bad_export_arguments_are_clear_errors(tmp_path):
         export_material(g, tmp_path / "a", res=16, tile_count=0)
     with pytest.raises(ResolutionError, match="resolution 4"):
         export_material(g, tmp_path / "a", res=4)
+    with pytest.raises(ParamError, match="normal convention 'vulkan' is not one of directx, opengl"):
+        export_material(g, tmp_path / "a", res=16, normal_convention="vulkan")
+    assert not (tmp_path / "a").exists()
     (tmp_path / "file").write_text("")
     with pytest.raises(DiffproxyError, match="is not a folder"):
         export_material(g, tmp_path / "file", res=16)
