@@ -121,16 +121,21 @@ def _figure_html(folder: Path, figure: Figure) -> str:
 
 
 def _table_html(table: Table | GroupedTable) -> list[str]:
-    head = "".join(f"<th>{html.escape(str(h))}</th>" for h in table.header)
-    parts = [f"<h2>{html.escape(table.title)}</h2><table><tr>{head}</tr>"]
+    """A table; a grouped one as one small table per group, side by side (wrapping)."""
+    head = "<tr>" + "".join(f"<th>{html.escape(str(h))}</th>" for h in table.header) + "</tr>"
+    parts = [f"<h2>{html.escape(table.title)}</h2>"]
     if isinstance(table, GroupedTable):
+        parts.append("<div class='groups'>")
         for group, rows in table.groups:
-            parts.append(f"<tr class='group'><th colspan='{len(table.header)}'>{html.escape(group)}</th></tr>")
+            parts.append(f"<table><tr class='group'><th colspan='{len(table.header)}'>{html.escape(group)}</th></tr>{head}")
             parts.extend(f"<tr{' class=changed' if highlighted else ''}>" + "".join(f"<td>{_fmt(c)}</td>" for c in cells)
                          + "</tr>" for cells, highlighted in rows)
+            parts.append("</table>")
+        parts.append("</div>")
     else:
+        parts.append(f"<table>{head}")
         parts.extend("<tr>" + "".join(f"<td>{_fmt(c)}</td>" for c in row) + "</tr>" for row in table.rows)
-    parts.append("</table>")
+        parts.append("</table>")
     return parts
 
 
@@ -146,6 +151,7 @@ STYLE = (
     "td:first-child,th:first-child{text-align:left}tr.group th{text-align:left;background:#dde6f0}"
     "tr.changed td{background:#fff6d6;font-weight:600}h2{margin-top:28px}"
     ".warning{border:2px solid #d08000;background:#fff3dc;padding:10px 14px;margin:12px 0;max-width:900px}"
+    ".groups{display:flex;flex-wrap:wrap;gap:6px 14px;align-items:flex-start}.groups table{margin:0}"
     "ul.links{padding-left:18px}ul.links li{display:inline-block;margin-right:18px}"
 )
 
