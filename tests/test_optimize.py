@@ -165,6 +165,13 @@ def test_ours_without_proxies_names_the_node_and_suggests_match(target_png, back
             proxy_loader=missing, progress=False)
 
 
+def test_a_bad_normal_convention_is_refused_before_the_run(tmp_path, target_png, backbone):
+    with pytest.raises(DiffproxyError, match="normal convention 'sideways'"):
+        run("graphs/red_brick.json", target_png, preset=TINY, method="match", backbone=backbone,
+            out_dir=tmp_path / "run", progress=False, normal_convention="sideways")
+    assert not (tmp_path / "run").exists()
+
+
 def _quadratic():
     x = torch.tensor([0.9, 0.1], requires_grad=True)
     target = torch.tensor([0.3, 0.6])

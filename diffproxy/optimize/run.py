@@ -12,7 +12,7 @@ from typing import Any
 import torch
 
 from ..errors import DiffproxyError
-from ..export import DEFAULT_NORMAL_CONVENTION
+from ..export import DEFAULT_NORMAL_CONVENTION, check_convention
 from ..graph import Graph, ProxyLoader, load_graph
 from ..perceptual import Backbone, load_backbone
 from ..render import NormalConvention
@@ -62,6 +62,7 @@ def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | Op
     """
     if method not in METHODS:
         raise DiffproxyError(f"unknown method '{method}' (known: {', '.join(METHODS)})")
+    check_convention(normal_convention)                 # before the run, not when its maps are written
     preset = get_preset(preset) if isinstance(preset, str) else preset
     graph = (load_graph(graph) if not isinstance(graph, Graph) else graph).copy()
     target = target if isinstance(target, Target) else load_target(target, preset.res, graph.normal_convention)
