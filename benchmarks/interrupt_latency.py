@@ -24,7 +24,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 ANNOUNCE = """
-import sys, diffproxy.images as images, diffproxy.export as export
+import signal, sys
+signal.signal(signal.SIGINT, signal.default_int_handler)   # a shell's background job starts with SIGINT ignored
+import diffproxy.images as images, diffproxy.export as export
 encode, maps = images.encode_png, export.Evaluator.maps
 def announced_encode(*a, **k):
     print('encoding', flush=True); return encode(*a, **k)

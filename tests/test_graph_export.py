@@ -251,7 +251,8 @@ def test_ctrl_c_during_a_large_export_is_answered_within_two_seconds(tmp_path):
     graph = tmp_path / "stripes.json"
     graph.write_text('{"resolution": 64, "nodes": {"s": {"type": "stripes", "mode": "real"}},'
                      ' "outputs": {"height": "s", "basecolor": "s", "roughness": "s"}}')
-    code = ("import sys, diffproxy.images as i\n"
+    code = ("import signal, sys, diffproxy.images as i\n"
+            "signal.signal(signal.SIGINT, signal.default_int_handler)\n"   # as in a terminal, also under `&`
             "encode = i.encode_png\n"
             "def announced(*a, **k):\n"
             "    print('encoding', flush=True); return encode(*a, **k)\n"
