@@ -11,6 +11,7 @@ from ..optimize import PRESETS
 from ..optimize.methods import METHODS
 from .device_arg import add_device_argument
 from .output_options import add_output_options, emit, emit_run
+from .render import add_normal_convention
 
 if TYPE_CHECKING:
     from ..optimize import OptimizeResult
@@ -39,6 +40,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--top", type=int, default=1, help="with graph 'auto': how many of the best-ranked graphs to optimise")
     p.add_argument("--no-polish", action="store_true",
                    help="ours without the polish between Stages II and III (the paper's stages alone)")
+    add_normal_convention(p)
     p.add_argument("--resume", action="store_true", help="continue the run held in the output folder")
     p.add_argument("--force", action="store_true", help="discard the run held in the output folder")
     add_output_options(p)
@@ -58,7 +60,8 @@ def run(args: argparse.Namespace) -> int:
         raise DiffproxyError("--graphs applies to graph 'auto' only")
     result = optimize(args.graph, args.target, preset=preset, method=args.method, out_dir=args.output,
                       seed=args.seed, device=args.device, resume=args.resume, force=args.force,
-                      time_budget=args.time_budget, progress=not args.quiet)
+                      time_budget=args.time_budget, progress=not args.quiet,
+                      normal_convention=args.normal_convention)
     report_result(args, result)
     return 0
 
@@ -69,7 +72,7 @@ def _run_auto(args: argparse.Namespace, preset) -> int:
 
     ranking, results = optimize_auto(args.target, args.output, args.graphs or example_names(), args.top, preset,
                                      args.method, args.seed, args.device, args.resume, args.force, not args.quiet,
-                                     args.time_budget)
+                                     args.time_budget, normal_convention=args.normal_convention)
     lines = [f"{i:2d}. {score.name}: {score.loss:.4f} (feature {score.feature:.4f}, style {score.style:.4f})"
              for i, score in enumerate(ranking, 1)]
     lines += [f"{r.method} on {r.graph.name}: feature {r.final_loss['feature']:.4f}, style {r.final_loss['style']:.4f}, "

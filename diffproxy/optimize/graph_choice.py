@@ -112,7 +112,7 @@ def optimize_auto(target: str | Path, out_dir: str | Path, graphs: Sequence[str 
                   preset: OptimizePreset | str = "fast", method: str = "ours", seed: int = 0, device: str = "cpu",
                   resume: bool = False, force: bool = False, progress: bool = True,
                   time_budget: float | None = None, proxy_loader: ProxyLoader | None = None,
-                  backbone: Backbone | None = None) -> tuple[list[GraphScore], list]:
+                  backbone: Backbone | None = None, normal_convention: str = "opengl") -> tuple[list[GraphScore], list]:
     """Rank `graphs` against the photo, then optimise the best `top` of them, each in
     OUT/<graph name>/; the ranking goes to OUT/ranking.json.
 
@@ -131,7 +131,7 @@ def optimize_auto(target: str | Path, out_dir: str | Path, graphs: Sequence[str 
                      reuse=resume)
     results = [run(score.source, target, preset=preset, method=method, out_dir=out / _folder_name(score.name),
                    seed=seed, device=device, resume=resume, force=force, progress=progress, backbone=backbone,
-                   time_budget=time_budget, proxy_loader=proxy_loader)
+                   time_budget=time_budget, proxy_loader=proxy_loader, normal_convention=normal_convention)
                for score in ranking[:top]]
     return ranking, results
 
