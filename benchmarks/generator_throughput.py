@@ -1,4 +1,4 @@
-"""Generator throughput for dataset generation (issue 2, Performance): images/s at 256² per registered
+"""Generator throughput for dataset generation: images/s at 256² per registered
 generator, through `render_batch` in one process and with worker processes, and the projected hours
 for a 300,000-image dataset. The target is under 1 hour (≥ 83.3 images/s) for brick, tiles, stripes.
 

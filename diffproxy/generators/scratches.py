@@ -1,6 +1,6 @@
 """Scratches: N random wobbly polyline splines drawn as tapered lines and combined with max.
 
-A model of the Substance Scratches Generator (reference/generators.md §4.1). Spline `i` draws all
+A model of the Substance Scratches Generator (its documented parameters and behaviour). Spline `i` draws all
 its random numbers from `hash_uniform(seed, i, salt)`, so adding splines never moves the ones that
 are already there. Lengths and widths are image fractions and each spline is a smooth tapered
 profile whose width never drops below one pixel (its amplitude is scaled down instead, so the ink

@@ -39,7 +39,7 @@ AA_BEVEL_PX = 1.5
 
 
 def _common_specs() -> tuple[ParamSpec, ...]:
-    """The parameters both patterns share (§2.3 of the generator reference), in proxy order."""
+    """The parameters both patterns share (those of Substance's Tile Generator), in proxy order."""
     return (
         ParamSpec("x_amount", "int", 1, 64, 10, mean=7, std=4, artist_low=2, artist_high=16,
                   doc="tiles along x"),

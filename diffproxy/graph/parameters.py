@@ -1,8 +1,8 @@
 """The optimisable parameters of a graph, θ = (θ_g, θ_f), as normalised leaf tensors.
 
 θ_g holds the generator nodes' parameters, θ_f the filter nodes'. Both live in [0, 1] over each
-parameter's artist range (DESIGN: optimisers work in normalised space and project back after each
-step). θ_g may carry a batch dimension, [B, P_g], so that many generator parameter sets (an init
+parameter's artist range: optimisers work in normalised space and project back after each step,
+so one learning rate suits every parameter. θ_g may carry a batch dimension, [B, P_g], so that many generator parameter sets (an init
 search) go through the graph in one evaluation. Everything not listed by a node's `optimize` is a
 constant read from the graph.
 """

@@ -1,8 +1,8 @@
 """Perceptual feature and Gram style losses, multi-scale, per sample or averaged.
 
 feature = Σ_l w_l · mean|φ_l(x) − φ_l(t)| over the feature layers, style = Σ_l v_l · mean|G_l(x) −
-G_l(t)| over the style layers, each averaged over bilinear rescalings of both images (proxy.md §4,
-graph_and_optimisation.md §6). Default weights come from the backbone's calibration (each layer
+G_l(t)| over the style layers, each averaged over bilinear rescalings of both images (the paper's losses,
+Hu et al. 2022, with MATch's multi-scale Gram term). Default weights come from the backbone's calibration (each layer
 contributes comparably, each sum ≈ 1 between unrelated textures), so the same λ's mean the same
 thing under the ImageNet weights and under an offline fallback.
 """
