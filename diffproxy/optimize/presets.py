@@ -9,7 +9,7 @@ from ..errors import DiffproxyError
 
 @dataclass(frozen=True)
 class OptimizePreset:
-    """Everything that sizes a three-stage run (the schedule of Hu et al. 2022, Section 4).
+    """Everything that sizes a three-stage run (after the published schedule of Hu et al. 2022).
 
     The paper publishes Stage II's 1000 steps, its learning rates and the 500-sample init search;
     the Stage I/III lengths are ours (not published).
