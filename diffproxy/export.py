@@ -42,7 +42,7 @@ def export_material(graph: Graph, output: str | os.PathLike, res: int | None = N
 
     Files: basecolor/normal/roughness/metallic.png (8-bit), height.png (16-bit), render.png,
     tiled.png (the render repeated `tile_count`² times), material.mtlx and graph.json (the graph
-    as rendered). `mode` switches every generator node to "real" or "proxy" first. Returns
+    as rendered). `mode` switches every generator node to "real", "proxy" or "exact" first. Returns
     {file name: final path}.
     """
     res = check_resolution(res if res is not None else graph.resolution)

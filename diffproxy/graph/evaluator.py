@@ -1,8 +1,9 @@
 """Topological evaluation of a material graph into SVBRDF maps.
 
-Generator nodes run either the real generator (numpy, θ rounded, not differentiable, cached per θ)
-or its proxy (differentiable in θ_g); the choice is each node's `mode` and can be switched at any
-time with `Graph.set_mode`. Filter nodes call their registered pure torch function. A batched θ
+Generator nodes run the real generator (numpy, θ rounded, not differentiable, cached per θ), its
+proxy (differentiable in θ_g, normalised and relaxed) or its exact version (`render_torch`: the real
+generator's image, differentiable in the continuous θ_g, counts rounded); the choice is each node's
+`mode` and can be switched at any time with `Graph.set_mode`. Filter nodes call their registered pure torch function. A batched θ
 evaluates B parameter sets at once.
 """
 
@@ -154,9 +155,25 @@ class Evaluator:
         return seen
 
     def _generator(self, node: Node, theta: GraphParameters | None, res: int, batch: int) -> torch.Tensor:
-        if self.graph.mode(node.id) == "proxy":
+        mode = self.graph.mode(node.id)
+        if mode == "proxy":
             return self._proxy_output(node, theta, res, batch)
+        if mode == "exact":
+            return self._exact_output(node, theta, res, batch)
         return self._real_output(node, theta, res, batch)
+
+    def _exact_output(self, node: Node, theta: GraphParameters | None, res: int, batch: int) -> torch.Tensor:
+        """The exact generator at θ in raw units (discrete values rounded by `render_torch`), one
+        vectorised render per group of equal counts, differentiable in the continuous θ_g."""
+        params: dict[str, Any] = dict(self.graph.params(node.id))
+        if theta is not None:
+            params |= {name: theta.raw(node.id, name).expand(batch) for name in node.optimize
+                       if (node.id, name) in theta}
+        try:
+            img = node.definition.render_torch(params, res, self.graph.generator_seed(node.id), self.device)
+        except DiffproxyError as e:
+            raise GraphError(f"node '{node.id}' ({node.type}) in exact mode: {e}") from None
+        return (img if img.ndim == 3 else img[None]).unsqueeze(1).to(self.dtype)
 
     def _real_output(self, node: Node, theta: GraphParameters | None, res: int, batch: int) -> torch.Tensor:
         """The real generator at θ rounded; one render per distinct parameter set, cached."""

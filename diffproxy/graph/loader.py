@@ -16,7 +16,7 @@ from .. import filters, generators
 from ..errors import DiffproxyError, GraphError
 from ..images import atomic_write_bytes
 from ..params import ParamSpace
-from .model import FILTER, GENERATOR, Graph, Node, is_optimisable
+from .model import FILTER, GENERATOR, Graph, Node, check_mode, is_optimisable
 from .schema import check_structure
 
 GENERATOR_ONLY_FIELDS = ("mode", "seed", "proxy")
@@ -112,7 +112,10 @@ def _resolve_node(nid: str, spec: Mapping[str, Any], all_nodes: Mapping[str, Any
     for slot, src in inputs.items():
         if src not in all_nodes:
             raise GraphError(f"{at}, field 'inputs.{slot}': points to missing node '{src}'")
-    return Node(nid, spec["type"], kind, space, inputs, _optimise_list(at, kind, definition, space, spec), definition)
+    node = Node(nid, spec["type"], kind, space, inputs, _optimise_list(at, kind, definition, space, spec), definition)
+    if "mode" in spec:
+        check_mode(node, spec["mode"], f"{at}, field 'mode'")
+    return node
 
 
 def _check_slots(at: str, fdef: Any, inputs: Mapping[str, str]) -> None:

@@ -8,15 +8,26 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Literal, Mapping
 
 from ..errors import DiffproxyError, GraphError
 from ..params import ParamSpace, ParamSpec, Params, Value
 
 GENERATOR = "generator"
 FILTER = "filter"
-MODES = ("real", "proxy")
+GeneratorMode = Literal["real", "proxy", "exact"]
+MODES: tuple[GeneratorMode, ...] = ("real", "proxy", "exact")
 MAPS = ("basecolor", "normal", "roughness", "metallic", "height")
+
+
+def check_mode(node: "Node", mode: Any, where: str) -> None:
+    """Raise a `GraphError` (prefixed by `where`) unless `mode` is a mode that `node` can run in:
+    one of `MODES`, and "exact" only for a generator that has an exact torch version."""
+    if mode not in MODES:
+        raise GraphError(f"{where}: mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if mode == "exact" and not node.definition.has_torch:
+        raise GraphError(f"{where}: generator '{node.type}' has no exact differentiable version, so it "
+                         f"cannot run in mode 'exact'; use 'real' or 'proxy'")
 
 
 def is_optimisable(spec: ParamSpec, kind: str) -> bool:
@@ -91,8 +102,8 @@ class Graph:
         self._node(node_id)
         return dict(self._params[node_id])
 
-    def mode(self, node_id: str) -> str:
-        """'real' or 'proxy' for a generator node."""
+    def mode(self, node_id: str) -> GeneratorMode:
+        """'real', 'proxy' or 'exact' for a generator node."""
         node = self._node(node_id)
         if node.kind != GENERATOR:
             raise GraphError(f"node '{node_id}' is a filter ({node.type}); only generator nodes have a mode")
@@ -119,14 +130,13 @@ class Graph:
             self._params[node_id][name] = checked
             stored[name] = _json_value(spec, checked)
 
-    def set_mode(self, node_id: str, mode: str) -> None:
-        """Switch a generator node between its real generator and its proxy."""
+    def set_mode(self, node_id: str, mode: GeneratorMode) -> None:
+        """Switch a generator node between its real generator, its proxy and its exact version."""
         self.mode(node_id)
-        if mode not in MODES:
-            raise GraphError(f"node '{node_id}': mode must be one of {MODES}, got '{mode}'")
+        check_mode(self.nodes[node_id], mode, f"node '{node_id}'")
         self._doc["nodes"][node_id]["mode"] = mode
 
-    def set_all_modes(self, mode: str) -> None:
+    def set_all_modes(self, mode: GeneratorMode) -> None:
         for nid in self.generator_nodes():
             self.set_mode(nid, mode)
 
