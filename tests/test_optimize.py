@@ -201,6 +201,39 @@ def test_nan_stops_the_stage_and_keeps_the_best(tmp_path):
     assert torch.isfinite(x).all()
 
 
+def test_a_nan_gradient_step_is_skipped_reported_and_never_reaches_adam():
+    x, loss, proj = _quadratic()
+    clean, loss_clean, proj_clean = _quadratic()
+    calls = {"n": 0}
+
+    def poisoned():
+        calls["n"] += 1
+        out = loss()["total"]
+        if calls["n"] == 3:                       # one NaN gradient, the loss itself stays finite
+            out = out + _nan_grad(x)
+        return {"total": out}
+
+    r = run_stage("s", [x], poisoned, proj, steps=12, lr=0.05, progress=False)
+    assert r.skipped == [2] and r.stopped == "" and r.steps_run == 12
+    assert torch.isfinite(x).all()
+    # the skipped step changed nothing: the run is the clean one, one step behind
+    run_stage("s", [clean], loss_clean, proj_clean, steps=11, lr=0.05, progress=False)
+    torch.testing.assert_close(x, clean)
+
+
+def _nan_grad(x: torch.Tensor) -> torch.Tensor:
+    """Zero in value, NaN in gradient (sqrt at 0 has an infinite slope; times 0 gives NaN)."""
+    return torch.sqrt((x - x.detach()).sum().abs()) * 0.0
+
+
+def test_stage_takes_one_learning_rate_per_leaf():
+    a = torch.tensor([0.9], requires_grad=True)
+    b = torch.tensor([0.9], requires_grad=True)
+    run_stage("s", [a, b], lambda: {"total": (a - 0.2).square().sum() + (b - 0.2).square().sum()},
+              lambda: None, steps=5, lr=[0.05, 0.0], progress=False)
+    assert a.item() < 0.9 - 0.1 and b.item() == pytest.approx(0.9)
+
+
 def test_targets_of_every_kind(tmp_path):
     rgba = tmp_path / "rgba.png"
     Image.fromarray(np.full((40, 60, 4), 200, np.uint8)).save(rgba)

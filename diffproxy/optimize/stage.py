@@ -19,6 +19,10 @@ from ..images import atomic_write_bytes
 
 LossFn = Callable[[], dict[str, torch.Tensor]]
 
+# Non-finite steps in a row that end a stage. A skipped step leaves the state as it was, so a
+# deterministic loss gives the same NaN again; a few in a row tell a lasting one from a passing one.
+MAX_SKIPPED_IN_A_ROW = 3
+
 
 @dataclass
 class StageResult:
@@ -31,6 +35,7 @@ class StageResult:
     history: list[dict[str, float]] = field(default_factory=list)
     seconds: float = 0.0
     stopped: str = ""             # "", "nan", "interrupted"
+    skipped: list[int] = field(default_factory=list)   # steps whose loss or gradient was NaN/Inf
 
 
 def _save_checkpoint(path: Path, leaves: Sequence[torch.Tensor], best: Sequence[torch.Tensor],
@@ -65,38 +70,44 @@ def _load_checkpoint(path: Path, leaves: Sequence[torch.Tensor], best: list[torc
 
 
 def run_stage(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project: Callable[[], None],
-              steps: int, lr: float, halve_every: int | None = None, checkpoint: Path | None = None,
-              checkpoint_every: int = 25, progress: bool = True) -> StageResult:
+              steps: int, lr: float | Sequence[float], halve_every: int | None = None,
+              checkpoint: Path | None = None, checkpoint_every: int = 25, progress: bool = True) -> StageResult:
     """Minimise `loss_fn()["total"]` over `leaves` with Adam (β = 0.9, 0.999).
 
-    `project` clamps the leaves back into [0, 1] after each step. The best leaves seen are written
-    back at the end. A NaN/Inf loss or gradient stops the stage and keeps the last good state.
+    `lr` is one rate for every leaf or one per leaf. `project` clamps the leaves back into [0, 1]
+    after each step. The best leaves seen are written back at the end. A step whose loss or
+    gradient holds NaN/Inf is skipped (neither the leaves nor Adam's moments see it) and listed in
+    `skipped`; `MAX_SKIPPED_IN_A_ROW` of them in a row stop the stage ("nan") with the best state.
     If `checkpoint` exists the stage resumes from it; it is rewritten atomically every
     `checkpoint_every` steps, and on Ctrl-C before the interrupt is re-raised.
     """
     leaves = [t for t in leaves]
+    rates = [float(lr)] * len(leaves) if isinstance(lr, (int, float)) else [float(r) for r in lr]
     t0 = time.perf_counter()
-    opt = torch.optim.Adam(leaves, lr=lr, betas=(0.9, 0.999))
+    opt = torch.optim.Adam([{"params": [t], "lr": r} for t, r in zip(leaves, rates)], betas=(0.9, 0.999))
     best = [t.detach().clone() for t in leaves]
     start, history, best_loss, initial = 0, [], math.inf, math.nan
     if checkpoint is not None and checkpoint.exists():
         meta = _load_checkpoint(checkpoint, leaves, best, opt)
         start, history, best_loss, initial = meta["step"], meta["history"], meta["best_loss"], meta["initial_loss"]
     stopped = ""
+    skipped: list[int] = []
     bar = tqdm(range(start, steps + 1), desc=name, disable=not progress, leave=False, initial=start, total=steps + 1)
     step = start
     try:
         for step in bar:
             if halve_every:
-                for g in opt.param_groups:
-                    g["lr"] = lr * 0.5 ** (step // halve_every)
+                for g, r in zip(opt.param_groups, rates):
+                    g["lr"] = r * 0.5 ** (step // halve_every)
             opt.zero_grad(set_to_none=True)
             losses = loss_fn()
             total = losses["total"]
             value = float(total.detach())
             if not math.isfinite(value):
-                stopped = "nan"
-                break
+                if _skip(skipped, step):
+                    stopped = "nan"
+                    break
+                continue
             if step == 0 or math.isnan(initial):
                 initial = value
             history.append({"step": step, "seconds": time.perf_counter() - t0,
@@ -110,8 +121,11 @@ def run_stage(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, projec
                 break
             total.backward()
             if any(t.grad is not None and not torch.isfinite(t.grad).all() for t in leaves):
-                stopped = "nan"
-                break
+                opt.zero_grad(set_to_none=True)
+                if _skip(skipped, step):
+                    stopped = "nan"
+                    break
+                continue
             opt.step()
             with torch.no_grad():
                 project()
@@ -130,4 +144,11 @@ def run_stage(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, projec
             with torch.no_grad():
                 for b, t in zip(best, leaves):
                     t.copy_(b)
-    return StageResult(name, best_loss, initial, step, history, time.perf_counter() - t0, stopped)
+    return StageResult(name, best_loss, initial, step, history, time.perf_counter() - t0, stopped, skipped)
+
+
+def _skip(skipped: list[int], step: int) -> bool:
+    """Record a skipped step; True when it ends a run of `MAX_SKIPPED_IN_A_ROW` in a row."""
+    skipped.append(step)
+    run = skipped[-MAX_SKIPPED_IN_A_ROW:]
+    return len(run) == MAX_SKIPPED_IN_A_ROW and run[-1] - run[0] == MAX_SKIPPED_IN_A_ROW - 1
