@@ -15,9 +15,9 @@ prior (fixed seeds), renders it with the real generators, and the method starts 
 defaults. Every method is scored with one loss definition (`MaterialLoss` feature and style at the
 preset's scales, real generators); `ints_exact` is the share of the generators' integer parameters
 recovered exactly. `cmaes` gets the wall time `ours` took on the same target (in this run, or in the
-`--ours-time-from` outputs of an earlier one). `ours_paper` is ours without its integer polish (the
-paper's three stages alone), `ours_joint` ours without the polish's one-at-a-time scans, `ours_ints`
-the first polish (each count alone, from Stage II's result only). `--photos` adds the CC0
+`--ours-time-from` outputs of an earlier one). Besides the optimiser's methods (`ours`, `ours_paper`,
+`ours_polish`, `exact`, `match`, `cmaes`, `grid`), `ours_joint` is ours_polish without the polish's
+one-at-a-time scans and `ours_ints` its first polish (each count alone, from Stage II's result only). `--photos` adds the CC0
 scikit-image brick, gravel and grass photos as targets (for red_brick, paving_stones and flagstones).
 """
 
@@ -44,10 +44,9 @@ from diffproxy.perceptual import load_backbone
 
 ROOT = Path(__file__).resolve().parent.parent
 PHOTOS = {"brick": "red_brick", "gravel": "paving_stones", "grass": "flagstones"}  # CC0 scikit-image photos
-# Benchmark names for a method run with preset changes: `ours_paper` is the paper's three stages alone.
-VARIANTS = {"ours_paper": ("ours", {"polish_radius": 0}),
-            "ours_joint": ("ours", {"polish_joint": (1024,)}),
-            "ours_ints": ("ours", {"polish_floats": 0, "polish_joint": (1,), "polish_restart": False})}
+# Benchmark names for a method run with preset changes.
+VARIANTS = {"ours_joint": ("ours_polish", {"polish_joint": (1024,)}),
+            "ours_ints": ("ours_polish", {"polish_floats": 0, "polish_joint": (1,), "polish_restart": False})}
 GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
           "flagstones")
 
@@ -189,7 +188,7 @@ def summarize(records: list[dict]) -> dict:
                                "style": float(np.mean([r["style"] for r in rs])),
                                "ints_exact": float(np.mean(ints)) if ints else None,
                                "seconds": float(np.mean([r["seconds"] for r in rs])), "n": len(rs)}
-    for ours in ("ours", "ours_paper"):
+    for ours in ("ours", "ours_paper", "ours_polish", "exact"):
         if ours in summary and "match" in summary:
             summary[f"{ours}_over_match"] = {k: summary[ours][k] / summary["match"][k] for k in ("feature", "style")}
     per_graph = {}

@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 
 from ..errors import DiffproxyError
+from ..optimize.methods import METHODS
 
 NAME = "demo"
 HELP = "fit the bundled brick graph to the bundled brick photo (preset fast) and print the report's path"
@@ -17,7 +18,7 @@ GRAPHS = Path(__file__).resolve().parent.parent.parent / "graphs"
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", default="out/demo", help="run folder (default out/demo)")
-    p.add_argument("--method", choices=("ours", "match", "cmaes", "grid"), default="ours")
+    p.add_argument("--method", choices=tuple(METHODS), default="ours", help="see docs/RESULTS.md")
     p.add_argument("--device", default="cpu")
 
 

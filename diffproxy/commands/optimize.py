@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from ..optimize.methods import METHODS
+
 NAME = "optimize"
 HELP = "optimise a material graph's parameters to match a target (photo or SVBRDF map folder)"
 
@@ -14,12 +16,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", required=True, help="run folder (checkpoints, results, report.html)")
     p.add_argument("--preset", default="fast", help="fast (default, minutes on a CPU), quick (64², for benchmarks) "
                    "or paper (the published schedule)")
-    p.add_argument("--method", choices=("ours", "match", "cmaes", "grid"), default="ours")
+    p.add_argument("--method", choices=tuple(METHODS), default="ours", help="see docs/RESULTS.md")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu", help="cpu or cuda")
     p.add_argument("--time-budget", type=float, default=None, help="seconds, for --method cmaes")
     p.add_argument("--no-polish", action="store_true",
-                   help="ours without the polish between Stages II and III (the paper's stages alone)")
+                   help="leave out the real-generator polish between Stages II and III")
     p.add_argument("--resume", action="store_true", help="continue the run held in the output folder")
     p.add_argument("--force", action="store_true", help="discard the run held in the output folder")
 

@@ -1,13 +1,26 @@
 """The optimisation methods, each a sequence of stages over one `Problem`.
 
-`ours`: the paper's three stages (Stage I filters → init search + Stage II through the proxies →
-Stage III real generators), with one step of ours between II and III: the *polish*, a coordinate
-descent over the generator parameters scored with the real generators: each node's counts jointly
-(their whole artist range, or within ±`polish_radius`) and again one at a time, each continuous one
-over a coarse grid, from Stage II's rounded result and from Stage I's state, the best kept. Why:
-Adam cannot cross from one integer's basin to another's, so a count Stage II leaves wrong stays
-wrong through Stage III, while the real generator tells the few hundred count combinations apart at
-the cost of as many renders (benchmarks/recovery.py measures both, `ours` and `ours_paper`).
+`ours_paper`: the paper's three stages (Stage I filters → init search + Stage II through the
+proxies → Stage III real generators, filters only).
+
+`ours_polish`: ours_paper with a *polish* between II and III, a coordinate descent over the
+generator parameters scored with the real generators: each node's counts jointly (their whole
+artist range, or within ±`polish_radius`) and again one at a time, each continuous one over a
+coarse grid, from Stage II's rounded result and from Stage I's state, the best kept. Why: Adam
+cannot cross from one integer's basin to another's, so a count Stage II leaves wrong stays wrong
+through Stage III, while the real generator tells the few hundred count combinations apart at the
+cost of as many renders.
+
+`ours` (the hybrid): counts as in ours_polish (init search, Stage II, the polish's count scans),
+then Stage III optimises the continuous generator parameters by Adam through the exact generators
+together with the filters, so the polish no longer grids them. Why: counts need a search (the loss
+over a count is a needle), while continuous parameters have smooth basins that the exact
+gradients descend more finely than an 11-point grid. A node whose generator has no exact version
+falls back to ours_polish's treatment: real generator, continuous parameters on the polish grid,
+filters only in Stage III.
+
+`exact`: the hybrid without any learned proxy (init search and scans with the real generators,
+then Stage III through the exact ones).
 
 `match`: filters only (MATch). `cmaes`: gradient-free CMA-ES over every parameter with the real
 generators. `grid`: proxy-free coordinate-descent grid search over the generator parameters
@@ -19,7 +32,7 @@ from __future__ import annotations
 import functools
 import math
 import time
-from typing import Any, Callable
+from typing import Any, Callable, Literal
 
 import numpy as np
 import torch
@@ -27,15 +40,23 @@ from tqdm import tqdm
 
 from ..coordinate_descent import coordinate_descent, joint_blocks, spec_values
 from ..graph import Graph, GraphParameters
+from ..graph.model import GeneratorMode
 from .init_search import init_search
 from .problem import Problem
 from .rundir import RunDir
 from .stage import run_stage
 
 
-def _set_generator_mode(problem: Problem, mode: str) -> None:
+def exact_nodes(problem: Problem) -> frozenset[str]:
+    """The generator nodes whose generator has an exact differentiable version."""
+    return frozenset(nid for nid in problem.graph.generator_nodes() if problem.graph.nodes[nid].definition.has_torch)
+
+
+def _set_generator_mode(problem: Problem, mode: GeneratorMode) -> None:
+    """Every generator node to `mode`; for "exact", the nodes without an exact version run real."""
+    exact = exact_nodes(problem)
     for nid in problem.graph.generator_nodes():
-        problem.graph.set_mode(nid, mode)
+        problem.graph.set_mode(nid, "real" if mode == "exact" and nid not in exact else mode)
 
 
 def _summary(result, **extra: Any) -> dict[str, Any]:
@@ -50,58 +71,116 @@ def _write_back(problem: Problem, theta: GraphParameters, which: str) -> None:
         problem.graph.set_params(node, {k: v for k, v in values.items() if (node, k) in moved})
 
 
-def _adam_stage(problem: Problem, run: RunDir, stage: str, mode: str, which: str, loss: str, steps: int,
-                lr: float, halve: int | None, progress: bool) -> dict[str, Any]:
-    """One Adam stage: `which` is "f" (θ_f only) or "gf" (θ_g and θ_f); writes θ back to the graph."""
+def _adam_stage(problem: Problem, run: RunDir, stage: str, mode: GeneratorMode, which: Literal["f", "gf"],
+                loss: Literal["style", "global"], steps: int, lr: float, halve: int | None, progress: bool,
+                lr_g: float | None = None) -> dict[str, Any]:
+    """One Adam stage: `which` is "f" (θ_f only) or "gf" (θ_g and θ_f, θ_g at `lr_g` if given);
+    writes θ back to the graph."""
     _set_generator_mode(problem, mode)
     theta = problem.evaluator.parameters()
     theta.project_()
-    leaves = [theta.theta_f] if which == "f" else theta.leaves
-    leaves = [t for t in leaves if t.shape[-1] > 0]
-    if not leaves or steps <= 0:
+    pairs = ([(theta.theta_g, lr if lr_g is None else lr_g)] if which == "gf" else []) + [(theta.theta_f, lr)]
+    pairs = [(t, r) for t, r in pairs if t.shape[-1] > 0]
+    if not pairs or steps <= 0:
         return {"best_loss": math.nan, "initial_loss": math.nan, "steps": 0, "seconds": 0.0,
                 "stopped": "nothing to optimise", "history": []}
     fn = problem.style_loss if loss == "style" else problem.global_loss
-    result = run_stage(stage, leaves, lambda: fn(theta), theta.project_, steps, lr, halve,
+    rates = lr if lr_g is None else [r for _, r in pairs]
+    result = run_stage(stage, [t for t, _ in pairs], lambda: fn(theta), theta.project_, steps, rates, halve,
                        run.checkpoint(stage), problem.preset.checkpoint_every, progress)
     _write_back(problem, theta, which)
-    extra = {"skipped": stage == "stage1" and not result.best_loss < result.initial_loss}
+    extra = {"skipped": stage == "stage1" and not result.best_loss < result.initial_loss,
+             "nan_steps": result.skipped}
     return _summary(result, **extra)
 
 
-def ours(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> list[tuple[str, Callable]]:
+def _search(problem: Problem, seed: int, progress: bool, mode: Literal["proxy", "real"]) -> dict[str, Any]:
+    """Stage II's init search, its samples scored through the proxies or the real generators."""
     p = problem.preset
+    _set_generator_mode(problem, mode)
+    theta = problem.evaluator.parameters()
+    theta.project_()
+    if theta.theta_g.shape[-1] == 0:
+        return {"stopped": "no generator parameters", "history": [], "seconds": 0.0}
+    t0 = time.perf_counter()
+    best, scores = init_search(problem, theta, p.init_samples, p.init_batch, seed, progress)
+    theta.replace(theta_g=best).write_to(problem.graph)
+    return {"best_loss": min(scores), "initial_loss": scores[0], "samples": len(scores) - 1,
+            "seconds": time.perf_counter() - t0, "history": []}
 
-    def search() -> dict[str, Any]:
-        _set_generator_mode(problem, "proxy")
-        theta = problem.evaluator.parameters()
-        theta.project_()
-        if theta.theta_g.shape[-1] == 0:
-            return {"stopped": "no generator parameters", "history": [], "seconds": 0.0}
-        t0 = time.perf_counter()
-        best, scores = init_search(problem, theta, p.init_samples, p.init_batch, seed, progress)
-        theta.replace(theta_g=best).write_to(problem.graph)
-        return {"best_loss": min(scores), "initial_loss": scores[0], "samples": len(scores) - 1,
-                "seconds": time.perf_counter() - t0, "history": []}
 
-    def polish() -> dict[str, Any]:
-        if p.polish_radius == 0 or not p.polish_sweeps:
-            return {"stopped": "off in this preset", "history": [], "seconds": 0.0}
-        starts = [problem.graph.copy()] + ([run.stage_graph("stage1")] if p.polish_restart else [])
-        return _best_of(problem, [(start, functools.partial(
-            _coordinate_descent, problem, radius=p.polish_radius, floats=p.polish_floats, sweeps=p.polish_sweeps,
-            joint_limit=joint, progress=progress, res=p.polish_res)) for start in starts for joint in p.polish_joint])
+def _polish(problem: Problem, run: RunDir, progress: bool, no_grid: frozenset[str] = frozenset()) -> dict[str, Any]:
+    """The real-generator coordinate descent from the current graph and Stage I's state, the lowest kept;
+    the continuous parameters of the nodes in `no_grid` are left to Stage III's gradients."""
+    p = problem.preset
+    if p.polish_radius == 0 or not p.polish_sweeps:
+        return {"stopped": "off in this preset", "history": [], "seconds": 0.0}
+    starts = [problem.graph.copy()] + ([run.stage_graph("stage1")] if p.polish_restart else [])
+    return _best_of(problem, [(start, functools.partial(
+        _coordinate_descent, problem, radius=p.polish_radius, floats=p.polish_floats, sweeps=p.polish_sweeps,
+        joint_limit=joint, progress=progress, res=p.polish_res, no_grid=no_grid))
+        for start in starts for joint in p.polish_joint])
 
-    return [
-        ("stage1", lambda: _adam_stage(problem, run, "stage1", "real", "f", "style", p.stage1_steps,
-                                       p.lr_filters, None, progress)),
-        ("init_search", search),
-        ("stage2", lambda: _adam_stage(problem, run, "stage2", "proxy", "gf", "global", p.stage2_steps,
-                                       p.lr_global, p.halve_every, progress)),
-        ("polish", polish),
-        ("stage3", lambda: _adam_stage(problem, run, "stage3", "real", "f", "style", p.stage3_steps,
-                                       p.lr_filters, None, progress)),
-    ]
+
+def _stage1(problem: Problem, run: RunDir, progress: bool) -> tuple[str, Callable]:
+    p = problem.preset
+    return ("stage1", lambda: _adam_stage(problem, run, "stage1", "real", "f", "style", p.stage1_steps,
+                                          p.lr_filters, None, progress))
+
+
+def _stage2(problem: Problem, run: RunDir, progress: bool) -> tuple[str, Callable]:
+    p = problem.preset
+    return ("stage2", lambda: _adam_stage(problem, run, "stage2", "proxy", "gf", "global", p.stage2_steps,
+                                          p.lr_global, p.halve_every, progress))
+
+
+def _stage3_real(problem: Problem, run: RunDir, progress: bool) -> tuple[str, Callable]:
+    """The paper's Stage III: the filters alone, the real generators at Stage II's θ_g."""
+    p = problem.preset
+    return ("stage3", lambda: _adam_stage(problem, run, "stage3", "real", "f", "style", p.stage3_steps,
+                                          p.lr_filters, None, progress))
+
+
+def _stage3_exact(problem: Problem, run: RunDir, progress: bool) -> tuple[str, Callable]:
+    """Stage III through the exact generators: the filters and the continuous θ_g together, on Stage
+    II's objective (feature + α·style: the structure a generator parameter moves is what the feature
+    term sees). Counts get no gradient and stay as the search left them. A graph without any exact
+    generator gets the paper's Stage III, so the hybrid is then exactly ours_polish."""
+    p = problem.preset
+    if not exact_nodes(problem):
+        return _stage3_real(problem, run, progress)
+    return ("stage3", lambda: _adam_stage(problem, run, "stage3", "exact", "gf", "global", p.stage3_steps,
+                                          p.lr_filters, None, progress, lr_g=p.lr_exact))
+
+
+def ours(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> list[tuple[str, Callable]]:
+    return [_stage1(problem, run, progress),
+            ("init_search", lambda: _search(problem, seed, progress, "proxy")),
+            _stage2(problem, run, progress),
+            ("polish", lambda: _polish(problem, run, progress, no_grid=exact_nodes(problem))),
+            _stage3_exact(problem, run, progress)]
+
+
+def ours_paper(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> list[tuple[str, Callable]]:
+    return [_stage1(problem, run, progress),
+            ("init_search", lambda: _search(problem, seed, progress, "proxy")),
+            _stage2(problem, run, progress),
+            _stage3_real(problem, run, progress)]
+
+
+def ours_polish(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> list[tuple[str, Callable]]:
+    return [_stage1(problem, run, progress),
+            ("init_search", lambda: _search(problem, seed, progress, "proxy")),
+            _stage2(problem, run, progress),
+            ("polish", lambda: _polish(problem, run, progress)),
+            _stage3_real(problem, run, progress)]
+
+
+def exact(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> list[tuple[str, Callable]]:
+    return [_stage1(problem, run, progress),
+            ("init_search", lambda: _search(problem, seed, progress, "real")),
+            ("polish", lambda: _polish(problem, run, progress, no_grid=exact_nodes(problem))),
+            _stage3_exact(problem, run, progress)]
 
 
 def match(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> list[tuple[str, Callable]]:
@@ -158,17 +237,18 @@ def cmaes(problem: Problem, run: RunDir, seed: int, progress: bool, time_budget:
 
 def _coordinate_descent(problem: Problem, theta: GraphParameters, radius: int | None, floats: int, sweeps: int,
                         joint_limit: int = 1, progress: bool = False, desc: str = "polish",
-                        res: int | None = None) -> dict[str, Any]:
+                        res: int | None = None, no_grid: frozenset[str] = frozenset()) -> dict[str, Any]:
     """Coordinate descent over θ_g with the real generators and the Stage II objective (at `res`), from
     θ's values: counts within `radius` (None: whole artist range; a node's counts jointly up to
-    `joint_limit` combinations), `floats` values per continuous parameter. Writes the best θ_g to
-    the graph."""
+    `joint_limit` combinations), `floats` values per continuous parameter (none on the nodes in
+    `no_grid`). Writes the best θ_g to the graph."""
     _set_generator_mode(problem, "real")
     like = theta.theta_g.detach()
     specs = [r.spec for r in theta.refs_g]
+    grids = [0 if r.node in no_grid else floats for r in theta.refs_g]
 
     def candidates(j: int, value: float) -> np.ndarray:
-        return spec_values(specs[j], value, radius, floats)
+        return spec_values(specs[j], value, radius, grids[j])
 
     def score(trial: np.ndarray) -> np.ndarray:
         t = torch.tensor(trial, dtype=like.dtype, device=like.device)
@@ -240,13 +320,10 @@ def grid(problem: Problem, run: RunDir, seed: int, progress: bool, **_: Any) -> 
         return _coordinate_descent(problem, theta, None, p.grid_values, p.grid_sweeps, progress=progress,
                                    desc="grid")
 
-    return [
-        ("stage1", lambda: _adam_stage(problem, run, "stage1", "real", "f", "style", p.stage1_steps,
-                                       p.lr_filters, None, progress)),
-        ("grid", search),
-        ("stage3", lambda: _adam_stage(problem, run, "stage3", "real", "f", "style", p.stage3_steps,
-                                       p.lr_filters, None, progress)),
-    ]
+    return [_stage1(problem, run, progress), ("grid", search), _stage3_real(problem, run, progress)]
 
 
-METHODS = {"ours": ours, "match": match, "cmaes": cmaes, "grid": grid}
+METHODS = {"ours": ours, "ours_paper": ours_paper, "ours_polish": ours_polish, "exact": exact, "match": match,
+           "cmaes": cmaes, "grid": grid}
+# The methods whose init search and Stage II run through the learned proxies.
+PROXY_METHODS = frozenset({"ours", "ours_paper", "ours_polish"})

@@ -25,13 +25,14 @@ class OptimizePreset:
     init_batch: int
     lr_filters: float = 0.002       # Stages I and III
     lr_global: float = 0.02         # Stage II, halved every `halve_every` steps
+    lr_exact: float = 0.01          # the hybrid's Stage III: continuous θ_g through the exact generators
     halve_every: int = 200
     style_weight: float = 0.05      # Stage II: feature + α·style
     checkpoint_every: int = 25
     cmaes_seconds: float = 900.0    # the gradient-free baseline's default time budget
     grid_sweeps: int = 5            # coordinate-descent grid baseline: sweeps over θ_g …
     grid_values: int = 101          # … and values tried per continuous parameter
-    polish_radius: int | None = None  # `ours`' polish: count values tried on each side (None = the
+    polish_radius: int | None = None  # the polish: count values tried on each side (None = the
     polish_sweeps: int = 3            # whole artist range, 0 = off), in at most this many sweeps,
     polish_floats: int = 11           # and values tried per continuous generator parameter (0 = none);
     polish_joint: tuple[int, ...] = (1024, 1)  # one scan per limit: a node's counts jointly up to that

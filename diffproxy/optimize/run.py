@@ -14,7 +14,7 @@ import torch
 from ..errors import DiffproxyError
 from ..graph import Graph, ProxyLoader, load_graph
 from ..perceptual import Backbone, load_backbone
-from .methods import METHODS
+from .methods import METHODS, PROXY_METHODS
 from .outputs import write_outputs
 from .presets import OptimizePreset, get_preset
 from .problem import Problem
@@ -51,8 +51,11 @@ def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | Op
         time_budget: float | None = None, proxy_loader: ProxyLoader | None = None) -> OptimizeResult:
     """Optimise `graph` so its render matches `target` and return the result.
 
-    `method`: "ours" (the paper's three stages), "match" (filters only), "cmaes" (gradient-free,
-    real generators, `time_budget` seconds) or "grid" (coordinate-descent grid search). With
+    `method`: "ours" (the hybrid: counts by search, continuous generator parameters through the
+    exact generators), "ours_paper" (the paper's three stages), "ours_polish" (the paper's stages
+    plus the real-generator polish), "exact" (the hybrid without proxies), "match" (filters only),
+    "cmaes" (gradient-free, real generators, `time_budget` seconds) or "grid" (coordinate-descent
+    grid search); see `methods.py`. With
     `out_dir` every stage is checkpointed there, the run can be resumed, and the folder receives
     the optimised graph, maps, renders, loss history, timings and `report.html`.
     """
@@ -114,8 +117,8 @@ def _set_real(graph: Graph) -> None:
 
 
 def _check_proxies(problem: Problem, method: str) -> None:
-    """Fail before any work if `ours` needs a proxy that cannot be loaded."""
-    if method != "ours":
+    """Fail before any work if a proxy method needs a proxy that cannot be loaded."""
+    if method not in PROXY_METHODS:
         return
     theta = problem.evaluator.parameters()
     for nid in dict.fromkeys(r.node for r in theta.refs_g):
@@ -123,7 +126,7 @@ def _check_proxies(problem: Problem, method: str) -> None:
         try:
             problem.evaluator.proxy(nid)
         except DiffproxyError as e:
-            raise DiffproxyError(f"{e} (or run with method 'match', which needs no proxies)") from None
+            raise DiffproxyError(f"{e} (or run with method 'exact' or 'match', which need no proxies)") from None
 
 
 def _tmpdir() -> str:

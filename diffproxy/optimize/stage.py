@@ -82,9 +82,11 @@ def run_stage(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, projec
     `checkpoint_every` steps, and on Ctrl-C before the interrupt is re-raised.
     """
     leaves = [t for t in leaves]
-    rates = [float(lr)] * len(leaves) if isinstance(lr, (int, float)) else [float(r) for r in lr]
+    groups = ([{"params": leaves, "lr": float(lr)}] if isinstance(lr, (int, float))
+              else [{"params": [t], "lr": float(r)} for t, r in zip(leaves, lr, strict=True)])
+    rates = [g["lr"] for g in groups]
     t0 = time.perf_counter()
-    opt = torch.optim.Adam([{"params": [t], "lr": r} for t, r in zip(leaves, rates)], betas=(0.9, 0.999))
+    opt = torch.optim.Adam(groups, betas=(0.9, 0.999))
     best = [t.detach().clone() for t in leaves]
     start, history, best_loss, initial = 0, [], math.inf, math.nan
     if checkpoint is not None and checkpoint.exists():

@@ -1,0 +1,115 @@
+"""The hybrid optimiser (`ours`), its proxy-free ablation (`exact`) and the paper's pipeline
+(`ours_paper`): which stages run, what each moves, and the fallback for generators without an
+exact version."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from diffproxy.errors import DiffproxyError
+from diffproxy.graph import load_graph
+from diffproxy.optimize import get_preset, run
+from diffproxy.optimize.methods import METHODS, PROXY_METHODS
+from diffproxy.optimize.problem import Problem
+from diffproxy.perceptual import load_backbone
+from graph_standins import standin_loader
+
+TINY = dataclasses.replace(get_preset("quick"), res=32, scales=(32,), stage1_steps=2, stage2_steps=3,
+                           stage3_steps=6, init_samples=4, init_batch=4, checkpoint_every=2, polish_sweeps=1,
+                           polish_floats=3, polish_joint=(1,), polish_restart=False, lr_exact=0.05)
+WOOD = "graphs/wood_planks.json"
+
+
+@pytest.fixture(scope="module")
+def backbone():
+    return load_backbone("auto")
+
+
+@pytest.fixture(scope="module")
+def wood_target(tmp_path_factory, backbone):
+    g = load_graph(WOOD)
+    g.set_params("planks", {"stripes": 7, "width": 0.6, "softness": 0.5})
+    with torch.no_grad():
+        render = Problem(g, torch.zeros(1, 3, 32, 32), TINY, backbone).render()[0].permute(1, 2, 0).numpy()
+    path = tmp_path_factory.mktemp("wood") / "target.png"
+    Image.fromarray((render * 255).round().astype(np.uint8)).save(path)
+    return path
+
+
+def no_proxies(name):
+    raise DiffproxyError(f"no proxy '{name}' in this test")
+
+
+def planks(params: dict) -> dict:
+    return params["planks"]
+
+
+def test_hybrid_tunes_continuous_generator_parameters_through_the_exact_generator(tmp_path, wood_target, backbone):
+    out = tmp_path / "run"
+    r = run(WOOD, wood_target, preset=TINY, method="ours", out_dir=out, backbone=backbone,
+            proxy_loader=standin_loader(32), progress=False)
+    assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "stage3"]
+    after_stage2 = load_graph(out / "stages" / "stage2.json").params("planks")
+    after_polish = load_graph(out / "stages" / "polish.json").params("planks")
+    # the polish scans the two counts only: the continuous parameters keep Stage II's values
+    assert r.stages["polish"]["steps"] == 2
+    assert after_polish["width"] == pytest.approx(after_stage2["width"], abs=1e-6)
+    assert after_polish["softness"] == pytest.approx(after_stage2["softness"], abs=1e-6)
+    final = planks(r.final_params)
+    # Stage III moves the continuous ones by gradient and leaves the counts where the search put them
+    assert final["width"] != pytest.approx(after_polish["width"], abs=1e-4)
+    assert (final["stripes"], final["shift"]) == (after_polish["stripes"], after_polish["shift"])
+    assert r.stages["stage3"]["best_loss"] < r.stages["stage3"]["initial_loss"]
+    assert r.stages["stage3"]["nan_steps"] == []
+
+
+def test_exact_ablation_needs_no_proxy(wood_target, backbone):
+    r = run(WOOD, wood_target, preset=TINY, method="exact", backbone=backbone, proxy_loader=no_proxies,
+            progress=False)
+    assert list(r.stages) == ["stage1", "init_search", "polish", "stage3"]
+    assert r.stages["init_search"]["samples"] == TINY.init_samples
+    assert r.final_loss["feature"] < r.initial_loss["feature"]
+    assert planks(r.final_params) != planks(r.initial_params)
+
+
+def test_paper_pipeline_keeps_generators_fixed_in_stage_iii(tmp_path, wood_target, backbone):
+    out = tmp_path / "run"
+    r = run(WOOD, wood_target, preset=TINY, method="ours_paper", out_dir=out, backbone=backbone,
+            proxy_loader=standin_loader(32), progress=False)
+    assert list(r.stages) == ["stage1", "init_search", "stage2", "stage3"]
+    assert planks(r.final_params) == load_graph(out / "stages" / "stage2.json").params("planks")
+
+
+def test_a_generator_without_an_exact_version_falls_back_to_the_polish_grid(tmp_path, backbone):
+    g = load_graph("graphs/red_brick.json")
+    assert not g.nodes["bricks"].definition.has_torch
+    with torch.no_grad():
+        img = Problem(g, torch.zeros(1, 3, 32, 32), TINY, backbone).render()
+    problem = Problem(g, img, TINY, backbone)
+    from diffproxy.optimize.methods import exact_nodes
+    assert exact_nodes(problem) == frozenset()
+    r = run("graphs/red_brick.json", tmp_target(tmp_path, img), preset=TINY, method="ours", backbone=backbone,
+            proxy_loader=standin_loader(32), progress=False)
+    # the floats' grid ran (3 values each on top of the counts) and Stage III moved filters only
+    polish = r.stages["polish"]
+    assert polish["steps"] == len(Problem(g, img, TINY, backbone).evaluator.parameters().refs_g)
+    assert r.stages["stage3"]["nan_steps"] == []
+
+
+def tmp_target(tmp_path, img: torch.Tensor):
+    path = tmp_path / "target.png"
+    Image.fromarray((img[0].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)).save(path)
+    return path
+
+
+def test_method_lists_agree():
+    from diffproxy.cli import build_parser
+    assert PROXY_METHODS < set(METHODS) and {"ours", "ours_paper", "exact", "match"} <= set(METHODS)
+    parser = build_parser()
+    for command in ("optimize", "demo"):
+        sub = parser._subparsers._group_actions[0].choices[command]
+        method = next(a for a in sub._actions if a.dest == "method")
+        assert tuple(method.choices) == tuple(METHODS)
