@@ -1,4 +1,5 @@
-"""Stand-ins for the graph tests: a tiny differentiable module with the proxy call signature."""
+"""Stand-ins and shared checks for the graph tests: a tiny differentiable module with the proxy call
+signature; batched evaluation against one parameter set at a time."""
 
 from __future__ import annotations
 
@@ -28,3 +29,15 @@ class StandInProxy(nn.Module):
 def standin_loader(res: int = 32, seed: int = 0):
     """A proxy loader (name → module) that builds a stand-in for any generator name."""
     return lambda name: StandInProxy(name, res=res, seed=seed)
+
+
+def assert_batch_matches_singles(ev, theta, draws: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Evaluate θ_g = `draws` [B, P_g] as one batch and row by row; every map must agree. Returns
+    the batched maps."""
+    with torch.no_grad():
+        batched = ev.maps(theta.replace(theta_g=draws))
+        for b in range(len(draws)):
+            single = ev.maps(theta.replace(theta_g=draws[b]))
+            for name in batched:
+                torch.testing.assert_close(batched[name][b], single[name][0], atol=1e-5, rtol=0)
+    return batched

@@ -9,7 +9,7 @@ import torch
 from diffproxy import generators
 from diffproxy.errors import CheckpointError, GraphError, ResolutionError
 from diffproxy.graph import Evaluator, estimate_bytes, graph_from_json, resample_wrap
-from graph_standins import StandInProxy, standin_loader
+from graph_standins import StandInProxy, assert_batch_matches_singles, standin_loader
 
 RES = 32
 
@@ -124,12 +124,7 @@ def test_batched_theta_matches_one_set_at_a_time(mode):
     theta = ev.parameters()
     draws = theta.sample_g(3, seed=5)
     assert draws.shape == (3, len(theta.refs_g)) and 0.0 <= draws.min() and draws.max() <= 1.0
-    with torch.no_grad():
-        batched = ev.maps(theta.replace(theta_g=draws))
-        for b in range(3):
-            single = ev.maps(theta.replace(theta_g=draws[b]))
-            for name in batched:
-                torch.testing.assert_close(batched[name][b], single[name][0], atol=1e-5, rtol=0)
+    batched = assert_batch_matches_singles(ev, theta, draws)
     assert batched["basecolor"].shape == (3, 3, RES, RES)
 
 

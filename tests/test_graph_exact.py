@@ -8,6 +8,7 @@ import torch
 
 from diffproxy.errors import GraphError, ResolutionError
 from diffproxy.graph import Evaluator, graph_from_json
+from graph_standins import assert_batch_matches_singles
 
 RES = 64
 
@@ -79,12 +80,8 @@ def test_batched_theta_with_mixed_counts_matches_one_set_at_a_time():
     ev = Evaluator(graph_from_json(doc()))
     theta = ev.parameters()
     draws = theta.sample_g(4, seed=2)
-    with torch.no_grad():
-        batched = ev.maps(theta.replace(theta_g=draws))
-        for b in range(4):
-            single = ev.maps(theta.replace(theta_g=draws[b]))
-            for name in batched:
-                torch.testing.assert_close(batched[name][b], single[name][0], atol=1e-5, rtol=0)
+    assert len({(round(float(d[0]), 3), round(float(d[3]), 3)) for d in draws}) > 1   # mixed counts
+    batched = assert_batch_matches_singles(ev, theta, draws)
     assert batched["basecolor"].shape == (4, 3, RES, RES)
 
 
