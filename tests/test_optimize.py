@@ -226,6 +226,13 @@ def _nan_grad(x: torch.Tensor) -> torch.Tensor:
     return torch.sqrt((x - x.detach()).sum().abs()) * 0.0
 
 
+def test_report_notes_the_skipped_nan_steps():
+    from diffproxy.optimize.outputs import _stage_note
+    assert _stage_note({"stopped": "", "nan_steps": [2, 5]}) == "2 NaN/Inf step(s) skipped: [2, 5]"
+    assert _stage_note({"stopped": "nan", "nan_steps": [7, 8, 9]}) == "nan; 3 NaN/Inf step(s) skipped: [7, 8, 9]"
+    assert _stage_note({"skipped": True}) == "skipped"
+
+
 def test_stage_takes_one_learning_rate_per_leaf():
     a = torch.tensor([0.9], requires_grad=True)
     b = torch.tensor([0.9], requires_grad=True)

@@ -85,8 +85,7 @@ def _report(result: "OptimizeResult", figures: list[Figure]) -> Report:
             if after.get(name) != v:
                 params.append((nid, name, v, after.get(name)))
     stage_rows = [(k, s.get("initial_loss", math.nan), s.get("best_loss", math.nan), s.get("steps", ""),
-                   s.get("seconds", 0.0), "skipped" if s.get("skipped") else s.get("stopped", ""))
-                  for k, s in result.stages.items()]
+                   s.get("seconds", 0.0), _stage_note(s)) for k, s in result.stages.items()]
     maps = [Figure(f"material/{m}.png", m) for m in ("basecolor", "normal", "roughness", "metallic", "height")]
     return Report(
         title=f"diffproxy: {result.graph.name} ({result.method}, preset {result.preset})",
@@ -100,3 +99,11 @@ def _report(result: "OptimizeResult", figures: list[Figure]) -> Report:
                 Table("Parameters changed", ("node", "parameter", "before", "after"), params)],
         notes=result.notices,
     )
+
+
+def _stage_note(summary: dict) -> str:
+    """Why a stage stopped, and the steps it skipped because their loss or gradient was NaN/Inf."""
+    notes = ["skipped" if summary.get("skipped") else summary.get("stopped", "")]
+    if summary.get("nan_steps"):
+        notes.append(f"{len(summary['nan_steps'])} NaN/Inf step(s) skipped: {summary['nan_steps']}")
+    return "; ".join(n for n in notes if n)
