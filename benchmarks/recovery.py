@@ -17,7 +17,9 @@ preset's scales, real generators); `ints_exact` is the share of the generators' 
 recovered exactly. `cmaes` gets the wall time `ours` took on the same target (in this run, or in the
 `--ours-time-from` outputs of an earlier one). Besides the optimiser's methods (`ours`, `ours_paper`,
 `ours_polish`, `exact`, `match`, `cmaes`, `grid`), `ours_joint` is ours_polish without the polish's
-one-at-a-time scans and `ours_ints` its first polish (each count alone, from Stage II's result only). `--photos` adds the CC0
+one-at-a-time scans and `ours_ints` its first polish (each count alone, from Stage II's result only);
+`ours_single` and `exact_single` are ours and exact with that one count scan (each count alone, from
+one start) instead of the joint and one-at-a-time scans from two starts. `--photos` adds the CC0
 scikit-image brick, gravel and grass photos as targets (for red_brick, paving_stones and flagstones).
 """
 
@@ -46,7 +48,9 @@ ROOT = Path(__file__).resolve().parent.parent
 PHOTOS = {"brick": "red_brick", "gravel": "paving_stones", "grass": "flagstones"}  # CC0 scikit-image photos
 # Benchmark names for a method run with preset changes.
 VARIANTS = {"ours_joint": ("ours_polish", {"polish_joint": (1024,)}),
-            "ours_ints": ("ours_polish", {"polish_floats": 0, "polish_joint": (1,), "polish_restart": False})}
+            "ours_ints": ("ours_polish", {"polish_floats": 0, "polish_joint": (1,), "polish_restart": False}),
+            "ours_single": ("ours", {"polish_joint": (1,), "polish_restart": False}),
+            "exact_single": ("exact", {"polish_joint": (1,), "polish_restart": False})}
 GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
           "flagstones")
 
