@@ -1,7 +1,7 @@
 """The recovery benchmark: synthetic targets from the graphs' own artist priors, recovered from the
 graphs' defaults by each method. Prints JSON (one record per graph × target × method, and a summary).
 
-    python benchmarks/recovery.py [--graphs red_brick paving_stones ...] [--targets 5] [--preset fast]
+    python benchmarks/recovery.py [--graphs red_brick paving_stones ...] [--targets 5] [--first-target 0] [--preset fast]
                                   [--methods ours match cmaes] [--out out/recovery] [--photos]
     python benchmarks/recovery.py --methods cmaes grid --ours-time-from ours.json
     python benchmarks/recovery.py --merge part1.json part2.json [--grid docs/images/recovery.png]
@@ -100,7 +100,7 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
     records = []
     earlier = {(r["graph"], r["target"]): r["seconds"] for f in args.ours_time_from or ()
                for r in read_records(Path(f)) if r["method"] == "ours"}
-    jobs = [(g, i) for g in args.graphs for i in range(args.targets)]
+    jobs = [(g, i) for g in args.graphs for i in range(args.first_target, args.first_target + args.targets)]
     if args.photos:
         import skimage.data
 
@@ -257,6 +257,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--graphs", nargs="+", default=list(GRAPHS))
     ap.add_argument("--targets", type=int, default=5)
+    ap.add_argument("--first-target", type=int, default=0, help="index of the first synthetic target (default 0)")
     ap.add_argument("--preset", default="fast")
     ap.add_argument("--methods", nargs="+", default=["ours", "match", "cmaes"])
     ap.add_argument("--out", default=str(ROOT / "out" / "recovery"))
