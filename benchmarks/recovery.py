@@ -19,7 +19,10 @@ recovered exactly. `cmaes` gets the wall time `ours` took on the same target (in
 `ours_polish`, `exact`, `match`, `cmaes`, `grid`), `ours_joint` is ours_polish without the polish's
 one-at-a-time scans and `ours_ints` its first polish (each count alone, from Stage II's result only);
 `ours_single` and `exact_single` are ours and exact with that one count scan (each count alone, from
-one start) instead of the joint and one-at-a-time scans from two starts. `--photos` adds the CC0
+one start) instead of the joint and one-at-a-time scans from two starts; `ours_res32` and
+`exact_res32` score their polish at 32² (a quarter of the pixels, for a loaded machine).
+`--resume` continues each run from the stages its folder already holds (a stage's result does not
+depend on the later stages' settings); a resumed record's seconds are the sum of its stages'. `--photos` adds the CC0
 scikit-image brick, gravel and grass photos as targets (for red_brick, paving_stones and flagstones).
 """
 
@@ -50,7 +53,9 @@ PHOTOS = {"brick": "red_brick", "gravel": "paving_stones", "grass": "flagstones"
 VARIANTS = {"ours_joint": ("ours_polish", {"polish_joint": (1024,)}),
             "ours_ints": ("ours_polish", {"polish_floats": 0, "polish_joint": (1,), "polish_restart": False}),
             "ours_single": ("ours", {"polish_joint": (1,), "polish_restart": False}),
-            "exact_single": ("exact", {"polish_joint": (1,), "polish_restart": False})}
+            "exact_single": ("exact", {"polish_joint": (1,), "polish_restart": False}),
+            "ours_res32": ("ours", {"polish_res": 32}),
+            "exact_res32": ("exact", {"polish_res": 32})}
 GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
           "flagstones")
 
@@ -119,10 +124,10 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
             out = record_dir(Path(args.out), {"graph": graph_name, "target": target.source, "method": method})
             base, changes = VARIANTS.get(method, (method, {}))
             r = run(ROOT / "graphs" / f"{graph_name}.json", target, preset=dataclasses.replace(preset, **changes),
-                    method=base, out_dir=out,
-                    force=True, backbone=backbone, progress=False,
-                    time_budget=ours_seconds if method == "cmaes" else None)
-            seconds = time.perf_counter() - t0
+                    method=base, out_dir=out, resume=args.resume, force=not args.resume, backbone=backbone,
+                    progress=False, time_budget=ours_seconds if method == "cmaes" else None)
+            seconds = (sum(s.get("seconds", 0.0) for s in r.stages.values()) if args.resume
+                       else time.perf_counter() - t0)
             if method == "ours":
                 ours_seconds = seconds
             rec = {"graph": graph_name, "target": _relative(target.source), "method": method, "seconds": seconds,
@@ -262,6 +267,7 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", nargs="+", default=["ours", "match", "cmaes"])
     ap.add_argument("--out", default=str(ROOT / "out" / "recovery"))
     ap.add_argument("--photos", action="store_true")
+    ap.add_argument("--resume", action="store_true", help="continue runs from the stages their folders hold")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--merge", nargs="+", metavar="JSON", help="summarise earlier outputs instead of running")
     ap.add_argument("--grid", metavar="PNG", help="write the render grid of every record")
