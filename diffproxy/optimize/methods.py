@@ -142,14 +142,15 @@ def _stage3_real(problem: Problem, run: RunDir, progress: bool) -> tuple[str, Ca
 
 
 def _stage3_exact(problem: Problem, run: RunDir, progress: bool) -> tuple[str, Callable]:
-    """Stage III through the exact generators: the filters and the continuous θ_g together, on Stage
-    II's objective (feature + α·style: the structure a generator parameter moves is what the feature
-    term sees). Counts get no gradient and stay as the search left them. A graph without any exact
+    """Stage III through the exact generators: the filters and the continuous θ_g together, on the
+    preset's `exact_loss` (default Stage II's objective, feature + α·style: the structure a generator
+    parameter moves is what the feature term sees). Counts get no gradient and stay as the search
+    left them. A graph without any exact
     generator gets the paper's Stage III, so the hybrid is then exactly ours_polish."""
     p = problem.preset
     if not exact_nodes(problem):
         return _stage3_real(problem, run, progress)
-    return ("stage3", lambda: _adam_stage(problem, run, "stage3", "exact", "gf", "global", p.stage3_steps,
+    return ("stage3", lambda: _adam_stage(problem, run, "stage3", "exact", "gf", p.exact_loss, p.stage3_steps,
                                           p.lr_filters, None, progress, lr_g=p.lr_exact))
 
 

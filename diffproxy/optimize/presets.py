@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Literal
 
 from ..errors import DiffproxyError
 
@@ -25,7 +26,8 @@ class OptimizePreset:
     init_batch: int
     lr_filters: float = 0.002       # Stages I and III
     lr_global: float = 0.02         # Stage II, halved every `halve_every` steps
-    lr_exact: float = 0.01          # the hybrid's Stage III: continuous θ_g through the exact generators
+    lr_exact: float = 0.01          # the hybrid's Stage III: continuous θ_g through the exact generators,
+    exact_loss: Literal["global", "style"] = "global"  # on Stage II's objective or on Stage III's style loss
     halve_every: int = 200
     style_weight: float = 0.05      # Stage II: feature + α·style
     checkpoint_every: int = 25
