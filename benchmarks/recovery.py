@@ -19,8 +19,8 @@ recovered exactly. `cmaes` gets the wall time `ours` took on the same target (in
 `ours_polish`, `exact`, `match`, `cmaes`, `grid`), `ours_joint` is ours_polish without the polish's
 one-at-a-time scans and `ours_ints` its first polish (each count alone, from Stage II's result only);
 `ours_single` and `exact_single` are ours and exact with that one count scan (each count alone, from
-one start) instead of the joint and one-at-a-time scans from two starts; `ours_res32` and
-`exact_res32` score their polish at 32² (a quarter of the pixels, for a loaded machine), and
+one start) instead of the joint and one-at-a-time scans from two starts; `ours_res32`,
+`ours_polish_res32` and `exact_res32` score their polish at 32² (a quarter of the pixels, for a loaded machine), and
 `exact_res32_style` runs its Stage III on the style loss.
 `--resume` continues each run from the stages its folder already holds (a stage's result does not
 depend on the later stages' settings); a resumed record's seconds are the sum of its stages'. `--photos` adds the CC0
@@ -57,6 +57,7 @@ VARIANTS = {"ours_joint": ("ours_polish", {"polish_joint": (1024,)}),
             "exact_single": ("exact", {"polish_joint": (1,), "polish_restart": False}),
             "ours_res32": ("ours", {"polish_res": 32}),
             "exact_res32": ("exact", {"polish_res": 32}),
+            "ours_polish_res32": ("ours_polish", {"polish_res": 32}),
             "exact_res32_style": ("exact", {"polish_res": 32, "exact_loss": "style"})}
 GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
           "flagstones")
