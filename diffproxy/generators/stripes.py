@@ -8,8 +8,6 @@ Substance's Align and Filtering are held fixed: centred stripes, always (analyti
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 import torch
 
@@ -65,13 +63,6 @@ def phase_index(res: int, n: int, shift: int) -> np.ndarray:
     return (odd * n % period)[:, None] + (period - odd * shift % period)[None, :]
 
 
-@functools.lru_cache(maxsize=16)
-def _phase_index_on(res: int, n: int, shift: int, device: torch.device) -> torch.Tensor:
-    """`phase_index` flattened, on `device`, kept for reuse: an optimiser renders the same counts
-    at every step, and rebuilding and copying the index cost more than the gather itself."""
-    return torch.from_numpy(phase_index(res, n, shift).reshape(-1)).to(device)
-
-
 def footprint_in_periods(res: int, n: int, shift: int) -> float:
     """The pixel's footprint in periods: both axes' boxes folded into one of equal variance. A box
     one period wide already averages to the mean, so wider footprints are capped there."""
@@ -98,8 +89,8 @@ class StripesGenerator(Generator):
         phases = torch.arange(2 * res, device=device, dtype=torch.float32) / (2 * res)
         distance = (phases - 0.5).abs()[None, :]
         profile = stripe_profile(distance, width, softness, footprint_in_periods(res, n, shift))
-        flat = profile.repeat(1, 2).index_select(1, _phase_index_on(res, n, shift, device))
-        return flat.view(-1, res, res)
+        index = torch.from_numpy(phase_index(res, n, shift)).to(device)
+        return profile.repeat(1, 2)[:, index]
 
 
 register(StripesGenerator())
