@@ -1,8 +1,9 @@
 """The recovery benchmark: synthetic targets from the graphs' own artist priors, recovered from the
 graphs' defaults by each method. Prints JSON (one record per graph × target × method, and a summary).
 
-    python benchmarks/recovery.py [--graphs red_brick paving_stones ...] [--targets 5] [--first-target 0] [--preset fast]
-                                  [--methods ours match cmaes] [--out out/recovery] [--photos]
+    python benchmarks/recovery.py [--graphs red_brick paving_stones ...] [--targets 5] [--first-target 0]
+                                  [--preset fast] [--methods ours match cmaes] [--out out/recovery]
+                                  [--photos] [--resume]
     python benchmarks/recovery.py --methods cmaes grid --ours-time-from ours.json
     python benchmarks/recovery.py --merge part1.json part2.json [--grid docs/images/recovery.png]
 

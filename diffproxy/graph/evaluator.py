@@ -3,8 +3,8 @@
 Generator nodes run the real generator (numpy, θ rounded, not differentiable, cached per θ), its
 proxy (differentiable in θ_g, normalised and relaxed) or its exact version (`render_torch`: the real
 generator's image, differentiable in the continuous θ_g, counts rounded); the choice is each node's
-`mode` and can be switched at any time with `Graph.set_mode`. Filter nodes call their registered pure torch function. A batched θ
-evaluates B parameter sets at once.
+`mode` and can be switched at any time with `Graph.set_mode`. Filter nodes call their registered
+pure torch function. A batched θ evaluates B parameter sets at once.
 """
 
 from __future__ import annotations
