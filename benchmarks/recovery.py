@@ -1,8 +1,9 @@
 """The recovery benchmark: synthetic targets from the graphs' own artist priors, recovered from the
 graphs' defaults by each method. Prints JSON (one record per graph × target × method, and a summary).
 
-    python benchmarks/recovery.py [--graphs red_brick paving_stones ...] [--targets 5] [--preset fast]
-                                  [--methods ours match cmaes] [--out out/recovery] [--photos]
+    python benchmarks/recovery.py [--graphs red_brick paving_stones ...] [--targets 5] [--first-target 0]
+                                  [--preset fast] [--methods ours match cmaes] [--out out/recovery]
+                                  [--photos] [--resume]
     python benchmarks/recovery.py --methods cmaes grid --ours-time-from ours.json
     python benchmarks/recovery.py --merge part1.json part2.json [--grid docs/images/recovery.png]
 
@@ -15,9 +16,15 @@ prior (fixed seeds), renders it with the real generators, and the method starts 
 defaults. Every method is scored with one loss definition (`MaterialLoss` feature and style at the
 preset's scales, real generators); `ints_exact` is the share of the generators' integer parameters
 recovered exactly. `cmaes` gets the wall time `ours` took on the same target (in this run, or in the
-`--ours-time-from` outputs of an earlier one). `ours_paper` is ours without its integer polish (the
-paper's three stages alone), `ours_joint` ours without the polish's one-at-a-time scans, `ours_ints`
-the first polish (each count alone, from Stage II's result only). `--photos` adds the CC0
+`--ours-time-from` outputs of an earlier one). Besides the optimiser's methods (`ours`, `ours_paper`,
+`ours_polish`, `exact`, `match`, `cmaes`, `grid`), `ours_joint` is ours_polish without the polish's
+one-at-a-time scans and `ours_ints` its first polish (each count alone, from Stage II's result only);
+`ours_single` and `exact_single` are ours and exact with that one count scan (each count alone, from
+one start) instead of the joint and one-at-a-time scans from two starts; `ours_res32`,
+`ours_polish_res32` and `exact_res32` score their polish at 32² (a quarter of the pixels, for a loaded machine), and
+`exact_res32_style` runs its Stage III on the style loss.
+`--resume` continues each run from the stages its folder already holds (a stage's result does not
+depend on the later stages' settings); a resumed record's seconds are the sum of its stages'. `--photos` adds the CC0
 scikit-image brick, gravel and grass photos as targets (for red_brick, paving_stones and flagstones).
 """
 
@@ -44,10 +51,15 @@ from diffproxy.perceptual import load_backbone
 
 ROOT = Path(__file__).resolve().parent.parent
 PHOTOS = {"brick": "red_brick", "gravel": "paving_stones", "grass": "flagstones"}  # CC0 scikit-image photos
-# Benchmark names for a method run with preset changes: `ours_paper` is the paper's three stages alone.
-VARIANTS = {"ours_paper": ("ours", {"polish_radius": 0}),
-            "ours_joint": ("ours", {"polish_joint": (1024,)}),
-            "ours_ints": ("ours", {"polish_floats": 0, "polish_joint": (1,), "polish_restart": False})}
+# Benchmark names for a method run with preset changes.
+VARIANTS = {"ours_joint": ("ours_polish", {"polish_joint": (1024,)}),
+            "ours_ints": ("ours_polish", {"polish_floats": 0, "polish_joint": (1,), "polish_restart": False}),
+            "ours_single": ("ours", {"polish_joint": (1,), "polish_restart": False}),
+            "exact_single": ("exact", {"polish_joint": (1,), "polish_restart": False}),
+            "ours_res32": ("ours", {"polish_res": 32}),
+            "exact_res32": ("exact", {"polish_res": 32}),
+            "ours_polish_res32": ("ours_polish", {"polish_res": 32}),
+            "exact_res32_style": ("exact", {"polish_res": 32, "exact_loss": "style"})}
 GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
           "flagstones")
 
@@ -97,7 +109,7 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
     records = []
     earlier = {(r["graph"], r["target"]): r["seconds"] for f in args.ours_time_from or ()
                for r in read_records(Path(f)) if r["method"] == "ours"}
-    jobs = [(g, i) for g in args.graphs for i in range(args.targets)]
+    jobs = [(g, i) for g in args.graphs for i in range(args.first_target, args.first_target + args.targets)]
     if args.photos:
         import skimage.data
 
@@ -116,10 +128,10 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
             out = record_dir(Path(args.out), {"graph": graph_name, "target": target.source, "method": method})
             base, changes = VARIANTS.get(method, (method, {}))
             r = run(graph_name, target, preset=dataclasses.replace(preset, **changes),
-                    method=base, out_dir=out,
-                    force=True, backbone=backbone, progress=False,
-                    time_budget=ours_seconds if method == "cmaes" else None)
-            seconds = time.perf_counter() - t0
+                    method=base, out_dir=out, resume=args.resume, force=not args.resume, backbone=backbone,
+                    progress=False, time_budget=ours_seconds if method == "cmaes" else None)
+            seconds = (sum(s.get("seconds", 0.0) for s in r.stages.values()) if args.resume
+                       else time.perf_counter() - t0)
             if method == "ours":
                 ours_seconds = seconds
             rec = {"graph": graph_name, "target": _relative(target.source), "method": method, "seconds": seconds,
@@ -189,7 +201,7 @@ def summarize(records: list[dict]) -> dict:
                                "style": float(np.mean([r["style"] for r in rs])),
                                "ints_exact": float(np.mean(ints)) if ints else None,
                                "seconds": float(np.mean([r["seconds"] for r in rs])), "n": len(rs)}
-    for ours in ("ours", "ours_paper"):
+    for ours in ("ours", "ours_paper", "ours_polish", "exact"):
         if ours in summary and "match" in summary:
             summary[f"{ours}_over_match"] = {k: summary[ours][k] / summary["match"][k] for k in ("feature", "style")}
     per_graph = {}
@@ -254,10 +266,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--graphs", nargs="+", default=list(GRAPHS))
     ap.add_argument("--targets", type=int, default=5)
+    ap.add_argument("--first-target", type=int, default=0, help="index of the first synthetic target (default 0)")
     ap.add_argument("--preset", default="fast")
     ap.add_argument("--methods", nargs="+", default=["ours", "match", "cmaes"])
     ap.add_argument("--out", default=str(ROOT / "out" / "recovery"))
     ap.add_argument("--photos", action="store_true")
+    ap.add_argument("--resume", action="store_true", help="continue runs from the stages their folders hold")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--merge", nargs="+", metavar="JSON", help="summarise earlier outputs instead of running")
     ap.add_argument("--grid", metavar="PNG", help="write the render grid of every record")

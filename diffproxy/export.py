@@ -62,7 +62,7 @@ def export_material(graph: Graph, output: str | os.PathLike, res: int | None = N
     repeated `tile_count`² times); material.mtlx; material.gltf (a plane tiled `tile_count` times)
     with orm.png (and normal_opengl.png when normal.png is DirectX); graph.json (the graph as
     rendered); with `exr`, float32 EXR copies of the data maps. `mode` switches every generator
-    node to "real" or "proxy" first. Returns {file name: final path}.
+    node to "real", "proxy" or "exact" first. Returns {file name: final path}.
     """
     res = check_resolution(res if res is not None else graph.resolution)
     if isinstance(tile_count, bool) or not isinstance(tile_count, int) or not 1 <= tile_count <= 16:

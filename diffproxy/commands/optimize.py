@@ -39,7 +39,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="with graph 'auto': the candidates (default: every bundled example)")
     p.add_argument("--top", type=int, default=1, help="with graph 'auto': how many of the best-ranked graphs to optimise")
     p.add_argument("--no-polish", action="store_true",
-                   help="ours without the polish between Stages II and III (the paper's stages alone)")
+                   help="leave out the real-generator polish between Stages II and III")
     add_normal_convention(p)
     p.add_argument("--resume", action="store_true", help="continue the run held in the output folder")
     p.add_argument("--force", action="store_true", help="discard the run held in the output folder")

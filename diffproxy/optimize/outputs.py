@@ -95,8 +95,7 @@ def _parameter_groups(result: "OptimizeResult") -> list[tuple[str, list[tuple[tu
 
 def _report(result: "OptimizeResult", figures: list[Figure]) -> Report:
     stage_rows = [(k, s.get("initial_loss", math.nan), s.get("best_loss", math.nan), s.get("steps", ""),
-                   s.get("seconds", 0.0), "skipped" if s.get("skipped") else s.get("stopped", ""))
-                  for k, s in result.stages.items()]
+                   s.get("seconds", 0.0), _stage_note(s)) for k, s in result.stages.items()]
     maps = [Figure(f"material/{m}.png", m) for m in ("basecolor", "normal", "roughness", "metallic", "height")]
     return Report(
         title=f"diffproxy: {result.graph.name} ({result.method}, preset {result.preset})",
@@ -113,3 +112,11 @@ def _report(result: "OptimizeResult", figures: list[Figure]) -> Report:
         links=list(LINKS),
         warning=fallback_note(result.backbone) if is_fallback(result.backbone) else None,
     )
+
+
+def _stage_note(summary: dict) -> str:
+    """Why a stage stopped, and the steps it skipped because their loss or gradient was NaN/Inf."""
+    notes = ["skipped" if summary.get("skipped") else summary.get("stopped", "")]
+    if summary.get("nan_steps"):
+        notes.append(f"{len(summary['nan_steps'])} NaN/Inf step(s) skipped: {summary['nan_steps']}")
+    return "; ".join(n for n in notes if n)
