@@ -19,7 +19,7 @@ import torch
 
 from diffproxy import generators
 from diffproxy.generators.pptbf import raw_field
-from diffproxy.generators.pptbf_threshold import coverage_mask, quantile_cut
+from diffproxy.generators.pptbf.threshold import coverage_mask, quantile_cut
 
 
 def box_down(img: np.ndarray, k: int) -> np.ndarray:

@@ -19,7 +19,7 @@ import numpy as np
 
 from diffproxy import generators
 from diffproxy.generators.pptbf import SEMIPROCTEX_EXAMPLES, from_semiproctex, pptbf_field
-from diffproxy.generators.pptbf_tilings import TILINGS
+from diffproxy.generators.pptbf.tilings import TILINGS
 from diffproxy.images import grid, save_png
 
 

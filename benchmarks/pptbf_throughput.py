@@ -20,7 +20,7 @@ import torch
 
 from diffproxy import generators
 from diffproxy.generators.pptbf import PPTBFGenerator
-from diffproxy.generators.pptbf_tilings import TILINGS
+from diffproxy.generators.pptbf.tilings import TILINGS
 
 
 def timed(gen: PPTBFGenerator, params: list[dict], res: int) -> tuple[float, float]:

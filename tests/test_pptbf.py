@@ -8,9 +8,9 @@ from scipy import ndimage
 from diffproxy import generators
 from diffproxy.errors import ParamError
 from diffproxy.generators import pptbf
-from diffproxy.generators.pptbf_cells import build_cells
-from diffproxy.generators.pptbf_tilings import PAVEMENT_CASES, TILINGS, pavement_tiles
-from diffproxy.generators.pptbf_window import border_radii, start_angles
+from diffproxy.generators.pptbf.cells import build_cells
+from diffproxy.generators.pptbf.tilings import PAVEMENT_CASES, TILINGS, pavement_tiles
+from diffproxy.generators.pptbf.window import border_radii, start_angles
 
 GEN = generators.get("pptbf")
 # cells made visible: window only, cellular, points at the cell centres, a blob per cell

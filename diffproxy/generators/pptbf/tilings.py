@@ -2,7 +2,7 @@
 
 A base tiling lives on an integer *block* grid. Every block owns up to `slots` parent rectangles
 (centre and half-size, in lattice units where a regular cell is 1) and gives each an integer
-anchor, which keys its randomness once reduced modulo the image lattice (see `pptbf_lattice`).
+anchor, which keys its randomness once reduced modulo the image lattice (see `lattice`).
 `candidates` lists, per lattice point, the 3×3 blocks whose rectangles can be near it; the caller
 gathers their rectangles from a table, which is how the evaluation stays a per-pixel gather.
 
@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from .hashing import hash_uniform
-from .pptbf_lattice import reduce_anchor
+from ..hashing import hash_uniform
+from .lattice import reduce_anchor
 
 SALT_COLUMN = 101
 SALT_ROW = 102

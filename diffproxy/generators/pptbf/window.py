@@ -17,8 +17,8 @@ import math
 
 import torch
 
-from .pptbf_cells import FAR, CellTable, take
-from .pptbf_tilings import TilingType
+from .cells import FAR, CellTable, take
+from .tilings import TilingType
 
 SALT_START_ANGLE = 301
 MAX_VERTICES = 32

@@ -5,18 +5,18 @@ cellular window of the cell holding x with radial windows of the nearby points, 
 a per-cell mixture of stringed Gabor kernels. The field is cut at its (1 − threshold) quantile, so
 `threshold` is the foreground fraction of the mask (§6 of the generator notes).
 
-Evaluation is in torch, per pixel, on CPU or CUDA (`pptbf_pattern`): the 18 point-process tilings
-(`pptbf_tilings`) build a small table of cells per image (`pptbf_cells`), each pixel gathers the
+Evaluation is in torch, per pixel, on CPU or CUDA (`pattern`): the 18 point-process tilings
+(`tilings`) build a small table of cells per image (`cells`), each pixel gathers the
 cells of its 3×3 neighbouring blocks, keeps the 18 nearest under the cell distance, and evaluates
-the windows (`pptbf_window`) and kernels (`pptbf_feature`) on them. Parameters: `pptbf_space`.
+the windows (`window`) and kernels (`feature`) on them. Parameters: `space`.
 
 Resolution independence and tiling: `zoom` counts cells across the image, and the lattice that zoom,
-aspect and rotation describe is snapped to whole periods of the tiling (`pptbf_lattice`). Every
+aspect and rotation describe is snapped to whole periods of the tiling (`lattice`). Every
 tiling therefore tiles on the torus at every parameter value; rotation moves in lattice steps
 (about 1/zoom radians). Turbulence frequencies are whole noise cells per image for the same reason.
 
 The rendered image is the mask with analytic anti-aliasing: pixels off the contour are exactly
-0 or 1 and `image > 0.5` is the binary mask `field > cut` (see `pptbf_threshold`).
+0 or 1 and `image > 0.5` is the binary mask `field > cut` (see `threshold`).
 """
 
 from __future__ import annotations
@@ -26,12 +26,12 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import torch
 
-from ..params import Params
-from . import register
-from .base import Generator, check_resolution
-from .pptbf_pattern import PPTBFPattern, one_cpu_thread, snapped_lattice
-from .pptbf_space import SEMIPROCTEX_EXAMPLES, SPACE, Settings, from_semiproctex
-from .pptbf_threshold import coverage_mask, display_remap, quantile_cut
+from ...params import Params
+from .. import register
+from ..base import Generator, check_resolution
+from .pattern import PPTBFPattern, one_cpu_thread, snapped_lattice
+from .space import SEMIPROCTEX_EXAMPLES, SPACE, Settings, from_semiproctex
+from .threshold import coverage_mask, display_remap, quantile_cut
 
 __all__ = ["SEMIPROCTEX_EXAMPLES", "SPACE", "PPTBFGenerator", "PPTBFPattern", "Settings", "from_semiproctex",
            "image_lattice", "pptbf_field", "pptbf_mask", "pptbf_masks", "raw_field"]

@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .hashing import hash_uniform
-from .pptbf_lattice import axis_periods, integer_lattice
-from .pptbf_tilings import BlockGrid, TilingContext, TilingType
+from ..hashing import hash_uniform
+from .lattice import axis_periods, integer_lattice
+from .tilings import BlockGrid, TilingContext, TilingType
 
 SALT_SUBDIVIDE = 201
 SALT_CUT = 202

@@ -15,10 +15,10 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
-from ..errors import ParamError
-from ..params import ParamSpace, ParamSpec, Params
-from .pptbf_feature import MIXTURES
-from .pptbf_tilings import TILINGS
+from ...errors import ParamError
+from ...params import ParamSpace, ParamSpec, Params
+from .feature import MIXTURES
+from .tilings import TILINGS
 
 WINDOW_SHAPES = ("normalised_gaussian", "gaussian", "triangular", "rectangular")
 SEMIPROCTEX_WIDTH = 400  # the image width that the `resolution` (pixels per cell) of semiproctex files refers to

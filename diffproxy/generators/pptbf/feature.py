@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import torch
 
-from .pptbf_cells import CellTable, take
-from .pptbf_window import blend_norm, power
+from .cells import CellTable, take
+from .window import blend_norm, power
 
 SALT_KERNEL_COUNT = 401
 SALT_KERNEL = 402

@@ -1,9 +1,9 @@
 """One PPTBF pattern, prepared for evaluation at any point: cell table, cell polygons, kernels.
 
 PPTBF(x) = Σ_k W_k(x)·F_k(x) over the `NEAREST_POINTS` feature points nearest to x under the cell
-distance. The cell table (`pptbf_cells`) holds every cell the image can reach; a point gathers the
-cells of its 3×3 neighbouring blocks, sorts them, and evaluates the windows (`pptbf_window`) and
-kernels (`pptbf_feature`) of the nearest. Points are processed in chunks sized to the device.
+distance. The cell table (`cells`) holds every cell the image can reach; a point gathers the
+cells of its 3×3 neighbouring blocks, sorts them, and evaluates the windows (`window`) and
+kernels (`feature`) of the nearest. Points are processed in chunks sized to the device.
 """
 
 from __future__ import annotations
@@ -14,13 +14,13 @@ from typing import Iterator
 import numpy as np
 import torch
 
-from .pptbf_cells import build_cells, take
-from .pptbf_distortion import distort
-from .pptbf_feature import FeatureShape, build_kernels, cell_features, kernel_terms, unwindowed_feature
-from .pptbf_lattice import lattice_offset, snap_lattice
-from .pptbf_space import Settings
-from .pptbf_tilings import CANDIDATE_BLOCKS, TILINGS
-from .pptbf_window import (blend_norm, border_radii, cell_distance, cellular_profile, cellular_window,
+from .cells import build_cells, take
+from .distortion import distort
+from .feature import FeatureShape, build_kernels, cell_features, kernel_terms, unwindowed_feature
+from .lattice import lattice_offset, snap_lattice
+from .space import Settings
+from .tilings import CANDIDATE_BLOCKS, TILINGS
+from .window import (blend_norm, border_radii, cell_distance, cellular_profile, cellular_window,
                            radial_window, start_angles)
 
 NEAREST_POINTS = 18
