@@ -53,7 +53,14 @@ def interior(spec, value: float, step: float) -> float:
     return min(max(value, spec.low + 2 * step), spec.high - 2 * step)
 
 
-@pytest.mark.parametrize("name", TORCH_NAMES)
+# PPTBF's mask jumps where the numpy version drops window weights under 1e-3 and where the nearest
+# cell changes under a polygon border, and its lattice is snapped: central differences see the jumps
+# (measured per parameter in docs/pptbf.md; tests/test_pptbf_torch.py checks the smooth ones)
+JUMPY = {"pptbf"}
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason="jumps in the image"))
+                                  if n in JUMPY else n for n in TORCH_NAMES])
 def test_gradients_match_central_differences(name):
     g = generators.get(name)
     names = continuous(g)

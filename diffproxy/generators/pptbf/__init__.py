@@ -17,10 +17,15 @@ tiling therefore tiles on the torus at every parameter value; rotation moves in 
 
 The rendered image is the mask with analytic anti-aliasing: pixels off the contour are exactly
 0 or 1 and `image > 0.5` is the binary mask `field > cut` (see `threshold`).
+
+`render_torch` runs the same evaluation with the continuous parameters as 0-d tensors (`scalars`),
+so it is the same image and differentiable in them; batch items are evaluated one after the other,
+each with its own cell table.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -57,12 +62,18 @@ def pptbf_field(params: Mapping[str, Any] | None, res: int, seed: int = 0, devic
     return display_remap(raw_field(params, res, seed, device))
 
 
+def settings_mask(settings: Settings, res: int, seed: int, device: torch.device, antialias: bool = True
+                  ) -> torch.Tensor:
+    """The structure mask (res, res) of typed settings (floats, or 0-d tensors for gradients)."""
+    with one_cpu_thread(device):
+        field = PPTBFPattern(settings, seed, device).grid(res)
+        return coverage_mask(field, quantile_cut(field, settings.threshold), antialias)
+
+
 def pptbf_mask(params: Mapping[str, Any] | None, res: int, seed: int = 0, device: str | torch.device = "cpu",
                antialias: bool = True) -> torch.Tensor:
     """The structure mask (res, res): binary, or with anti-aliased contour pixels (`mask > 0.5` is binary)."""
-    with one_cpu_thread(torch.device(device)):
-        field = raw_field(params, res, seed, device)
-        return coverage_mask(field, quantile_cut(field, Settings.of(params).threshold), antialias)
+    return settings_mask(Settings.of(params), check_resolution(res), seed, torch.device(device), antialias)
 
 
 def pptbf_masks(params: Sequence[Mapping[str, Any]], res: int, seed: int = 0, device: str | torch.device = "cpu",
@@ -97,6 +108,16 @@ class PPTBFGenerator(Generator):
     def render_batch(self, params: Sequence[Mapping[str, Any]], res: int = 256, seed: int = 0) -> np.ndarray:
         masks = pptbf_masks([self.space.validate(p) for p in params], check_resolution(res), seed, self.device)
         return masks.clamp(0.0, 1.0).cpu().numpy().astype(np.float32)
+
+    def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
+                      seed: int) -> torch.Tensor:
+        items = next(iter(continuous.values()))
+        images = []
+        for i in range(len(items)):
+            values = {name: column[i] for name, column in continuous.items()}
+            plain = self.space.clamp({**discrete, **{name: float(v.detach()) for name, v in values.items()}})
+            images.append(settings_mask(replace(Settings(**plain), **values), res, seed, items.device))
+        return torch.stack(images)
 
 
 register(PPTBFGenerator())

@@ -19,6 +19,7 @@ import torch
 
 from ..hashing import hash_uniform
 from .lattice import axis_periods, integer_lattice
+from .scalars import Scalar, linear_in, plain
 from .tilings import BlockGrid, TilingContext, TilingType
 
 SALT_SUBDIVIDE = 201
@@ -126,9 +127,12 @@ def _relax(table: CellTable, tiling: TilingType) -> None:
         table.point = torch.where(real, moved, table.point)
 
 
-def build_cells(tiling: TilingType, m: np.ndarray, offset: np.ndarray, seed: int, jitter: float,
+def build_cells(tiling: TilingType, m: np.ndarray, offset: np.ndarray, seed: int, jitter: Scalar,
                 device: torch.device) -> CellTable:
-    """The cell table of one image whose pixels u map to lattice points M·u + offset."""
+    """The cell table of one image whose pixels u map to lattice points M·u + offset.
+
+    Points are linear in `jitter`, which (as a tensor) gives them its gradient.
+    """
     base = tiling.base
     lattice = integer_lattice(m, base.denominator)
     ctx = TilingContext(seed, lattice, axis_periods(lattice))
@@ -147,7 +151,8 @@ def build_cells(tiling: TilingType, m: np.ndarray, offset: np.ndarray, seed: int
                                     for a in _subdivide(centre, half, valid, key, seed, tiling.subdivision))
         slots *= 4
     u = hash_uniform(seed, SALT_JITTER, *[key[:, i:i + 1] for i in range(4)], np.arange(2)[None])
-    point = centre + jitter * JITTER_REACH * half * (2.0 * u - 1.0)
+    point = centre + plain(jitter) * JITTER_REACH * half * (2.0 * u - 1.0)
+    spread = JITTER_REACH * half * (2.0 * u - 1.0)  # d point / d jitter
 
     in_lo, in_hi = lo + margin - INNER_MARGIN, hi - margin + INNER_MARGIN
     inner = ((bi >= in_lo[0]) & (bi <= in_hi[0]) & (bj >= in_lo[1]) & (bj <= in_hi[1])).reshape(-1)
@@ -160,7 +165,8 @@ def build_cells(tiling: TilingType, m: np.ndarray, offset: np.ndarray, seed: int
     grid = BlockGrid(int(lo[0]), int(lo[1]), bi.shape[1], bi.shape[0], slots,
                      {k: torch.as_tensor(v, dtype=torch.float32, device=device) for k, v in rects.extra.items()})
     f32 = dict(dtype=torch.float32, device=device)
-    table = CellTable(grid, torch.as_tensor(point, **f32), torch.as_tensor(centre, **f32),
+    spread = torch.as_tensor(np.where(valid, np.vstack([spread, [0.0, 0.0]]), 0.0), **f32)
+    table = CellTable(grid, linear_in(jitter, torch.as_tensor(point, **f32), spread), torch.as_tensor(centre, **f32),
                       torch.as_tensor(half, **f32), torch.as_tensor(inner, device=device), key, seed)
     if tiling.relaxation:
         _relax(table, tiling)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import torch
 
 from ..hashing import hash_uniform
+from .scalars import Scalar, constant_in, plain, shortcut
 
 SALT_NOISE = 501
 OCTAVES = 4
@@ -37,14 +38,18 @@ def value_noise(u: torch.Tensor, cells: int, seed: int, salt: int) -> torch.Tens
     return bottom + w[:, 1] * (top - bottom)
 
 
-def distort(u: torch.Tensor, amplitude: float, gain: float, frequency: float, zoom: float, seed: int) -> torch.Tensor:
-    """Image positions u (P, 2) after turbulence, wrapped onto the torus [0, 1)²."""
+def distort(u: torch.Tensor, amplitude: Scalar, gain: Scalar, frequency: Scalar, zoom: Scalar, seed: int
+            ) -> torch.Tensor:
+    """Image positions u (P, 2) after turbulence, wrapped onto the torus [0, 1)².
+
+    The noise cell counts are whole numbers, so frequency and zoom act piecewise-constantly.
+    """
     shift = torch.zeros_like(u)
     for octave in range(OCTAVES):
-        weight = amplitude * gain ** octave
-        if weight == 0.0:
+        weight = amplitude * gain ** octave if octave else amplitude
+        if shortcut(weight, 0.0):
             break
-        cells = int(round(frequency * zoom * 2.0 ** (octave - 1)))
+        cells = int(round(plain(frequency) * plain(zoom) * 2.0 ** (octave - 1)))
         for axis in range(2):
             shift[:, axis] += weight * value_noise(u, cells, seed, 2 * octave + axis)
-    return torch.remainder(u + shift, 1.0)
+    return torch.remainder(u + constant_in(frequency, shift), 1.0)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import torch
 
 from .cells import CellTable, take
+from .scalars import Scalar, cos, shortcut
 from .window import blend_norm, power
 
 SALT_KERNEL_COUNT = 401
@@ -54,15 +55,15 @@ class Kernels:
 class FeatureShape:
     """The per-image scalars that shape every kernel."""
 
-    norm: float
+    norm: Scalar
     frequency: int
-    thickness: float
-    curvature: float
+    thickness: Scalar
+    curvature: Scalar
     footprint: float
 
 
-def build_kernels(cells: CellTable, jmin: int, jmax: int, pull: float, orientation: float,
-                  sigcos: float, sigcos_var: float, aniso: float) -> Kernels:
+def build_kernels(cells: CellTable, jmin: int, jmax: int, pull: Scalar, orientation: Scalar,
+                  sigcos: Scalar, sigcos_var: Scalar, aniso: Scalar) -> Kernels:
     """Draw every cell's kernels: centres uniform in the cell, pulled towards the point by `pull` (γ)."""
     lo, hi = min(jmin, jmax), max(jmin, jmax)
     size = max(hi, 1)
@@ -103,16 +104,16 @@ def kernel_terms(x: torch.Tensor, rows: torch.Tensor, kernels: Kernels, shape: F
     return ff, torch.exp(-r * sigma / shape.footprint), r, sigma
 
 
-def apply_phase(f: torch.Tensor, phase: float) -> torch.Tensor:
+def apply_phase(f: torch.Tensor, phase: Scalar) -> torch.Tensor:
     """F·cos²ψ + (1 − F)·sin²ψ with ψ = phase·π/2: phase 1 inverts the feature."""
-    if phase == 0.0:
+    if shortcut(phase, 0.0):
         return f
-    c2 = math.cos(phase * math.pi / 2) ** 2
+    c2 = cos(phase * math.pi / 2) ** 2
     return f * c2 + (1 - f) * (1 - c2)
 
 
 def cell_features(mode: int, ff: torch.Tensor, envelope: torch.Tensor, amplitude: torch.Tensor | None,
-                  jmax: int, phase: float) -> torch.Tensor:
+                  jmax: int, phase: Scalar) -> torch.Tensor:
     """F_k per kept cell (P, K) for the windowed modes 1 (random-sign sum) and 2 (positive sum)."""
     term = ff * envelope
     if mode == 1:
@@ -123,7 +124,7 @@ def cell_features(mode: int, ff: torch.Tensor, envelope: torch.Tensor, amplitude
 
 
 def unwindowed_feature(mode: int, ff: torch.Tensor, envelope: torch.Tensor, r: torch.Tensor, sigma: torch.Tensor,
-                       prior: torch.Tensor, footprint: float, phase: float) -> torch.Tensor:
+                       prior: torch.Tensor, footprint: float, phase: Scalar) -> torch.Tensor:
     """The pixel value (P,) of modes 3 (bombing) and 4 (max), which ignore the window.
 
     Bombing: among kernels with r < F/σ and ff > ½, the one with the highest prior sets the value

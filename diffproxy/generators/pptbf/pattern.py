@@ -18,6 +18,7 @@ from .cells import build_cells, take
 from .distortion import distort
 from .feature import FeatureShape, build_kernels, cell_features, kernel_terms, unwindowed_feature
 from .lattice import lattice_offset, snap_lattice
+from .scalars import constant_in, plain, shortcut
 from .space import Settings
 from .tilings import CANDIDATE_BLOCKS, TILINGS
 from .window import (blend_norm, border_radii, cell_distance, cellular_profile, cellular_window,
@@ -53,15 +54,14 @@ def one_cpu_thread(device: torch.device) -> Iterator[None]:
 def snapped_lattice(s: Settings) -> np.ndarray:
     """The image lattice M (2×2) of these settings: lattice units (tiling blocks) per image axis."""
     tiling = TILINGS[s.tiling]
-    return snap_lattice(s.zoom, s.aspect, s.rotation, tiling.base.period, tiling.density)
+    return snap_lattice(plain(s.zoom), plain(s.aspect), plain(s.rotation), tiling.base.period, tiling.density)
 
 
 class PPTBFPattern:
     """The PPTBF of one parameter set and seed on `device`, ready to evaluate anywhere.
 
     Image positions u map to lattice points x = M·u' + offset, u' the turbulence-displaced u
-    wrapped onto the torus; M is the snapped image lattice (whole periods, so the pattern tiles).
-    """
+    wrapped onto the torus; M is the snapped image lattice (whole periods, so the pattern tiles).    """
 
     def __init__(self, settings: Settings, seed: int = 0, device: str | torch.device = "cpu"):
         self.device = torch.device(device)
@@ -77,7 +77,7 @@ class PPTBFPattern:
         self.cells = build_cells(self.tiling, self.lattice, self.offset, self.seed, s.jitter, self.device)
         self.footprint = (1.5 if s.window_shape == 0 else 1.0) * (0.4 if self.tiling.base.small_cells else 1.0)
         self.angle0 = self.radii = self.kernels = None
-        if s.windowed and s.window_blend > 0:
+        if s.windowed and not shortcut(s.window_blend, 0.0):
             self.angle0 = start_angles(self.cells)
             self.radii = border_radii(self.cells, self.tiling, self.angle0, s.window_arity, s.window_larp,
                                       s.window_norm)
@@ -101,15 +101,15 @@ class PPTBFPattern:
         with one_cpu_thread(self.device):
             u = distort(u, s.distortion_amplitude, s.distortion_gain, s.distortion_frequency, s.zoom, self.seed)
             f32 = dict(dtype=torch.float32, device=self.device)
-            return self.at_lattice(u @ torch.as_tensor(self.lattice.T, **f32) + torch.as_tensor(self.offset, **f32))
+            lattice = torch.as_tensor(self.lattice.T, **f32)  # snapped: piecewise constant in these three
+            for value in (s.zoom, s.aspect, s.rotation):
+                lattice = constant_in(value, lattice)
+            return self.at_lattice(u @ lattice + torch.as_tensor(self.offset, **f32))
 
     def at_lattice(self, x: torch.Tensor) -> torch.Tensor:
         """The field (P,) at lattice points x (P, 2) inside the image's parallelogram (± a block)."""
-        out = torch.empty(len(x), device=self.device)
         with one_cpu_thread(self.device):
-            for start in range(0, len(x), self.chunk):
-                out[start:start + self.chunk] = self._chunk(x[start:start + self.chunk])
-        return out
+            return torch.cat([self._chunk(x[start:start + self.chunk]) for start in range(0, len(x), self.chunk)])
 
     def _window_weights(self, x: torch.Tensor, kept: torch.Tensor) -> torch.Tensor:
         """W_k (P, K): the radial window of every kept point plus the cellular window of the nearest."""

@@ -18,6 +18,7 @@ from typing import Any, Mapping, Sequence
 from ...errors import ParamError
 from ...params import ParamSpace, ParamSpec, Params
 from .feature import MIXTURES
+from .scalars import Scalar
 from .tilings import TILINGS
 
 WINDOW_SHAPES = ("normalised_gaussian", "gaussian", "triangular", "rectangular")
@@ -66,37 +67,40 @@ SPACE = ParamSpace((
 
 @dataclass(frozen=True)
 class Settings:
-    """Validated parameters as typed fields (the evaluation's view of a parameter dict)."""
+    """Validated parameters as typed fields (the evaluation's view of a parameter dict).
 
-    threshold: float
+    Continuous fields are floats, or 0-d tensors in the exact torch version (`scalars`).
+    """
+
+    threshold: Scalar
     tiling: int
-    jitter: float
-    zoom: float
-    rotation: float
-    aspect: float
-    distortion_amplitude: float
-    distortion_gain: float
-    distortion_frequency: float
+    jitter: Scalar
+    zoom: Scalar
+    rotation: Scalar
+    aspect: Scalar
+    distortion_amplitude: Scalar
+    distortion_gain: Scalar
+    distortion_frequency: Scalar
     window_shape: int
-    window_arity: float
-    window_larp: float
-    window_norm: float
-    window_smoothness: float
-    window_blend: float
-    window_sigwcell: float
+    window_arity: Scalar
+    window_larp: Scalar
+    window_norm: Scalar
+    window_smoothness: Scalar
+    window_blend: Scalar
+    window_sigwcell: Scalar
     feature_mixture: int
-    feature_norm: float
-    winfeatcorrel: float
-    feature_aniso: float
+    feature_norm: Scalar
+    winfeatcorrel: Scalar
+    feature_aniso: Scalar
     jmin: int
     jmax: int
-    sigcos: float
-    sigcosvar: float
+    sigcos: Scalar
+    sigcosvar: Scalar
     frequency: int
-    phase: float
-    thickness: float
-    curvature: float
-    orientation: float
+    phase: Scalar
+    thickness: Scalar
+    curvature: Scalar
+    orientation: Scalar
 
     @classmethod
     def of(cls, params: Mapping[str, Any] | None) -> "Settings":

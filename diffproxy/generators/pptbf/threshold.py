@@ -6,20 +6,44 @@ The threshold parameter is the foreground fraction (§6.4 of the notes): the cut
 above the cut, from a first-order (gradient) model of the field: pixels away from the contour
 stay exactly 0 or 1, contour pixels get their coverage, and `mask > 0.5` is the binary mask.
 That coverage is what makes a 512² mask box-filtered to 128² match the 128² mask.
+
+The cut is an order statistic of a whole number of pixels, so as a function of `threshold` it
+is a staircase with no derivative. Its gradient in `threshold` is the staircase's slope at the
+scale of `THRESHOLD_STEP` (a central difference of the exact cut, i.e. of the field's quantile
+function, over ± that fraction of the pixels); its gradient in the field is that of the pixel it
+picks.
 """
 
 from __future__ import annotations
 
 import torch
 
+from .scalars import Scalar, linear_in, plain
 
-def quantile_cut(field: torch.Tensor, threshold: float) -> torch.Tensor:
+THRESHOLD_STEP = 1e-3
+
+
+def _rank(threshold: float, n: int) -> int:
+    """How many of n pixels lie at or below the cut for a foreground fraction `threshold`."""
+    return int(round((1.0 - threshold) * n))
+
+
+def quantile_cut(field: torch.Tensor, threshold: Scalar) -> torch.Tensor:
     """The value with a fraction `threshold` of the pixels strictly above it (0-dim tensor)."""
     flat = field.flatten()
-    below = int(round((1.0 - threshold) * flat.numel()))
+    n = flat.numel()
+    below = _rank(plain(threshold), n)
     if below <= 0:
         return flat.min() - 1.0
-    return flat.kthvalue(below).values
+    cut = flat.kthvalue(below).values
+    if not (isinstance(threshold, torch.Tensor) and threshold.requires_grad):
+        return cut
+    with torch.no_grad():
+        t = plain(threshold)
+        lo, hi = min(t + THRESHOLD_STEP, 1.0), max(t - THRESHOLD_STEP, 0.0)
+        ranks = [min(max(_rank(v, n), 1), n) for v in (lo, hi)]
+        slope = (flat.kthvalue(ranks[0]).values - flat.kthvalue(ranks[1]).values) / (lo - hi)
+    return linear_in(threshold, cut, slope)
 
 
 def coverage_mask(field: torch.Tensor, cut: torch.Tensor, antialias: bool = True) -> torch.Tensor:

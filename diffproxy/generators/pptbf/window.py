@@ -18,6 +18,7 @@ import math
 import torch
 
 from .cells import FAR, CellTable, take
+from .scalars import Scalar, constant_in, expm1, plain, shortcut
 from .tilings import TilingType
 
 SALT_START_ANGLE = 301
@@ -27,25 +28,28 @@ BORDER_NEIGHBOURS = 24
 MARCH_STEPS = 8
 BISECTION_STEPS = 7
 EPS = 1e-6
+POWER_FLOOR = 1e-30  # under a gradient, 0^p is taken as this^p (0 in float32), whose derivatives are finite
 
 
-def power(a: torch.Tensor, p: float) -> torch.Tensor:
+def power(a: torch.Tensor, p: Scalar) -> torch.Tensor:
     """a^p for a ≥ 0 as exp(p·log a): several times faster than `pow` on CPU, and 0^p = 0."""
+    if a.requires_grad or (isinstance(p, torch.Tensor) and p.requires_grad):
+        a = a.clamp(min=POWER_FLOOR)
     return torch.exp(torch.log(a) * p)
 
 
-def blend_norm(vx: torch.Tensor, vy: torch.Tensor, n: float) -> torch.Tensor:
+def blend_norm(vx: torch.Tensor, vy: torch.Tensor, n: Scalar) -> torch.Tensor:
     """‖(vx, vy)‖ in the PPTBF norm: L_n up to n = 2, then blended towards L∞.
 
     For n > 2 the notes use (n − 2)·L∞ + (3 − n)·L_n, so n = 3 is L∞.
     """
     ax, ay = vx.abs(), vy.abs()
-    if n == 2.0:
+    if shortcut(n, 2.0):
         ln = torch.sqrt(ax * ax + ay * ay)
-    elif n == 1.0:
+    elif shortcut(n, 1.0):
         ln = ax + ay
     else:
-        p = max(n, MIN_NORM)
+        p = n.clamp(min=MIN_NORM) if isinstance(n, torch.Tensor) else max(n, MIN_NORM)
         ln = power(power(ax, p) + power(ay, p), 1.0 / p)
     if n <= 2.0:
         return ln
@@ -53,7 +57,7 @@ def blend_norm(vx: torch.Tensor, vy: torch.Tensor, n: float) -> torch.Tensor:
 
 
 def cell_distance(x: torch.Tensor, p: torch.Tensor, centre: torch.Tensor, half: torch.Tensor,
-                  larp: float, norm: float) -> torch.Tensor:
+                  larp: Scalar, norm: Scalar) -> torch.Tensor:
     """D(x, p) = (1 − λ)·‖x − p‖_n + λ·max(e_x, e_y) (broadcast over leading axes).
 
     e is |x − p| over the distance from p to its cell's border on x's side, so λ = 1 gives the
@@ -61,7 +65,7 @@ def cell_distance(x: torch.Tensor, p: torch.Tensor, centre: torch.Tensor, half: 
     """
     diff = x - p
     dist = blend_norm(diff[..., 0], diff[..., 1], norm)
-    if larp == 0.0:
+    if shortcut(larp, 0.0):
         return dist
     room = torch.where(diff >= 0, centre + half - p, p - centre + half).clamp(min=EPS)
     return (1.0 - larp) * dist + larp * (diff.abs() / room).amax(-1)
@@ -72,15 +76,17 @@ def vertex_count(arity: float) -> int:
     return min(2 ** max(int(round(arity)), 2), MAX_VERTICES)
 
 
-def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, arity: float, larp: float,
-                 norm: float) -> torch.Tensor:
+def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, arity: Scalar, larp: Scalar,
+                 norm: Scalar) -> torch.Tensor:
     """Distance from each inner cell's point to its border at the polygon's vertex angles, (N, V).
 
-    Rows that are not inner cells stay 0 (no pixel has them as its nearest cell).
+    Rows that are not inner cells stay 0 (no pixel has them as its nearest cell). The marched
+    radii carry the implicit derivative of the border (see `implicit_root`); the closed form of
+    Voronoi cells, taken whenever larp is 0 and the norm 2, passes no derivative in those two.
     """
-    count = vertex_count(arity)
+    count = vertex_count(plain(arity))
     n_cells = len(cells.point)
-    radii = torch.zeros(n_cells, count, device=cells.point.device)
+    radii = constant_in(arity, torch.zeros(n_cells, count, device=cells.point.device))
     rows = torch.nonzero(cells.inner)[:, 0]
     if not len(rows):
         return radii
@@ -92,27 +98,31 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
     score = torch.where(near != rows[:, None], score, torch.full_like(score, FAR))
     score, order = score.topk(min(BORDER_NEIGHBOURS, score.shape[1]), dim=1, largest=False)
     near = near.gather(1, order)
-    gap = (take(cells.point, near) - p0[:, None]).norm(dim=-1)
+    gap2 = ((take(cells.point, near) - p0[:, None]) ** 2).sum(-1)  # squared: no root to differentiate at 0
     ok = (score < FAR / 2)[:, None, :]  # (C, 1, K): empty slots and the cell itself do not bound it
     pj, cj, hj = (take(t, near)[:, None] for t in (cells.point, cells.centre, cells.half))
 
     angle = angle0[rows][:, None] + 2 * math.pi / count * torch.arange(count, device=p0.device)
     ray = torch.stack([torch.cos(angle), torch.sin(angle)], -1)  # (C, V, 2)
     reach = 2.0 * h0.sum(-1)[:, None].expand(-1, count)  # no cell reaches past twice its rectangle
-    if larp == 0.0 and norm == 2.0:
+    if plain(larp) == 0.0 and plain(norm) == 2.0:  # by value, so a gradient never changes the radii
         ahead = ((pj - p0[:, None, None]) * ray[:, :, None]).sum(-1)  # (C, V, K)
-        cross = 0.5 * (gap * gap)[:, None, :] / ahead
-        cross = torch.where(ok & (ahead > EPS), cross, torch.full_like(cross, float("inf")))
+        bounding = ok & (ahead > EPS)
+        cross = 0.5 * gap2[:, None, :] / torch.where(bounding, ahead, torch.ones_like(ahead))
+        cross = torch.where(bounding, cross, torch.full_like(cross, float("inf")))
         radii[rows] = torch.minimum(cross.amin(-1), reach)
         return radii
 
-    def inside(t: torch.Tensor) -> torch.Tensor:
-        """Is p0 + t·ray (t: (C, V, …)) still nearer to p0 than to every neighbour?"""
+    def margin(t: torch.Tensor) -> torch.Tensor:
+        """Own cell distance minus the nearest neighbour's at p0 + t·ray (t: (C, V, …)); ≤ 0 inside."""
         y = p0[:, None, None, :] + t[..., None] * ray[:, :, None, :]  # (C, V, M, 2)
         own = cell_distance(y, p0[:, None, None], c0[:, None, None], h0[:, None, None], larp, norm)
         other = cell_distance(y[..., None, :], pj[:, :, None], cj[:, :, None], hj[:, :, None], larp, norm)
         other = torch.where(ok[:, :, None], other, torch.full_like(other, float("inf")))
-        return own <= other.amin(-1)
+        return own - other.amin(-1)
+
+    def inside(t: torch.Tensor) -> torch.Tensor:
+        return margin(t) <= 0
 
     # march out to the first step outside (the cell may reappear beyond a neighbour, so no plain
     # bisection over [0, reach]), then bisect that step
@@ -125,8 +135,28 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
         mid = 0.5 * (lo + hi)
         keep = inside(mid[..., None])[..., 0]
         lo, hi = torch.where(keep, mid, lo), torch.where(keep, hi, mid)
-    radii[rows] = lo
+    found = first < MARCH_STEPS
+    radii[rows] = implicit_root(lambda t: margin(t[..., None])[..., 0], lo.detach(), found, reach / 1024)
     return radii
+
+
+def implicit_root(g, root: torch.Tensor, found: torch.Tensor, step: torch.Tensor) -> torch.Tensor:
+    """`root` (a bisected zero of t ↦ g(t), found where `found`) with the implicit derivative
+    dt/dθ = −(∂g/∂θ)/(∂g/∂t) of the zero as its gradient; its value is unchanged.
+
+    Bisection gives the border to a thousandth of the cell but no gradient; where g depends on
+    tensors that need one (feature points, larp, norm), the first-order term is added with value 0.
+    """
+    if not torch.is_grad_enabled():
+        return root
+    value = g(root)
+    if not value.requires_grad:
+        return root
+    with torch.no_grad():
+        slope = (g(root + step) - g(root - step)) / (2 * step)
+    usable = found & torch.isfinite(value.detach()) & (slope.abs() > EPS)
+    shift = (value - value.detach()) / torch.where(usable, slope, torch.ones_like(slope))
+    return root - torch.where(usable, shift, torch.zeros_like(shift))
 
 
 def start_angles(cells: CellTable) -> torch.Tensor:
@@ -161,7 +191,7 @@ def _ray_bezier(ray: torch.Tensor, a: torch.Tensor, ctrl: torch.Tensor, b: torch
 
 
 def cellular_window(x: torch.Tensor, p0: torch.Tensor, angle0: torch.Tensor, radii: torch.Tensor,
-                    smoothness: float) -> torch.Tensor:
+                    smoothness: Scalar) -> torch.Tensor:
     """cv ∈ [0, 1] for points x (P, 2) of cells with points p0, start angles (P,) and radii (P, V)."""
     count = radii.shape[1]
     step = 2 * math.pi / count
@@ -175,7 +205,7 @@ def cellular_window(x: torch.Tensor, p0: torch.Tensor, angle0: torch.Tensor, rad
     vert = radii.gather(1, idx)[..., None] * torch.stack([torch.cos(ang), torch.sin(ang)], -1)
     a, b, c, e = vert.unbind(1)
     border = _ray_line(ray, b, c)
-    if smoothness > 0:
+    if not shortcut(smoothness, 0.0):
         m0, m1, m2 = (a + b) / 2, (b + c) / 2, (c + e) / 2
         first = (_cross(ray, m1) > 0)[:, None]  # the ray passes the corner at b, else the one at c
         lo, corner, hi = torch.where(first, m0, m1), torch.where(first, b, c), torch.where(first, m1, m2)
@@ -188,10 +218,10 @@ def cellular_window(x: torch.Tensor, p0: torch.Tensor, angle0: torch.Tensor, rad
     return (1.0 - dist / border.clamp(min=EPS)).clamp(0.0, 1.0)
 
 
-def cellular_profile(cv: torch.Tensor, sigma: float) -> torch.Tensor:
+def cellular_profile(cv: torch.Tensor, sigma: Scalar) -> torch.Tensor:
     """(e^{(cv − 1)σ} − e^{−σ}) / (1 − e^{−σ}): 0 on the border, 1 at the point, → cv as σ → 0."""
-    s = max(sigma, EPS)
-    return (torch.expm1((cv - 1.0) * s) - math.expm1(-s)) / -math.expm1(-s)
+    s = sigma.clamp(min=EPS) if isinstance(sigma, torch.Tensor) else max(sigma, EPS)
+    return (torch.expm1((cv - 1.0) * s) - expm1(-s)) / -expm1(-s)
 
 
 def radial_window(s: torch.Tensor, shape: int, footprint: float) -> torch.Tensor:
