@@ -1,15 +1,15 @@
 """Mask fitting with a PPTBF: the proxy against CMA-ES and Powell on the real PPTBF (issue #6).
 
     .venv/bin/python benchmarks/mask_fitting.py [--n 10] [--res 128] [--budget 120]
-        [--methods proxy,cmaes,powell] [--masks a.png b.png] [--no-photo] [--out out/mask_fitting]
+        [--methods proxy,cmaes,powell,exact] [--masks a.png b.png] [--no-photo] [--out out/mask_fitting]
 
 Targets: `--n` masks rendered by the real PPTBF at `--res`² from held-out artist-prior parameters
 (fixed sampling seed, generator seed 0), the bundled brick photo segmented by Otsu's threshold
 (bricks = foreground) unless `--no-photo`, and any `--masks` files. Every method gets the same
 time budget, seed, backbone and loss. Prints JSON: per target and averaged, each method's final
-real loss, IoU, coverage error, seconds and real evaluations, and the speed-up "CMA-ES seconds /
-seconds the proxy method needed to reach CMA-ES's final loss" (null where it never did; Hu et al.
-report 40×). The proxy method's real loss is known only where it renders (its best init candidates,
+real loss, IoU, coverage error, seconds and real evaluations, and for `proxy` and `exact` the
+speed-up "CMA-ES seconds / seconds the method needed to reach CMA-ES's final loss" (null where it
+never did; Hu et al. report 40×). The proxy method's real loss is known only where it renders (its best init candidates,
 every `real_every` Adam steps, the end), so its time to reach a loss is an upper bound. With `--out`, each fit's folder and `contact.png` (one row per target: target, then
 each method's fitted mask in `--methods` order) are written there.
 """
@@ -63,16 +63,26 @@ def targets(args: argparse.Namespace) -> list[tuple[str, dict, object]]:
     return out
 
 
-def speedup(fits: dict) -> dict:
-    """CMA-ES's whole run time over the time the proxy method took to match its final loss."""
-    if "proxy" not in fits or "cmaes" not in fits:
+GRADIENT_METHODS = ("proxy", "exact")  # the methods whose speed-up over CMA-ES is reported
+
+
+def speedup(fits: dict, method: str) -> dict:
+    """CMA-ES's whole run time over the time `method` took to match CMA-ES's final loss."""
+    if method not in fits or "cmaes" not in fits:
         return {}
     goal, cma_seconds = fits["cmaes"].loss, fits["cmaes"].seconds
-    reach = time_to_reach(fits["proxy"].history, goal)
+    reach = time_to_reach(fits[method].history, goal)
     return {"cmaes_final_loss": goal, "cmaes_seconds": cma_seconds,
             "cmaes_seconds_to_its_final_loss": time_to_reach(fits["cmaes"].history, goal),
-            "proxy_seconds_to_cmaes_final_loss": reach if math.isfinite(reach) else None,
+            f"{method}_seconds_to_cmaes_final_loss": reach if math.isfinite(reach) else None,
             "ratio": cma_seconds / max(reach, 1e-9) if math.isfinite(reach) else None}
+
+
+def summary(rows: list[dict], method: str) -> dict:
+    ratios = [r["speedup"][method]["ratio"] for r in rows if r["speedup"][method].get("ratio") is not None]
+    return {"targets_reached": len(ratios), "targets": len(rows),
+            "median_ratio": float(np.median(ratios)) if ratios else None,
+            "geometric_mean_ratio": float(np.exp(np.mean(np.log(ratios)))) if ratios else None}
 
 
 def warm_up(proxy: torch.nn.Module | None, perceptual: PerceptualLoss, res: int) -> None:
@@ -114,20 +124,17 @@ def main() -> None:
         rows.append({"name": name, **info, "coverage": target.coverage,
                      "methods": {m: {**{k: getattr(f, k) for k in FIGURES}, "stopped": f.stopped,
                                      "params": f.params} for m, f in fits.items()},
-                     "speedup": speedup(fits)})
+                     "speedup": {m: speedup(fits, m) for m in GRADIENT_METHODS}})
         sheet += [target.mask[0, 0].numpy()] + [fits[m].fitted for m in methods]
         print(f"{name}: " + ", ".join(f"{m} loss {f.loss:.4f} IoU {f.iou:.3f}" for m, f in fits.items()),
               file=sys.stderr)
 
-    ratios = [r["speedup"]["ratio"] for r in rows if r["speedup"].get("ratio") is not None]
     result = {
         "res": args.res, "budget_seconds": args.budget, "methods": methods, "seed": args.seed,
         "target_sample_seed": HELD_OUT_SEED, "render_seed": 0, "backbone": perceptual.backbone_name,
         "proxy": None if proxy is None else {k: proxy.card.get(k) for k in PROXY_CARD_FIELDS},
         "mean": {m: {k: float(np.mean([r["methods"][m][k] for r in rows])) for k in FIGURES} for m in methods},
-        "speedup": {"targets_reached": len(ratios), "targets": len(rows),
-                    "median_ratio": float(np.median(ratios)) if ratios else None,
-                    "geometric_mean_ratio": float(np.exp(np.mean(np.log(ratios)))) if ratios else None},
+        "speedup": {m: summary(rows, m) for m in GRADIENT_METHODS if m in methods},
         "targets": rows,
     }
     if args.out:

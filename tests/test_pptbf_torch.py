@@ -7,11 +7,10 @@ import pytest
 import torch
 
 from diffproxy import generators
+from diffproxy.generators.pptbf import STEPWISE
 
 GEN = generators.get("pptbf")
 CONTINUOUS = [s.name for s in GEN.space if s.kind == "float"]
-# zoom, aspect and rotation snap the lattice; the turbulence frequency and the arity are rounded
-STEPWISE = ("zoom", "aspect", "rotation", "distortion_frequency", "window_arity")
 # parameters whose gradient agrees with central differences at TURBULENT (measured; the others cross
 # the pattern's jumps there: dropped weights, cell switches, see docs/pptbf.md)
 SMOOTH = ("threshold", "window_smoothness", "feature_aniso", "sigcosvar", "curvature", "orientation",

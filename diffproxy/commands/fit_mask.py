@@ -6,13 +6,14 @@ import argparse
 import sys
 
 NAME = "fit-mask"
-HELP = "fit PPTBF parameters to a binary mask (through the proxy, or CMA-ES / Powell on the real PPTBF)"
+HELP = ("fit PPTBF parameters to a binary mask (through the proxy, CMA-ES / Powell on the real PPTBF, "
+        "or gradients through the exact PPTBF)")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("mask", help="mask image, white = foreground (gray/RGB/RGBA, 8/16-bit; thresholded at 0.5)")
     p.add_argument("-o", "--output", required=True, help="folder for params.json, mask.png, report.html, …")
-    p.add_argument("--method", choices=("proxy", "cmaes", "powell"), default="proxy")
+    p.add_argument("--method", choices=("proxy", "cmaes", "powell", "exact"), default="proxy")
     p.add_argument("--time-budget", type=float, metavar="S", help="seconds for the search (default 120)")
     p.add_argument("--seed", type=int, default=0, help="search seed (init samples, CMA-ES)")
     p.add_argument("--render-seed", type=int, default=0, help="PPTBF generator seed of the fitted mask")

@@ -170,9 +170,10 @@ class MaskProblem:
                              "coverage_error": score["coverage_error"]})
         self._tick()
 
-    def log_proxy(self, phase: str, loss: float) -> None:
-        """A proxy-loss row (proxy resolution, not comparable with real losses); `best` stays the real one."""
-        self.history.append({"step": len(self.history), "seconds": self.now(), "phase": phase, "kind": "proxy",
+    def log_proxy(self, phase: str, loss: float, kind: str = "proxy") -> None:
+        """A step's loss row: `proxy` (proxy resolution, not comparable with real losses) or `exact` (a
+        differentiable render at the working resolution); `best` stays the best real one."""
+        self.history.append({"step": len(self.history), "seconds": self.now(), "phase": phase, "kind": kind,
                              "loss": float(loss), "best": self.best.loss if self.best else None,
                              "iou": None, "coverage_error": None})
         self._tick()

@@ -103,7 +103,8 @@ def fit_mask(mask: MaskTarget | np.ndarray | str | Path, out_dir: str | Path | N
     """Fit `generator`'s parameters to a binary mask (file, gray array or `MaskTarget`).
 
     `method`: "proxy" (init search and Adam through `proxy`, default the shipped proxy of the
-    generator), "cmaes" or "powell" (the real generator directly). Every method stops at
+    generator), "cmaes" or "powell" (the real generator directly), or "exact" (sweeps on the real
+    generator and Adam through its exact torch version). Every method stops at
     `time_budget` seconds; the loss is `MaskLoss` on `perceptual` (default: a `PerceptualLoss` on
     `load_backbone(backbone)`) at the target's resolution, capped at `max_res`; masks are rendered
     with `render_seed`.
@@ -113,6 +114,8 @@ def fit_mask(mask: MaskTarget | np.ndarray | str | Path, out_dir: str | Path | N
     if not (isinstance(time_budget, (int, float)) and math.isfinite(time_budget) and time_budget > 0):
         raise ParamError(f"the time budget must be a positive number of seconds, got {time_budget!r}")
     gen = generators.get(generator) if isinstance(generator, str) else generator
+    if method == "exact" and not gen.has_torch:
+        raise ParamError(f"method 'exact' needs a generator with an exact torch version; '{gen.name}' has none")
     target = _target(mask, max_res)
     proxy = _proxy_for(gen, proxy, device) if method == "proxy" else None
     if perceptual is None:

@@ -35,10 +35,10 @@ from ...params import Params
 from .. import register
 from ..base import Generator, check_resolution
 from .pattern import PPTBFPattern, one_cpu_thread, snapped_lattice
-from .space import SEMIPROCTEX_EXAMPLES, SPACE, Settings, from_semiproctex
+from .space import SEMIPROCTEX_EXAMPLES, SPACE, STEPWISE, Settings, from_semiproctex
 from .threshold import coverage_mask, display_remap, quantile_cut
 
-__all__ = ["SEMIPROCTEX_EXAMPLES", "SPACE", "PPTBFGenerator", "PPTBFPattern", "Settings", "from_semiproctex",
+__all__ = ["SEMIPROCTEX_EXAMPLES", "SPACE", "STEPWISE", "PPTBFGenerator", "PPTBFPattern", "Settings", "from_semiproctex",
            "image_lattice", "pptbf_field", "pptbf_mask", "pptbf_masks", "raw_field"]
 
 

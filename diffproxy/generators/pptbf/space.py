@@ -22,6 +22,9 @@ from .scalars import Scalar
 from .tilings import TILINGS
 
 WINDOW_SHAPES = ("normalised_gaussian", "gaussian", "triangular", "rectangular")
+# continuous parameters that act through a rounding (the snapped lattice, whole noise cells, the
+# polygon's 2^round(arity) vertices): the image is piecewise constant in them, their gradient is 0
+STEPWISE = ("zoom", "aspect", "rotation", "distortion_frequency", "window_arity")
 SEMIPROCTEX_WIDTH = 400  # the image width that the `resolution` (pixels per cell) of semiproctex files refers to
 
 

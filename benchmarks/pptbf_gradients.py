@@ -1,0 +1,53 @@
+"""How far the exact torch PPTBF's gradients agree with central differences, per parameter.
+
+    .venv/bin/python benchmarks/pptbf_gradients.py [--n 4] [--res 48]
+
+For `--n` artist-prior samples and every continuous parameter: the autograd derivative of a fixed
+random weighting of the mask, and central differences at steps of 1e-3 and 2.5e-4 of the range.
+Where the two differences disagree the image jumps inside the step (weights dropped under 1e-3,
+cells switching under a polygon border, the lattice snapping), which no derivative can follow.
+Prints JSON: per parameter, the samples whose gradient is within 5 % + 2e-3 of the 1e-3 difference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import torch
+
+from diffproxy import generators
+
+TOLERANCE = (0.05, 2e-3)  # relative, absolute: as tests/test_generators_torch.py
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=4)
+    ap.add_argument("--res", type=int, default=48)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    g = generators.get("pptbf")
+    weights = torch.rand(args.res, args.res, generator=torch.Generator().manual_seed(0))
+    rows: dict[str, dict] = {}
+    for p in g.space.sample(args.n, seed=4):
+        for spec in (s for s in g.space if s.kind == "float"):
+            step = 1e-3 * (spec.high - spec.low)
+            x = torch.tensor(min(max(float(p[spec.name]), spec.low + 2 * step), spec.high - 2 * step),
+                             requires_grad=True)
+
+            def loss(v):
+                return (g.render_torch({**p, spec.name: v}, args.res, seed=1).double() * weights).mean()
+
+            loss(x).backward()
+            with torch.no_grad():
+                fd = [float((loss(x + h) - loss(x - h)) / (2 * h)) for h in (step, step / 4)]
+            grad = float(x.grad) if x.grad is not None else 0.0
+            row = rows.setdefault(spec.name, {"agree": 0, "samples": []})
+            row["agree"] += abs(grad - fd[0]) <= TOLERANCE[0] * abs(fd[0]) + TOLERANCE[1]
+            row["samples"].append({"grad": grad, "fd": fd[0], "fd_quarter_step": fd[1]})
+    print(json.dumps({"res": args.res, "samples": args.n, "parameters": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
