@@ -6,7 +6,9 @@ For `--n` artist-prior samples and every continuous parameter: the autograd deri
 random weighting of the mask, and central differences at steps of 1e-3 and 2.5e-4 of the range.
 Where the two differences disagree the image jumps inside the step (weights dropped under 1e-3,
 cells switching under a polygon border, the lattice snapping), which no derivative can follow.
-Prints JSON: per parameter, the samples whose gradient is within 5 % + 2e-3 of the 1e-3 difference.
+Prints JSON: per parameter, the samples whose gradient is within 5 % + 2e-3 of the 1e-3 difference
+(`agree`) and of either difference (`agree_either`: a jump inside the larger step only), and the
+totals over all parameters.
 """
 
 from __future__ import annotations
@@ -19,6 +21,10 @@ import torch
 from diffproxy import generators
 
 TOLERANCE = (0.05, 2e-3)  # relative, absolute: as tests/test_generators_torch.py
+
+
+def close(grad: float, fd: float) -> bool:
+    return abs(grad - fd) <= TOLERANCE[0] * abs(fd) + TOLERANCE[1]
 
 
 def main() -> None:
@@ -43,10 +49,13 @@ def main() -> None:
             with torch.no_grad():
                 fd = [float((loss(x + h) - loss(x - h)) / (2 * h)) for h in (step, step / 4)]
             grad = float(x.grad) if x.grad is not None else 0.0
-            row = rows.setdefault(spec.name, {"agree": 0, "samples": []})
-            row["agree"] += abs(grad - fd[0]) <= TOLERANCE[0] * abs(fd[0]) + TOLERANCE[1]
+            row = rows.setdefault(spec.name, {"agree": 0, "agree_either": 0, "samples": []})
+            row["agree"] += close(grad, fd[0])
+            row["agree_either"] += close(grad, fd[0]) or close(grad, fd[1])
             row["samples"].append({"grad": grad, "fd": fd[0], "fd_quarter_step": fd[1]})
-    print(json.dumps({"res": args.res, "samples": args.n, "parameters": rows}, indent=1))
+    totals = {k: sum(r[k] for r in rows.values()) for k in ("agree", "agree_either")}
+    print(json.dumps({"res": args.res, "samples": args.n, "pairs": sum(len(r["samples"]) for r in rows.values()),
+                      **totals, "parameters": rows}, indent=1))
 
 
 if __name__ == "__main__":

@@ -6,10 +6,10 @@ rendered), and keep the best real render among the candidates, periodic checks a
 `cmaes`: CMA-ES (`cma`) over every free parameter in normalised units, rounding at render time,
 restarted from a prior sample when it converges. `powell`: an exhaustive sweep over each discrete
 parameter in turn alternating with Powell's method (`scipy.optimize`) on the continuous ones, as
-Hu et al. run their gradient-free baseline, until a round no longer improves. `exact`: the same
-discrete sweep (plus a grid over the parameters the image is piecewise constant in, such as PPTBF's
-snapped zoom) alternating with Adam on the continuous ones through the generator's exact torch
-version (`render_torch`), whose anti-aliased mask is the soft threshold at the quantile cut.
+Hu et al. run their gradient-free baseline, until a round no longer improves. `exact`: Adam on the
+continuous parameters through the generator's exact torch version (`render_torch`, whose
+anti-aliased mask is the soft threshold at the quantile cut) alternating with the same discrete
+sweep plus a grid over the parameters the image is piecewise constant in (PPTBF's snapped zoom …).
 
 Both gradient-free methods search the real generator directly and run until the budget is spent
 (`OutOfTime` from the problem); all methods start the coverage parameter at the target's value.
@@ -271,17 +271,18 @@ def _adam_exact(problem: MaskProblem, x: np.ndarray, fx: float, o: ExactOptions)
 
 
 def exact_gradient(problem: MaskProblem, *, exact_options: ExactOptions = ExactOptions(), **_: Any) -> str:
-    """Discrete and stepwise sweeps alternating with Adam through the exact generator, until a round
-    stalls (or the budget, `OutOfTime`, ends it)."""
+    """Adam through the exact generator alternating with discrete and stepwise sweeps, until a round
+    stalls (or the budget, `OutOfTime`, ends it). Adam runs first: a sweep costs as much as a round
+    of Adam, and the gradient steps are what this method adds to Powell's search."""
     state = problem.state or {}
     x = np.array(state.get("x", problem.start), dtype=np.float64)
     fx = state["fx"] if "fx" in state else float(problem.evaluate(x, "exact")[0])
     while True:
         before = fx
+        x, fx = _adam_exact(problem, x, fx, exact_options)
+        problem.checkpoint({"x": x.tolist(), "fx": fx})
         x, fx = _discrete_sweep(problem, x, fx)
         x, fx = _stepwise_sweep(problem, x, fx)
-        problem.checkpoint({"x": x.tolist(), "fx": fx})
-        x, fx = _adam_exact(problem, x, fx, exact_options)
         problem.checkpoint({"x": x.tolist(), "fx": fx})
         if before - fx <= CONVERGED * abs(before):
             return "converged"
