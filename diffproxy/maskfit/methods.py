@@ -235,7 +235,8 @@ def _adam_exact(problem: MaskProblem, x: np.ndarray, fx: float, o: ExactOptions)
     """Adam on the continuous θ through `render_torch` at the working resolution, discrete ones held.
 
     A step whose loss or gradient is not finite is skipped (and logged); the current θ is scored for
-    real every `real_every` steps, and the best real θ is returned.
+    real every `real_every` steps, and the best real θ is returned (the problem keeps it when the
+    budget ends the round with `OutOfTime`).
     """
     free = [i for i in problem.continuous if problem.space.specs[i].name not in STEPWISE]
     if not free:
@@ -248,6 +249,8 @@ def _adam_exact(problem: MaskProblem, x: np.ndarray, fx: float, o: ExactOptions)
     fixed = problem.params(x)
     best_x, best_f = x, fx
     for step in range(1, o.steps + 1):
+        if problem.out_of_time():
+            raise OutOfTime
         raw = lows + theta * spans
         params = {**fixed, **{s.name: raw[k] for k, s in enumerate(specs)}}
         image = problem.generator.render_torch(params, problem.target.res, seed=problem.render_seed)
