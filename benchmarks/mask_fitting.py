@@ -1,4 +1,4 @@
-"""Mask fitting with a PPTBF: the proxy against CMA-ES and Powell on the real PPTBF (issue #6).
+"""Mask fitting with a PPTBF: the proxy and the exact PPTBF against CMA-ES and Powell on the real one.
 
     .venv/bin/python benchmarks/mask_fitting.py [--n 10] [--res 128] [--budget 120]
         [--methods proxy,cmaes,powell,exact] [--masks a.png b.png] [--no-photo] [--out out/mask_fitting]
@@ -9,9 +9,10 @@ Targets: `--n` masks rendered by the real PPTBF at `--res`² from held-out artis
 time budget, seed, backbone and loss. Prints JSON: per target and averaged, each method's final
 real loss, IoU, coverage error, seconds and real evaluations, and for `proxy` and `exact` the
 speed-up "CMA-ES seconds / seconds the method needed to reach CMA-ES's final loss" (null where it
-never did; Hu et al. report 40×). The proxy method's real loss is known only where it renders (its best init candidates,
-every `real_every` Adam steps, the end), so its time to reach a loss is an upper bound. With `--out`, each fit's folder and `contact.png` (one row per target: target, then
-each method's fitted mask in `--methods` order) are written there.
+never did; Hu et al. report 40×). The proxy and exact methods' real losses are known only where
+they render (the proxy's best init candidates, every `real_every` Adam steps, the end), so their
+time to reach a loss is an upper bound. With `--out`, each fit's folder and `contact.png` (one row
+per target: target, then each method's fitted mask in `--methods` order) are written there.
 """
 
 from __future__ import annotations

@@ -38,8 +38,8 @@ from .pattern import PPTBFPattern, one_cpu_thread, snapped_lattice
 from .space import SEMIPROCTEX_EXAMPLES, SPACE, STEPWISE, Settings, from_semiproctex
 from .threshold import coverage_mask, display_remap, quantile_cut
 
-__all__ = ["SEMIPROCTEX_EXAMPLES", "SPACE", "STEPWISE", "PPTBFGenerator", "PPTBFPattern", "Settings", "from_semiproctex",
-           "image_lattice", "pptbf_field", "pptbf_mask", "pptbf_masks", "raw_field"]
+__all__ = ["SEMIPROCTEX_EXAMPLES", "SPACE", "STEPWISE", "PPTBFGenerator", "PPTBFPattern", "Settings",
+           "from_semiproctex", "image_lattice", "pptbf_field", "pptbf_mask", "pptbf_masks", "raw_field"]
 
 
 def image_lattice(params: Mapping[str, Any] | None) -> np.ndarray:
@@ -115,8 +115,8 @@ class PPTBFGenerator(Generator):
         images = []
         for i in range(len(items)):
             values = {name: column[i] for name, column in continuous.items()}
-            plain = self.space.clamp({**discrete, **{name: float(v.detach()) for name, v in values.items()}})
-            images.append(settings_mask(replace(Settings(**plain), **values), res, seed, items.device))
+            numbers = self.space.clamp({**discrete, **{name: float(v.detach()) for name, v in values.items()}})
+            images.append(settings_mask(replace(Settings(**numbers), **values), res, seed, items.device))
         return torch.stack(images)
 
 
