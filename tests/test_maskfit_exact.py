@@ -35,3 +35,19 @@ def test_exact_needs_a_generator_with_a_torch_version():
     with pytest.raises(ParamError, match="exact torch version"):
         fit_mask(MASK_STRIPES.render({}, 32), method="exact", generator=MASK_STRIPES,
                  perceptual=StandInPerceptual(), progress=False, time_budget=1.0)
+
+
+class NonFiniteLoss(MaskLoss):
+    """A loss that turns every image into NaN, as a diverging render would."""
+
+    def __call__(self, images):
+        return super().__call__(images) * float("nan")
+
+
+def test_a_non_finite_step_is_skipped_and_reported():
+    m = mask_target(PPTBF.render(GOAL, 32), "goal")
+    problem = MaskProblem(PPTBF, m, NonFiniteLoss(StandInPerceptual(), m.mask), budget=60.0, progress=False)
+    x = PPTBF.space.normalize(GOAL)
+    best_x, best_f = _adam_exact(problem, x, 1.0, ExactOptions(steps=3, real_every=1))
+    assert np.array_equal(best_x, x) and best_f == 1.0 and not problem.history
+    assert len(problem.notices) == 3 and all("skipped" in n for n in problem.notices)

@@ -258,7 +258,7 @@ def _adam_exact(problem: MaskProblem, x: np.ndarray, fx: float, o: ExactOptions)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if not (torch.isfinite(loss) and torch.isfinite(theta.grad).all()):
-            problem.notices.append(f"exact: an Adam step was skipped (non-finite loss or gradient at {params})")
+            problem.notices.append(f"exact: Adam step {step} was skipped (non-finite loss or gradient)")
             continue
         opt.step()
         with torch.no_grad():
