@@ -10,14 +10,16 @@ from .device_arg import add_device_argument
 from .output_options import add_output_options, emit_run
 
 NAME = "fit-mask"
-HELP = "fit PPTBF parameters to a binary mask (through the proxy, or CMA-ES / Powell on the real PPTBF)"
+HELP = ("fit PPTBF parameters to a binary mask (through the proxy, CMA-ES / Powell on the real PPTBF, "
+        "or gradients through the exact PPTBF)")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("mask", help="mask image, white = foreground (gray/RGB/RGBA, 8/16-bit; thresholded at 0.5)")
     p.add_argument("-o", "--output", required=True, help="folder for params.json, mask.png, report.html, …")
     p.add_argument("--method", choices=tuple(METHODS), default="proxy",
-                   help="proxy: the paper's proxy search; cmaes, powell: on the real PPTBF")
+                   help="proxy: the paper's proxy search; cmaes, powell: on the real PPTBF; exact: Adam through "
+                   "the exact differentiable PPTBF with discrete sweeps")
     p.add_argument("--time-budget", type=float, metavar="S", help="seconds for the search (default 120)")
     p.add_argument("--seed", type=int, default=0, help="search seed (init samples, CMA-ES)")
     p.add_argument("--render-seed", type=int, default=0, help="PPTBF generator seed of the fitted mask")

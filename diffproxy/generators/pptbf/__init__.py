@@ -5,36 +5,41 @@ cellular window of the cell holding x with radial windows of the nearby points, 
 a per-cell mixture of stringed Gabor kernels. The field is cut at its (1 − threshold) quantile, so
 `threshold` is the foreground fraction of the mask (§6 of the generator notes).
 
-Evaluation is in torch, per pixel, on CPU or CUDA (`pptbf_pattern`): the 18 point-process tilings
-(`pptbf_tilings`) build a small table of cells per image (`pptbf_cells`), each pixel gathers the
+Evaluation is in torch, per pixel, on CPU or CUDA (`pattern`): the 18 point-process tilings
+(`tilings`) build a small table of cells per image (`cells`), each pixel gathers the
 cells of its 3×3 neighbouring blocks, keeps the 18 nearest under the cell distance, and evaluates
-the windows (`pptbf_window`) and kernels (`pptbf_feature`) on them. Parameters: `pptbf_space`.
+the windows (`window`) and kernels (`feature`) on them. Parameters: `space`.
 
 Resolution independence and tiling: `zoom` counts cells across the image, and the lattice that zoom,
-aspect and rotation describe is snapped to whole periods of the tiling (`pptbf_lattice`). Every
+aspect and rotation describe is snapped to whole periods of the tiling (`lattice`). Every
 tiling therefore tiles on the torus at every parameter value; rotation moves in lattice steps
 (about 1/zoom radians). Turbulence frequencies are whole noise cells per image for the same reason.
 
 The rendered image is the mask with analytic anti-aliasing: pixels off the contour are exactly
-0 or 1 and `image > 0.5` is the binary mask `field > cut` (see `pptbf_threshold`).
+0 or 1 and `image > 0.5` is the binary mask `field > cut` (see `threshold`).
+
+`render_torch` runs the same evaluation with the continuous parameters as 0-d tensors (`scalars`),
+so it is the same image and differentiable in them; batch items are evaluated one after the other,
+each with its own cell table.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 import torch
 
-from ..params import Params
-from . import register
-from .base import Generator, check_resolution
-from .pptbf_pattern import PPTBFPattern, one_cpu_thread, snapped_lattice
-from .pptbf_space import SEMIPROCTEX_EXAMPLES, SPACE, Settings, from_semiproctex
-from .pptbf_threshold import coverage_mask, display_remap, quantile_cut
+from ...params import Params
+from .. import register
+from ..base import Generator, check_resolution
+from .pattern import PPTBFPattern, one_cpu_thread, snapped_lattice
+from .space import SEMIPROCTEX_EXAMPLES, SPACE, STEPWISE, Settings, from_semiproctex
+from .threshold import coverage_mask, display_remap, quantile_cut
 
-__all__ = ["SEMIPROCTEX_EXAMPLES", "SPACE", "PPTBFGenerator", "PPTBFPattern", "Settings", "from_semiproctex",
-           "image_lattice", "pptbf_field", "pptbf_mask", "pptbf_masks", "raw_field"]
+__all__ = ["SEMIPROCTEX_EXAMPLES", "SPACE", "STEPWISE", "PPTBFGenerator", "PPTBFPattern", "Settings",
+           "from_semiproctex", "image_lattice", "pptbf_field", "pptbf_mask", "pptbf_masks", "raw_field"]
 
 
 def image_lattice(params: Mapping[str, Any] | None) -> np.ndarray:
@@ -57,12 +62,18 @@ def pptbf_field(params: Mapping[str, Any] | None, res: int, seed: int = 0, devic
     return display_remap(raw_field(params, res, seed, device))
 
 
+def settings_mask(settings: Settings, res: int, seed: int, device: torch.device, antialias: bool = True
+                  ) -> torch.Tensor:
+    """The structure mask (res, res) of typed settings (floats, or 0-d tensors for gradients)."""
+    with one_cpu_thread(device):
+        field = PPTBFPattern(settings, seed, device).grid(res)
+        return coverage_mask(field, quantile_cut(field, settings.threshold), antialias)
+
+
 def pptbf_mask(params: Mapping[str, Any] | None, res: int, seed: int = 0, device: str | torch.device = "cpu",
                antialias: bool = True) -> torch.Tensor:
     """The structure mask (res, res): binary, or with anti-aliased contour pixels (`mask > 0.5` is binary)."""
-    with one_cpu_thread(torch.device(device)):
-        field = raw_field(params, res, seed, device)
-        return coverage_mask(field, quantile_cut(field, Settings.of(params).threshold), antialias)
+    return settings_mask(Settings.of(params), check_resolution(res), seed, torch.device(device), antialias)
 
 
 def pptbf_masks(params: Sequence[Mapping[str, Any]], res: int, seed: int = 0, device: str | torch.device = "cpu",
@@ -97,6 +108,16 @@ class PPTBFGenerator(Generator):
     def render_batch(self, params: Sequence[Mapping[str, Any]], res: int = 256, seed: int = 0) -> np.ndarray:
         masks = pptbf_masks([self.space.validate(p) for p in params], check_resolution(res), seed, self.device)
         return masks.clamp(0.0, 1.0).cpu().numpy().astype(np.float32)
+
+    def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
+                      seed: int) -> torch.Tensor:
+        items = next(iter(continuous.values()))
+        images = []
+        for i in range(len(items)):
+            values = {name: column[i] for name, column in continuous.items()}
+            numbers = self.space.clamp({**discrete, **{name: float(v.detach()) for name, v in values.items()}})
+            images.append(settings_mask(replace(Settings(**numbers), **values), res, seed, items.device))
+        return torch.stack(images)
 
 
 register(PPTBFGenerator())
