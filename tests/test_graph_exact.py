@@ -85,7 +85,10 @@ def test_batched_theta_with_mixed_counts_matches_one_set_at_a_time():
     assert batched["basecolor"].shape == (4, 3, RES, RES)
 
 
-def test_a_generator_without_an_exact_version_is_refused_by_name():
+def test_a_generator_without_an_exact_version_is_refused_by_name(monkeypatch):
+    from diffproxy.generators.brick import BrickGenerator
+
+    monkeypatch.setattr(BrickGenerator, "has_torch", property(lambda self: False))   # a black-box generator
     d = doc()
     d["nodes"]["planks"] = {"type": "brick", "mode": "exact"}
     with pytest.raises(GraphError, match=r"node 'planks', field 'mode': generator 'brick' has no exact"):

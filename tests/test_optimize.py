@@ -224,11 +224,11 @@ def test_a_nan_gradient_step_is_skipped_reported_and_never_reaches_adam():
             out = out + _nan_grad(x)
         return {"total": out}
 
-    r = run_stage("s", [x], poisoned, proj, steps=12, lr=0.05, progress=False)
+    r = run_stage("s", [x], poisoned, proj, steps=12, lr=0.05)
     assert r.skipped == [2] and r.stopped == "" and r.steps_run == 12
     assert torch.isfinite(x).all()
     # the skipped step changed nothing: the run is the clean one, one step behind
-    run_stage("s", [clean], loss_clean, proj_clean, steps=11, lr=0.05, progress=False)
+    run_stage("s", [clean], loss_clean, proj_clean, steps=11, lr=0.05)
     torch.testing.assert_close(x, clean)
 
 
@@ -248,7 +248,7 @@ def test_stage_takes_one_learning_rate_per_leaf():
     a = torch.tensor([0.9], requires_grad=True)
     b = torch.tensor([0.9], requires_grad=True)
     run_stage("s", [a, b], lambda: {"total": (a - 0.2).square().sum() + (b - 0.2).square().sum()},
-              lambda: None, steps=5, lr=[0.05, 0.0], progress=False)
+              lambda: None, steps=5, lr=[0.05, 0.0])
     assert a.item() < 0.9 - 0.1 and b.item() == pytest.approx(0.9)
 
 

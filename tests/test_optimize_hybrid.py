@@ -83,7 +83,10 @@ def test_paper_pipeline_keeps_generators_fixed_in_stage_iii(tmp_path, wood_targe
     assert planks(r.final_params) == load_graph(out / "stages" / "stage2.json").params("planks")
 
 
-def test_a_generator_without_an_exact_version_falls_back_to_the_polish_grid(tmp_path, backbone):
+def test_a_generator_without_an_exact_version_falls_back_to_the_polish_grid(tmp_path, backbone, monkeypatch):
+    from diffproxy.generators.brick import BrickGenerator
+
+    monkeypatch.setattr(BrickGenerator, "has_torch", property(lambda self: False))   # a black-box generator
     g = load_graph("red_brick")
     assert not g.nodes["bricks"].definition.has_torch
     with torch.no_grad():
