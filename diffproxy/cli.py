@@ -1,6 +1,8 @@
 """The `diffproxy` command: one sub-command per module in `diffproxy.commands`.
 
-Every user error (`DiffproxyError`) becomes a one-line message on stderr and exit status 2.
+Every user error becomes a one-line message on stderr and exit status 2, here and nowhere else:
+a `DiffproxyError`, an `OSError` (disk full, permission denied), a decompression bomb, an input
+nested too deeply to parse, and an unusable `--device`.
 """
 
 from __future__ import annotations
@@ -10,7 +12,10 @@ import sys
 from importlib import import_module
 from typing import Sequence
 
+from PIL import Image
+
 from .errors import DiffproxyError
+from .validation import check_device
 
 # Each module defines `NAME`, `HELP`, `add_arguments(parser)` and `run(args) -> int | None`.
 COMMANDS = (
@@ -42,13 +47,34 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        if getattr(args, "device", None) is not None:
+            check_device(args.device)
         return int(args._run(args) or 0)
-    except DiffproxyError as e:
-        print(f"diffproxy {args.command}: error: {e}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print(f"diffproxy {args.command}: interrupted", file=sys.stderr)
         return 130
+    except USER_ERRORS as e:
+        print(f"diffproxy {args.command}: error: {user_message(e)}", file=sys.stderr)
+        return 2
+
+
+USER_ERRORS = (DiffproxyError, OSError, Image.DecompressionBombError, RecursionError)
+"""What a user's input or environment can cause: printed as one line (exit 2), never a traceback."""
+
+
+def user_message(error: BaseException) -> str:
+    """One line for a user error: the message of ours; for the others, what failed and on which file."""
+    if isinstance(error, DiffproxyError):
+        text = str(error)
+    elif isinstance(error, RecursionError):
+        text = "an input is nested too deeply to read (e.g. a JSON document thousands of levels deep)"
+    elif isinstance(error, Image.DecompressionBombError):
+        text = f"an image is too large to decode safely ({error})"
+    elif isinstance(error, OSError) and error.filename is not None:
+        text = f"'{error.filename}': {error.strerror or error}"
+    else:
+        text = f"{type(error).__name__}: {error}"
+    return " ".join(text.split())
 
 
 if __name__ == "__main__":

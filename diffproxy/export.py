@@ -22,9 +22,12 @@ from .errors import DiffproxyError, ParamError
 from .generators import check_resolution
 from .graph import Evaluator, Graph, ProxyLoader, save_graph
 from .images import atomic_write_bytes, ensure_writable_dir, save_png, tile
+from .output_folder import folder_mode
 from .render import render_svbrdf
 
 MAP_BITS = {"basecolor": 8, "normal": 8, "roughness": 8, "metallic": 8, "height": 16}
+EXPORT_FILES = (*(f"{name}.png" for name in MAP_BITS), "render.png", "tiled.png", "material.mtlx", "graph.json")
+"""The files `export_material` writes into its output folder."""
 MATERIALX_VERSION = "1.38"
 DEFAULT_HEIGHT_SCALE = 0.02
 
@@ -82,6 +85,7 @@ def _publish(output: Path, write) -> dict[str, Path]:
         raise DiffproxyError(f"output '{output}' exists and is not a folder")
     parent = ensure_writable_dir(output.absolute().parent)
     staging = Path(tempfile.mkdtemp(dir=parent, prefix=f".{output.name}.", suffix=".partial"))
+    staging.chmod(folder_mode())   # the published folder's permissions follow the umask
     try:
         write(staging)
         names = sorted(p.name for p in staging.iterdir())

@@ -1,4 +1,4 @@
-"""Image files and grids: 8/16-bit PNG writing, robust reading, contact sheets.
+"""Image files and grids: PNG (8/16-bit), JPEG and TIFF writing, robust reading, contact sheets.
 
 Lives at the bottom of the layer stack (numpy + Pillow only) so that datasets, training and
 reports can all write pictures.
@@ -7,23 +7,20 @@ reports can all write pictures.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-from PIL import Image, UnidentifiedImageError
+from PIL import Image, ImageOps, UnidentifiedImageError
 
+from . import output_folder
 from .errors import DiffproxyError, ImageError
-
-_UMASK = os.umask(0)
-os.umask(_UMASK)
-
 
 def ensure_writable_dir(path: str | os.PathLike) -> Path:
     """Create `path` (and parents) or raise a clear error if it cannot be written."""
     p = Path(path)
     try:
+        output_folder.before_mkdir(p)
         p.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise DiffproxyError(f"cannot create output folder '{p}': {e.strerror}") from None
@@ -33,19 +30,16 @@ def ensure_writable_dir(path: str | os.PathLike) -> Path:
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write to a temporary file beside `path` and rename it into place, so readers never see half."""
+    """Write to a temporary file beside `path` and rename it into place, so readers never see half.
+
+    Inside an open output folder the file is recorded first, and one the project did not write is
+    refused (`output_folder`)."""
     path = Path(path)
+    if path.is_dir():
+        raise DiffproxyError(f"output '{path}' is a folder; a file name is expected here")
     ensure_writable_dir(path.parent)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    output_folder.before_write(path)
+    output_folder.write_atomically(path, data)
 
 
 def to_uint(img: np.ndarray, bits: int = 8) -> np.ndarray:
@@ -55,10 +49,32 @@ def to_uint(img: np.ndarray, bits: int = 8) -> np.ndarray:
     return np.rint(np.clip(img, 0.0, 1.0) * top).astype(np.uint8 if bits == 8 else np.uint16)
 
 
+FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG", ".tif": "TIFF", ".tiff": "TIFF"}
+"""Image file formats by extension; JPEG holds 8 bits per channel only."""
+
+
 def save_png(path: str | os.PathLike, img: np.ndarray, bits: int = 8) -> Path:
     """Save a [0, 1] gray (H, W) or RGB (H, W, 3) float image as PNG, atomically. 16-bit: gray only."""
+    if Path(path).suffix.lower() != ".png":
+        raise ImageError(f"output '{path}' must end in .png")
+    return save_image(path, img, bits)
+
+
+def save_image(path: str | os.PathLike, img: np.ndarray, bits: int = 8) -> Path:
+    """Save a [0, 1] float image in the format its extension names (`FORMATS`), atomically.
+
+    `bits` 16 (gray only) applies to PNG and TIFF; a JPEG is always 8-bit. Another extension is an
+    `ImageError`, so a file never holds bytes of a format its name does not say.
+    """
     import io
 
+    if Path(path).is_dir():
+        raise ImageError(f"output '{path}' is a folder; a file name is expected here")
+    fmt = FORMATS.get(Path(path).suffix.lower())
+    if fmt is None:
+        raise ImageError(f"output '{path}': unknown image extension '{Path(path).suffix}' "
+                         f"(use {', '.join(FORMATS)})")
+    bits = 8 if fmt == "JPEG" else bits
     img = np.asarray(img)
     if img.ndim == 3 and img.shape[0] in (1, 3) and img.shape[-1] not in (1, 3):
         img = np.moveaxis(img, 0, -1)
@@ -66,12 +82,12 @@ def save_png(path: str | os.PathLike, img: np.ndarray, bits: int = 8) -> Path:
         img = img[..., 0]
     if bits == 16:
         if img.ndim != 2:
-            raise ImageError("16-bit PNG export supports grayscale images only")
+            raise ImageError("16-bit image export supports grayscale images only")
         pil = Image.fromarray(to_uint(img, 16))
     else:
         pil = Image.fromarray(to_uint(img, 8))
     buf = io.BytesIO()
-    pil.save(buf, format="PNG")
+    pil.save(buf, format=fmt, **({"quality": 95} if fmt == "JPEG" else {}))
     atomic_write_bytes(path, buf.getvalue())
     return Path(path)
 
@@ -79,8 +95,9 @@ def save_png(path: str | os.PathLike, img: np.ndarray, bits: int = 8) -> Path:
 def load_image(path: str | os.PathLike, mode: str = "RGB") -> np.ndarray:
     """Read an image as float32 in [0, 1]: (H, W, 3) for mode "RGB", (H, W) for "L".
 
-    Handles 8/16-bit, gray, RGBA (alpha dropped onto black) and palette images; corrupt or
-    unreadable files raise an `ImageError` naming the file.
+    Handles 8/16-bit, gray, RGBA (alpha dropped onto black) and palette images, and applies the
+    EXIF orientation (a phone photo is read upright); corrupt, unreadable or decompression-bomb
+    files raise an `ImageError` naming the file.
     """
     p = Path(path)
     if not p.is_file():
@@ -88,7 +105,9 @@ def load_image(path: str | os.PathLike, mode: str = "RGB") -> np.ndarray:
     try:
         with Image.open(p) as im:
             im.load()
-            arr = _pil_to_float(im, mode)
+            arr = _pil_to_float(ImageOps.exif_transpose(im), mode)
+    except Image.DecompressionBombError as e:
+        raise ImageError(f"image '{p}' is too large to decode safely ({e})") from None
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as e:
         raise ImageError(f"cannot read image '{p}': {e}") from None
     if min(arr.shape[:2]) < 1:

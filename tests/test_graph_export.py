@@ -125,9 +125,9 @@ def test_render_command_writes_the_folder(tmp_path, capsys):
     assert "wrote 9 files" in capsys.readouterr().out
     with Image.open(tmp_path / "o" / "tiled.png") as im:
         assert im.size == (32, 32)
-    args = parser.parse_args([str(GRAPH), "--device", "abacus", "-o", str(tmp_path / "x")])
-    with pytest.raises(DiffproxyError, match="unknown device 'abacus'"):
-        render_command.run(args)
+    from diffproxy import cli
+    assert cli.main(["render", str(GRAPH), "--device", "abacus", "-o", str(tmp_path / "x")]) == 2
+    assert "unknown device 'abacus'" in capsys.readouterr().err and not (tmp_path / "x").exists()
 
 
 def test_cli_render_and_its_one_line_errors(tmp_path, capsys):

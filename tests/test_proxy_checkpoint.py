@@ -9,6 +9,7 @@ import pytest
 import torch
 from safetensors.torch import save_file
 
+from diffproxy.checksum import sha256_file
 from diffproxy.errors import CheckpointError, ParamError
 from diffproxy.proxy import FrozenProxy, Trainer, export, load
 from diffproxy.proxy import loading
@@ -118,11 +119,28 @@ def test_export_ships_weights_and_card_loadable_by_name(run_dir, tmp_path, monke
     out = export(run_dir, tmp_path, card_updates={"evaluation": {"l1": 0.5}})
     assert out == tmp_path / f"{STRIPES.name}.safetensors"
     card = json.loads(out.with_suffix(".json").read_text())
+    assert card.pop("weights_sha256") == sha256_file(out)
     assert card == read_card(out) and card["evaluation"] == {"l1": 0.5}
     monkeypatch.setattr(loading, "MODELS_DIR", tmp_path)
     by_name = load(STRIPES.name)
     theta = torch.rand(2, len(STRIPES.space))
     assert torch.equal(by_name(theta), load(run_dir)(theta))
+
+
+def test_a_weight_file_with_flipped_bytes_is_refused(run_dir, tmp_path):
+    out = export(run_dir, tmp_path)
+    data = bytearray(out.read_bytes())
+    data[-7] ^= 0xFF                               # inside the last tensor: it still parses
+    out.write_bytes(bytes(data))
+    read_weights(out)
+    with pytest.raises(CheckpointError, match="is corrupt: its SHA-256 differs"):
+        load(out)
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in loading.MODELS_DIR.glob("*.json")))
+def test_every_shipped_card_holds_the_checksum_of_its_weights(name):
+    card = json.loads((loading.MODELS_DIR / f"{name}.json").read_text())
+    assert card["weights_sha256"] == sha256_file(loading.MODELS_DIR / f"{name}.safetensors")
 
 
 def test_training_state_is_read_with_weights_only(run_dir, tmp_path):

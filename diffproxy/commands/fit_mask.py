@@ -26,14 +26,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import torch
-
-    from ..errors import DiffproxyError
     from ..maskfit import DEFAULT_BUDGET, fit_mask, load_mask
     from ..maskfit.target import DEFAULT_MAX_RES
 
-    if args.device.startswith("cuda") and not torch.cuda.is_available():
-        raise DiffproxyError("--device cuda was asked for, but CUDA is not available here")
     # a bad mask fails before anything slow (backbone, proxy) is built
     target = load_mask(args.mask, DEFAULT_MAX_RES if args.max_res is None else args.max_res)
     budget = DEFAULT_BUDGET if args.time_budget is None else args.time_budget

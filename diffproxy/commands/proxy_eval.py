@@ -45,8 +45,6 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, args.threads))
     if args.n < 1 or args.inversion < 0 or args.restarts < 1 or args.inversion_steps < 1 or args.search < 0:
         raise DiffproxyError("--n, --restarts and --inversion-steps must be ≥ 1, --inversion and --search ≥ 0")
-    if args.device == "cuda" and not torch.cuda.is_available():
-        raise DiffproxyError("--device cuda was asked for, but CUDA is not available here")
     proxy = load(args.proxy, device=args.device)
     figures, sheet = evaluate_proxy(proxy, n=args.n)
     report = {"proxy": str(args.proxy), "model": {k: proxy.card.get(k) for k in

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 
-import torch
-
 from ..errors import DiffproxyError
-from ..export import export_material
+from ..export import EXPORT_FILES, export_material
+from ..generators import check_resolution
 from ..graph import MODES, load_graph
+from ..graph.memory import check_render_fits
+from ..output_folder import open_folder
 
 NAME = "render"
 HELP = "render a material graph: PNG maps, the render, a tiled preview and a MaterialX document"
@@ -22,15 +23,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="run every generator node as the real generator or its proxy (default: as in the graph)")
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     p.add_argument("-o", "--output", required=True, help="output folder")
+    p.add_argument("--force", action="store_true",
+                   help="write into a folder that holds other files (they are kept; none is overwritten)")
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        torch.device(args.device)
-    except RuntimeError:
-        raise DiffproxyError(f"unknown device '{args.device}'") from None
     graph = load_graph(args.graph)
-    files = export_material(graph, args.output, res=args.res, tile_count=args.tile, mode=args.mode,
-                            device=args.device)
+    res = check_resolution(args.res if args.res is not None else graph.resolution)
+    check_render_fits(graph.name, len(graph.nodes), res, args.tile)
+    with open_folder(args.output, NAME) as folder:
+        theirs = folder.owner if folder.files and folder.owner != NAME else None
+        if (theirs or folder.foreign()) and not args.force:
+            what = (f"the output of `diffproxy {theirs}`" if theirs
+                    else f"files diffproxy did not write ({folder.describe_foreign()})")
+            raise DiffproxyError(f"output folder '{args.output}' holds {what}; choose another folder or use "
+                                 f"--force")
+        folder.check_free(EXPORT_FILES)
+        folder.claim()
+        files = export_material(graph, args.output, res=res, tile_count=args.tile, mode=args.mode,
+                                device=args.device)
+        folder.record(files.values())
     print(f"wrote {len(files)} files to {args.output}/: {', '.join(files)}")
     return 0

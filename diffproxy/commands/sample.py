@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 
 from .. import generators
-from ..images import grid, save_png
+from ..images import grid, save_image
 from ..errors import ParamError
+from ..validation import check_seed
 
 NAME = "sample"
 HELP = "write a contact sheet of random samples of a generator"
@@ -18,15 +19,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="sampling seed")
     p.add_argument("--res", type=int, default=256, help="resolution of each sample")
     p.add_argument("--prior", choices=("artist", "uniform"), default="artist")
-    p.add_argument("-o", "--output", required=True, help="PNG file to write")
+    p.add_argument("-o", "--output", required=True, help="image file to write (.png, .jpg or .tif)")
 
 
 def run(args: argparse.Namespace) -> int:
     gen = generators.get(args.name)
     if not 1 <= args.n <= 1024:
         raise ParamError(f"-n must be in [1, 1024], got {args.n}")
-    params = gen.space.sample(args.n, seed=args.seed, prior=args.prior)
+    params = gen.space.sample(args.n, seed=check_seed(args.seed), prior=args.prior)
     images = gen.render_batch(params, res=args.res, seed=args.seed)
-    path = save_png(args.output, grid(list(images)))
+    path = save_image(args.output, grid(list(images)))
     print(f"wrote {path} ({args.n} samples of {gen.name})")
     return 0

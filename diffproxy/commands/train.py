@@ -16,6 +16,7 @@ from ..proxy.config import NetworkConfig, TrainConfig
 from ..proxy.presets import PRESETS
 from ..proxy.run_dir import RunDirectory
 from ..proxy.train import with_overrides
+from ..validation import check_seed, check_time_budget
 
 NAME = "train"
 HELP = "train a differentiable proxy of a generator (checkpoints, exact resume, CSV log, grids)"
@@ -63,6 +64,10 @@ def run(args: argparse.Namespace) -> int:
         base = TrainConfig.from_json(stored["train"])
     cfg = with_overrides(base, batch=args.batch, lr=args.lr, perceptual_every=args.perceptual_every,
                          perceptual_res=args.perceptual_res, eval_n=args.eval_n)
+    for flag in ("seed", "sample_seed", "init_seed"):
+        check_seed(getattr(args, flag), f"--{flag.replace('_', '-')}")
+    if args.time_budget is not None:
+        check_time_budget(args.time_budget, "--time-budget")
     for flag in ("steps", "eval_every", "ckpt_every", "log_every"):
         if getattr(args, flag) < 1:
             raise DiffproxyError(f"--{flag.replace('_', '-')} must be ≥ 1, got {getattr(args, flag)}")

@@ -7,6 +7,7 @@ is complete, and a reader never sees half a file.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import re
@@ -16,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..checksum import sha256_file
 from ..errors import DatasetError
 from ..images import atomic_write_bytes
 from .spec import DatasetSpec
@@ -36,6 +38,8 @@ class ShardRecord:
     sample_seed: int
     images: str
     params: str
+    images_sha256: str = ""    # of the files' bytes; "" in records written before checksums
+    params_sha256: str = ""
 
     @property
     def record_name(self) -> str:
@@ -66,11 +70,13 @@ def write_shard(root: Path, spec: DatasetSpec, index: int, sample_seed: int, ima
                 raw_params: np.ndarray) -> ShardRecord:
     """Write a shard's arrays, then its record (the record's presence marks the shard complete)."""
     stem = shard_stem(index)
-    record = ShardRecord(index, len(images), sample_seed, f"{stem}.images.npy", f"{stem}.params.npy")
-    for name, array in ((record.images, images), (record.params, raw_params)):
+    names, digests = (f"{stem}.images.npy", f"{stem}.params.npy"), []
+    for name, array in zip(names, (images, raw_params)):
         buf = io.BytesIO()
         np.save(buf, array, allow_pickle=False)
         atomic_write_bytes(root / name, buf.getbuffer())
+        digests.append(hashlib.sha256(buf.getbuffer()).hexdigest())
+    record = ShardRecord(index, len(images), sample_seed, *names, *digests)
     write_json(root / record.record_name, {**spec.to_json(), "shard": record.to_json()})
     return record
 
@@ -90,7 +96,7 @@ def read_record(path: Path) -> tuple[DatasetSpec, ShardRecord]:
 
 
 def open_shard(root: Path, spec: DatasetSpec, record: ShardRecord) -> tuple[np.ndarray, np.ndarray]:
-    """Memory-map a shard's (images, raw params), checking record, count, dtypes and shapes."""
+    """Memory-map a shard's (images, raw params), checking record, count, checksums, dtypes and shapes."""
     record_spec, on_disk = read_record(root / record.record_name)
     spec.check_same(record_spec, root / record.record_name)
     if on_disk != record:
@@ -98,12 +104,15 @@ def open_shard(root: Path, spec: DatasetSpec, record: ShardRecord) -> tuple[np.n
     if record.count != spec.shard_count(record.index):
         raise DatasetError(f"'{root / record.record_name}' holds {record.count} images, its dataset "
                            f"expects {spec.shard_count(record.index)}")
-    expected = {record.images: (np.uint8, (record.count, spec.res, spec.res)),
-                record.params: (np.float32, (record.count, len(spec.space)))}
+    expected = {record.images: (np.uint8, (record.count, spec.res, spec.res), record.images_sha256),
+                record.params: (np.float32, (record.count, len(spec.space)), record.params_sha256)}
     arrays = []
-    for name, (dtype, shape) in expected.items():
+    for name, (dtype, shape, digest) in expected.items():
         path = root / name
         try:
+            if digest and sha256_file(path) != digest:
+                raise DatasetError(f"shard file '{path}' is corrupt: its SHA-256 differs from the one in "
+                                   f"'{record.record_name}' (render the shard again: delete both and rerun)")
             a = np.load(path, mmap_mode="r", allow_pickle=False)
         except (OSError, ValueError, EOFError) as e:
             raise DatasetError(f"cannot read shard file '{path}': {e}") from None

@@ -20,6 +20,7 @@ from ..errors import DatasetError
 from ..generators import check_resolution
 from ..images import ensure_writable_dir, to_uint
 from ..params import PRIORS
+from ..validation import check_seed
 from .manifest import MANIFEST, manifest_json, read_manifest, write_manifest
 from .sampling import sample_shard, shard_seed
 from .shard import ShardRecord, open_shard, scan_records, write_shard
@@ -44,7 +45,8 @@ def write_dataset(root: str | Path, generator: str, num_images: int, res: int = 
             raise DatasetError(f"{label} must be a positive integer, got {value!r}")
     if prior not in PRIORS:
         raise DatasetError(f"prior must be one of {PRIORS}, got '{prior}'")
-    spec = DatasetSpec.for_generator(gen, res, int(seed), int(sample_seed), shard_size, num_images, prior)
+    seed, sample_seed = check_seed(seed, "generator seed"), check_seed(sample_seed, "sampling seed")
+    spec = DatasetSpec.for_generator(gen, res, seed, sample_seed, shard_size, num_images, prior)
     start, stop = shards if shards is not None else (0, spec.num_shards)
     if not 0 <= start < stop <= spec.num_shards:
         raise DatasetError(f"shard range {start}:{stop} is empty or outside the dataset's 0:{spec.num_shards} "

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..errors import ResolutionError
 from ..params import ParamSpace, Params
+from ..validation import check_seed
 
 MIN_RES = 8
 MAX_RES = 8192
@@ -47,12 +48,12 @@ class Generator(ABC):
     def render(self, params: Mapping[str, Any] | None = None, res: int = 256, seed: int = 0) -> np.ndarray:
         """Render one image: float32 (res, res) in [0, 1]. Missing parameters take their defaults."""
         p = self.space.validate(params)
-        out = self._render(p, check_resolution(res), int(seed))
+        out = self._render(p, check_resolution(res), check_seed(seed))
         return np.clip(np.asarray(out, dtype=np.float32), 0.0, 1.0)
 
     def render_batch(self, params: Sequence[Mapping[str, Any]], res: int = 256, seed: int = 0) -> np.ndarray:
         """Render many images at once: float32 (B, res, res). Override where batching is faster."""
-        res = check_resolution(res)
+        res, seed = check_resolution(res), check_seed(seed)
         if not len(params):
             return np.zeros((0, res, res), np.float32)
         return np.stack([self.render(p, res, seed) for p in params])

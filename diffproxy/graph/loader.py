@@ -42,7 +42,12 @@ def parse_graph(text: str, source: str = "<string>") -> Graph:
         raise GraphError(f"graph '{source}': malformed JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
     except _DuplicateKey as e:
         raise GraphError(f"graph '{source}': key '{e.args[0]}' appears twice in the same object") from None
-    return graph_from_json(doc, source)
+    except RecursionError:
+        raise GraphError(f"graph '{source}': JSON nested too deeply to be a material graph") from None
+    try:
+        return graph_from_json(doc, source)
+    except RecursionError:
+        raise GraphError(f"graph '{source}': nested too deeply to be a material graph") from None
 
 
 def save_graph(graph: Graph, path: str | os.PathLike) -> Path:

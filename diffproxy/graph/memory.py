@@ -26,6 +26,30 @@ def estimate_bytes(n_nodes: int, res: int, batch: int = 1, grad: bool = True,
     return images * image
 
 
+MAP_BYTES_PER_PIXEL = 12 * 4          # the five maps and the render: 12 float32 channels
+TILED_BYTES_PER_PIXEL = 3 * (4 + 8 + 1)  # the tiled render as float32, its float64 rounding copy, uint8
+PROCESS_BYTES = 600 << 20                           # the interpreter, torch and the project, before any image
+
+
+def render_estimate_bytes(n_nodes: int, res: int, tile_count: int) -> int:
+    """Peak bytes of `diffproxy render` (evaluation without gradients, then the export of the maps and
+    of the tiled render), measured against the real peak RSS by benchmarks/memory_estimates.py."""
+    evaluation = estimate_bytes(n_nodes, res, grad=False)
+    export = res * res * MAP_BYTES_PER_PIXEL + (tile_count * res) ** 2 * TILED_BYTES_PER_PIXEL
+    return PROCESS_BYTES + max(evaluation, export)
+
+
+def check_render_fits(name: str, n_nodes: int, res: int, tile_count: int, limit: int | None = None) -> int:
+    """Refuse (a `ResolutionError` with the estimate) a render that would not fit in free CPU memory."""
+    need = render_estimate_bytes(n_nodes, res, tile_count)
+    have = limit if limit is not None else available_bytes("cpu")
+    if have is not None and need > have:
+        raise ResolutionError(f"rendering graph '{name}' at {res}x{res} with a {tile_count}x{tile_count} tiled "
+                              f"preview needs about {_gb(need)} (estimate) but only {_gb(have)} is free; "
+                              f"lower --res or --tile")
+    return need
+
+
 def available_bytes(device: torch.device | str) -> int | None:
     """Free memory on `device` (GPU: free device memory; CPU: MemAvailable), or None if unknown."""
     device = torch.device(device)

@@ -17,18 +17,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable
 
-import cma
 import numpy as np
 import torch
 import torch._dynamo  # noqa: F401  (torch.optim loads it on first use, seconds that must not eat a budget)
 from scipy.optimize import minimize
 from torch import nn
 
+from ..cma_search import ResumableCMA
 from ..coordinate_descent import coordinate_descent
 from .loss import MaskLoss
 from .problem import MaskProblem, OutOfTime
 
-CMA_SIGMA0 = 0.25          # initial step size in normalised units (as the graph optimiser's CMA-ES)
 POWELL_XTOL = 1e-2         # normalised units: finer steps barely move a PPTBF mask
 POWELL_FTOL = 1e-3
 POWELL_SWEEPS = 2          # Powell direction-set sweeps per round before the discrete search again
@@ -142,32 +141,26 @@ def proxy_search(problem: MaskProblem, *, proxy: nn.Module, perceptual: nn.Modul
     return stopped
 
 
-def _cma(x0: np.ndarray, seed: int, sigma0: float = CMA_SIGMA0) -> cma.CMAEvolutionStrategy:
-    """A silent CMA-ES in [0, 1]ⁿ; `seed` must be positive (cma seeds 0 from the clock)."""
-    return cma.CMAEvolutionStrategy(x0, sigma0, {"bounds": [0.0, 1.0], "seed": seed, "verbose": -9,
-                                                 "verb_log": 0, "verb_disp": 0})
-
-
 def cmaes(problem: MaskProblem, *, seed: int = 0, **_: Any) -> str:
     """CMA-ES on the real generator until the budget is spent (`OutOfTime` ends it).
 
-    A resumed run restarts the strategy at its saved mean and step size (the covariance is
-    relearnt): the state file holds numbers only, never a pickled object.
+    The strategy's state (`ResumableCMA.state`: numbers only) is checkpointed after every
+    generation, so a resumed fit continues the very strategy it left, covariance included.
     """
     free = ~problem.fixed
     state = problem.state or {}
     restarts = state.get("restarts", 0)
-    es = (_cma(np.array(state["mean"]), seed + 1 + restarts, state["sigma"]) if "mean" in state
-          else _cma(problem.start[free], seed + 1))
+    es = (ResumableCMA.restore(state["cma"]) if "cma" in state
+          else ResumableCMA(problem.start[free], seed + 1))
     while True:
         if es.stop():
             restarts += 1
-            es = _cma(problem.sample(1, seed + restarts)[0, free], seed + 1 + restarts)
+            es = ResumableCMA(problem.sample(1, seed + restarts)[0, free], seed + 1 + restarts)
         xs = es.ask()
         thetas = np.tile(problem.start, (len(xs), 1))
-        thetas[:, free] = np.clip(np.array(xs), 0.0, 1.0)
+        thetas[:, free] = xs
         es.tell(xs, problem.evaluate(thetas, "cmaes").tolist())
-        problem.checkpoint({"mean": es.mean.tolist(), "sigma": float(es.sigma), "restarts": restarts})
+        problem.checkpoint({"cma": es.state(), "restarts": restarts})
 
 
 def _discrete_sweep(problem: MaskProblem, x: np.ndarray, fx: float) -> tuple[np.ndarray, float]:

@@ -11,7 +11,6 @@ and the folder receives the parameters, the fitted masks, the history and `repor
 from __future__ import annotations
 
 import hashlib
-import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +23,9 @@ from .. import generators
 from ..errors import CheckpointError, ParamError
 from ..generators.base import Generator
 from ..optimize.rundir import RunDir
+from ..output_folder import check_folder_path
 from ..params import Params
+from ..validation import check_seed, check_time_budget
 from .loss import MaskLoss
 from .methods import METHODS, ProxyOptions
 from .outputs import write_outputs
@@ -110,8 +111,10 @@ def fit_mask(mask: MaskTarget | np.ndarray | str | Path, out_dir: str | Path | N
     """
     if method not in METHODS:
         raise ParamError(f"unknown method '{method}' (known: {', '.join(METHODS)})")
-    if not (isinstance(time_budget, (int, float)) and math.isfinite(time_budget) and time_budget > 0):
-        raise ParamError(f"the time budget must be a positive number of seconds, got {time_budget!r}")
+    time_budget = check_time_budget(time_budget)
+    if out_dir is not None:
+        check_folder_path(out_dir)
+    seed, render_seed = check_seed(seed), check_seed(render_seed, "render seed")
     gen = generators.get(generator) if isinstance(generator, str) else generator
     target = _target(mask, max_res)
     proxy = _proxy_for(gen, proxy, device) if method == "proxy" else None
@@ -121,7 +124,18 @@ def fit_mask(mask: MaskTarget | np.ndarray | str | Path, out_dir: str | Path | N
         perceptual = PerceptualLoss(load_backbone(backbone, device=device))
     backbone_name = getattr(perceptual, "backbone_name", type(perceptual).__name__)
     key = _run_key(target, method, seed, gen, render_seed, backbone_name)
-    rundir = None if out_dir is None else RunDir(out_dir, key, resume, force)
+    rundir = None if out_dir is None else RunDir(out_dir, key, resume, force, kind="fit-mask")
+    try:
+        return _fit(gen, target, proxy, perceptual, backbone_name, method, time_budget, seed, render_seed,
+                    options, rundir, out_dir, progress, device)
+    finally:
+        if rundir is not None:
+            rundir.close()
+
+
+def _fit(gen: Generator, target: MaskTarget, proxy: nn.Module | None, perceptual: nn.Module, backbone_name: str,
+         method: str, time_budget: float, seed: int, render_seed: int, options: ProxyOptions,
+         rundir: RunDir | None, out_dir: str | Path | None, progress: bool, device: str) -> FitResult:
     problem = MaskProblem(gen, target, MaskLoss(perceptual, target.mask.to(device)), time_budget, render_seed,
                           rundir, progress, device)
     if proxy is not None and proxy.seed != render_seed:

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from ..cma_search import ResumableCMA
 from ..coordinate_descent import coordinate_descent, joint_blocks, spec_values
 from ..graph import Graph, GraphParameters
 from .init_search import init_search
@@ -120,10 +121,16 @@ def _objective(problem: Problem, theta: GraphParameters, res: int | None = None)
     return (t["feature"] + problem.preset.style_weight * t["style"]).cpu().numpy()
 
 
+CMA_SAVE_SECONDS = 5.0   # the least time between two checkpoints of the CMA-ES state
+
+
 def cmaes(problem: Problem, run: RunDir, seed: int, progress: bool, time_budget: float | None = None,
           **_: Any) -> list[tuple[str, Callable]]:
-    import cma
+    """CMA-ES over every parameter with the real generators for `time_budget` seconds in all.
 
+    The strategy, the best point, the history and the seconds spent are saved in the run's state
+    every few seconds and on Ctrl-C, so `--resume` continues the same strategy with the budget left.
+    """
     budget = float(time_budget or problem.preset.cmaes_seconds)
 
     def stage() -> dict[str, Any]:
@@ -131,26 +138,44 @@ def cmaes(problem: Problem, run: RunDir, seed: int, progress: bool, time_budget:
         theta = problem.evaluator.parameters()
         theta.project_()
         pg = theta.theta_g.shape[-1]
-        x0 = torch.cat([theta.theta_g, theta.theta_f]).detach().cpu().double().numpy()
-        es = cma.CMAEvolutionStrategy(x0, 0.25, {"bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9})
-        t0 = time.perf_counter()
-        history, best_x, best_f = [], x0, math.inf
+        saved = run.state.get("cmaes_progress")
+        if saved is not None:
+            es, best_x, best_f = ResumableCMA.restore(saved["cma"]), np.array(saved["best_x"]), saved["best_f"]
+            history, spent = saved["history"], saved["seconds"]
+        else:
+            x0 = torch.cat([theta.theta_g, theta.theta_f]).detach().cpu().double().numpy()
+            es, best_x, best_f, history, spent = ResumableCMA(x0, seed + 1), x0, math.inf, [], 0.0
+        t0 = time.perf_counter() - spent
+
+        def save() -> None:
+            run.set(cmaes_progress={"cma": es.state(), "best_x": np.asarray(best_x).tolist(), "best_f": best_f,
+                                    "history": history, "seconds": time.perf_counter() - t0})
+
         bar = tqdm(desc="cmaes", disable=not progress, leave=False, unit="gen")
-        while time.perf_counter() - t0 < budget and not es.stop():
-            xs = np.clip(np.array(es.ask()), 0.0, 1.0)
-            xt = torch.tensor(xs, dtype=theta.theta_g.dtype, device=theta.theta_g.device)
-            fs = _objective(problem, theta.replace(theta_g=xt[:, :pg], theta_f=xt[:, pg:]))
-            es.tell(list(xs), fs.tolist())
-            if fs.min() < best_f:
-                best_f, best_x = float(fs.min()), xs[int(fs.argmin())]
-            history.append({"step": len(history), "seconds": time.perf_counter() - t0, "total": best_f})
-            bar.update()
-            bar.set_postfix(best=f"{best_f:.4f}")
-        bar.close()
+        saved_at = time.perf_counter()
+        try:
+            while time.perf_counter() - t0 < budget and not es.stop():
+                xs = es.ask()
+                xt = torch.tensor(xs, dtype=theta.theta_g.dtype, device=theta.theta_g.device)
+                fs = _objective(problem, theta.replace(theta_g=xt[:, :pg], theta_f=xt[:, pg:]))
+                es.tell(xs, fs.tolist())
+                if fs.min() < best_f:
+                    best_f, best_x = float(fs.min()), xs[int(fs.argmin())]
+                history.append({"step": len(history), "seconds": time.perf_counter() - t0, "total": best_f})
+                bar.update()
+                bar.set_postfix(best=f"{best_f:.4f}")
+                if time.perf_counter() - saved_at >= CMA_SAVE_SECONDS:
+                    save()
+                    saved_at = time.perf_counter()
+        except KeyboardInterrupt:
+            save()
+            raise
+        finally:
+            bar.close()
         xb = torch.tensor(best_x, dtype=theta.theta_g.dtype)
         theta.replace(theta_g=xb[:pg], theta_f=xb[pg:]).write_to(problem.graph)
         return {"best_loss": best_f, "initial_loss": history[0]["total"] if history else math.nan,
-                "steps": len(history), "seconds": time.perf_counter() - t0, "evaluations": es.countevals,
+                "steps": len(history), "seconds": time.perf_counter() - t0, "evaluations": es.evaluations,
                 "history": history}
 
     return [("cmaes", stage)]

@@ -11,9 +11,10 @@ from typing import TYPE_CHECKING, Any
 
 import torch
 
-from ..export import export_material
+from ..export import EXPORT_FILES, export_material
 from ..graph import Graph, save_graph
-from ..images import atomic_write_bytes, save_png, tile
+from ..images import atomic_write_bytes, ensure_writable_dir, save_png, tile
+from ..output_folder import OutputFolder
 from ..report import Figure, Report, Table, plot_curves, write_report
 
 if TYPE_CHECKING:
@@ -43,12 +44,15 @@ def _history_rows(result: "OptimizeResult") -> list[dict[str, Any]]:
 
 
 def write_outputs(result: "OptimizeResult", problem: "Problem", target: "Target", initial: Graph,
-                  renders: dict[str, torch.Tensor]) -> None:
+                  renders: dict[str, torch.Tensor], folder: OutputFolder) -> None:
+    """Write the run's outputs into its (open) output folder, each file recorded as the project's."""
     out = Path(result.out_dir)
     save_graph(result.graph, out / "graph.json")
     save_graph(initial, out / "initial_graph.json")
-    export_material(result.graph, out / "material", res=problem.preset.res, tile_count=2, mode="real",
-                    device=problem.device)
+    material = ensure_writable_dir(out / "material")   # created here, so recorded as the project's
+    folder.check_free(f"material/{name}" for name in EXPORT_FILES)
+    folder.record(export_material(result.graph, material, res=problem.preset.res, tile_count=2, mode="real",
+                                  device=problem.device).values())
     save_png(out / "renders" / "target.png", _image(target.image.cpu()))
     with torch.no_grad():
         final = problem.render().cpu()

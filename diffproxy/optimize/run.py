@@ -14,6 +14,8 @@ import torch
 from ..errors import DiffproxyError
 from ..graph import Graph, ProxyLoader, load_graph
 from ..perceptual import Backbone, load_backbone
+from ..output_folder import check_folder_path
+from ..validation import check_seed, check_time_budget
 from .methods import METHODS
 from .outputs import write_outputs
 from .presets import OptimizePreset, get_preset
@@ -58,14 +60,31 @@ def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | Op
     """
     if method not in METHODS:
         raise DiffproxyError(f"unknown method '{method}' (known: {', '.join(METHODS)})")
+    seed = check_seed(seed)
+    if out_dir is not None:
+        check_folder_path(out_dir)
+    if time_budget is not None:
+        time_budget = check_time_budget(time_budget)
     preset = get_preset(preset) if isinstance(preset, str) else preset
     graph = (load_graph(graph) if not isinstance(graph, Graph) else graph).copy()
     target = target if isinstance(target, Target) else load_target(target, preset.res, graph.normal_convention)
     torch.manual_seed(seed)
     backbone = backbone or load_backbone("auto", device=device)
-    initial_graph = graph.copy()
     folder = out_dir if out_dir is not None else Path(_tmpdir())
-    rundir = RunDir(folder, run_key(graph, target.source, method, preset.name, seed), resume, force)
+    rundir = RunDir(folder, run_key(graph, target, method, preset.name, seed), resume, force)
+    try:
+        return _run(graph, target, preset, method, rundir, out_dir, seed, device, progress, backbone,
+                    time_budget, proxy_loader)
+    finally:
+        rundir.close()
+        if out_dir is None:
+            shutil.rmtree(folder, ignore_errors=True)   # checkpoints of a folder-less run are not kept
+
+
+def _run(graph: Graph, target: Target, preset: OptimizePreset, method: str, rundir: RunDir,
+         out_dir: str | Path | None, seed: int, device: str, progress: bool, backbone: Backbone,
+         time_budget: float | None, proxy_loader: ProxyLoader | None) -> OptimizeResult:
+    initial_graph = graph.copy()
     problem = Problem(graph, target.image, preset, backbone, device, proxy_loader)
     stages = METHODS[method](problem, rundir, seed=seed, progress=progress, time_budget=time_budget)
     _check_proxies(problem, method)
@@ -97,12 +116,10 @@ def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | Op
     final_loss = problem.score()
     result = OptimizeResult(method, preset.name, graph, _params(initial_graph), _params(graph), summaries,
                             initial_loss, final_loss, time.perf_counter() - t0, problem.loss.backbone_name,
-                            Path(folder) if out_dir is not None else None, status, target.notices)
+                            Path(out_dir) if out_dir is not None else None, status, target.notices)
     rundir.set(status=status)
     if out_dir is not None:
-        write_outputs(result, problem, target, initial_graph, renders)
-    else:
-        shutil.rmtree(folder, ignore_errors=True)   # checkpoints of a folder-less run are not kept
+        write_outputs(result, problem, target, initial_graph, renders, rundir.folder)
     if status == "interrupted":
         raise KeyboardInterrupt
     return result

@@ -1,60 +1,106 @@
 """The run folder: what run it holds, which stages are done, and the graph after each stage.
 
 A folder holding another run is refused unless the caller resumes the same run or forces a fresh
-start; completed stages are skipped on resume and the stage in progress continues from its
-checkpoint.
+start (which removes only the files diffproxy wrote there); completed stages are skipped on resume
+and the stage in progress continues from its checkpoint.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import shutil
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import DiffproxyError
 from ..graph import Graph, graph_from_json, save_graph
 from ..images import atomic_write_bytes, ensure_writable_dir
+from ..output_folder import open_folder
+
+if TYPE_CHECKING:
+    from .target import Target
+
+STATE_FILE = "run.json"
 
 
-def run_key(graph: Graph, target_source: str, method: str, preset: str, seed: int) -> dict[str, Any]:
-    """What identifies a run: the graph's content, the target, the method, preset and seed."""
+def run_key(graph: Graph, target: Target, method: str, preset: str, seed: int) -> dict[str, Any]:
+    """What identifies a run: the graph's content, the target's content (SHA-256 of its file or map
+    files), the method, preset and seed. The target's path is not part of it: a moved target resumes,
+    a changed one does not."""
     digest = hashlib.sha256(json.dumps(graph.to_json(), sort_keys=True).encode()).hexdigest()[:16]
-    return {"graph": digest, "target": target_source, "method": method, "preset": preset, "seed": seed}
+    content = target.sha256 or hashlib.sha256(target.image.cpu().numpy().tobytes()).hexdigest()
+    return {"graph": digest, "target": content, "method": method, "preset": preset, "seed": seed}
 
 
 class RunDir:
-    def __init__(self, path: str | Path, key: dict[str, Any], resume: bool, force: bool):
+    """A run's folder: its state file `run.json`, stage graphs and checkpoints, in an `OutputFolder`.
+
+    `run.json` is first written with the first checkpoint or completed stage, so a run that fails
+    before any work leaves nothing that blocks the folder. `close()` releases the folder's lock.
+    """
+
+    def __init__(self, path: str | Path, key: dict[str, Any], resume: bool, force: bool, kind: str = "optimize"):
         self.path = Path(path)
         self.key = key
-        state_file = self.path / "run.json"
-        if state_file.exists():
+        self.folder = open_folder(self.path, kind)
+        try:
+            old = self._previous(resume, force)
+        except BaseException:
+            self.folder.close()
+            raise
+        self.state = old if old is not None else {"key": key, "completed": []}
+        self._written = old is not None
+
+    def _previous(self, resume: bool, force: bool) -> dict[str, Any] | None:
+        """The state of the run to continue, or None after making the folder this run's."""
+        folder, state_file = self.folder, self.path / STATE_FILE
+        if folder.files and folder.owner != folder.kind:
+            if not force:
+                raise DiffproxyError(f"output folder '{self.path}' holds the output of `diffproxy {folder.owner}`; "
+                                     f"choose another folder or use --force to replace it")
+            folder.clear()
+        old = None
+        if STATE_FILE in folder.files and state_file.exists():
             try:
                 old = json.loads(state_file.read_text())
             except (OSError, json.JSONDecodeError) as e:
-                raise DiffproxyError(f"output folder '{self.path}' has an unreadable run.json ({e}); use --force") from None
-            if force:
-                shutil.rmtree(self.path)
-            elif not resume:
+                if not force:
+                    raise DiffproxyError(f"output folder '{self.path}' has an unreadable {STATE_FILE} ({e}); "
+                                         f"use --force to start over") from None
+        if old is not None and not force:
+            if not resume:
                 raise DiffproxyError(f"output folder '{self.path}' already holds a run "
                                      f"({old.get('key', {}).get('method')}); use --resume to continue it "
                                      f"or --force to start over")
-            elif old.get("key") != key:
-                diff = [k for k in key if old.get("key", {}).get(k) != key[k]]
+            theirs = old.get("key", {})
+            if theirs.get("target") != self.key.get("target"):
+                raise DiffproxyError(f"cannot resume '{self.path}': the target's content changed since the run "
+                                     f"started (SHA-256 {str(theirs.get('target'))[:12]}… then, "
+                                     f"{str(self.key.get('target'))[:12]}… now); use --force to start over")
+            if theirs != self.key:
+                diff = [k for k in self.key if theirs.get(k) != self.key[k]]
                 raise DiffproxyError(f"cannot resume '{self.path}': it holds a different run (differs in "
                                      f"{', '.join(diff)}); use --force to start over")
-        elif self.path.exists() and any(self.path.iterdir()) and not force:
-            raise DiffproxyError(f"output folder '{self.path}' is not empty and holds no run; "
-                                 f"choose another folder or use --force")
-        ensure_writable_dir(self.path)
-        self.state = json.loads(state_file.read_text()) if state_file.exists() else {"key": key, "completed": []}
-        self._write_state()
+            return old
+        folder.clear()   # --force, or files of ours without a run state (a start that failed): ours to drop
+        if folder.foreign() and not force:
+            raise DiffproxyError(f"output folder '{self.path}' is not empty and was not written by diffproxy "
+                                 f"({folder.describe_foreign()}); choose another folder, or use --force to write beside those "
+                                 f"files (they are kept)")
+        folder.claim()
+        return None
+
+    def close(self) -> None:
+        self.folder.close()
 
     def _write_state(self) -> None:
-        atomic_write_bytes(self.path / "run.json", json.dumps(self.state, indent=2).encode())
+        atomic_write_bytes(self.path / STATE_FILE, json.dumps(self.state, indent=2).encode())
+        self._written = True
 
     def checkpoint(self, stage: str) -> Path:
+        """Where `stage` keeps its checkpoint; the run's state is on disk before any checkpoint is."""
+        if not self._written:
+            self._write_state()
         return ensure_writable_dir(self.path / "checkpoints") / f"{stage}.safetensors"
 
     def done(self, stage: str) -> dict[str, Any] | None:

@@ -10,6 +10,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from ..checksum import sha256_file, sha256_files
 from ..errors import ImageError
 from ..images import centre_square, load_image
 
@@ -25,6 +26,7 @@ class Target:
     source: str
     notices: list[str]
     maps: dict[str, torch.Tensor] | None = None
+    sha256: str = ""            # of the file (or the map files) it was read from; "" for an in-memory one
 
 
 def _square_resize(img: np.ndarray, res: int, name: str, notices: list[str]) -> torch.Tensor:
@@ -50,7 +52,7 @@ def load_target(path: str | Path, res: int, normal_convention: str = "directx") 
     image = _square_resize(load_image(p, "RGB"), res, str(p), notices)
     for n in notices:
         print(f"notice: {n}", file=sys.stderr)
-    return Target(image, str(p), notices)
+    return Target(image, str(p), notices, sha256=sha256_file(p))
 
 
 def _load_maps(folder: Path, res: int, normal_convention: str, notices: list[str]) -> Target:
@@ -71,4 +73,5 @@ def _load_maps(folder: Path, res: int, normal_convention: str, notices: list[str
     image = render_svbrdf(**full, normal_convention=normal_convention)
     for n in notices:
         print(f"notice: {n}", file=sys.stderr)
-    return Target(image.detach(), str(folder), notices, maps)
+    return Target(image.detach(), str(folder), notices, maps,
+                  sha256_files(f for f in found.values() if f is not None))

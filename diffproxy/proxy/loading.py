@@ -14,6 +14,7 @@ from typing import Any, Mapping
 import torch
 from torch import Tensor, nn
 
+from ..checksum import sha256_file
 from ..errors import CheckpointError, ParamError
 from ..images import atomic_write_bytes
 from ..params import ParamSpace
@@ -23,6 +24,7 @@ from .network import ProxyNetwork
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 BEST_FILE = "best.safetensors"
+CARD_SHA256 = "weights_sha256"   # the model card JSON's checksum of the weights file beside it
 NET_PREFIX = "net"
 
 
@@ -87,9 +89,27 @@ def load_network_state(network: ProxyNetwork, tensors: Mapping[str, Tensor], whe
         raise CheckpointError(f"'{where}': its weights do not fit the expected architecture ({detail})") from None
 
 
+def verify_weights(path: Path) -> None:
+    """Check a weights file against the SHA-256 in the model card beside it (`<name>.json`), if any.
+
+    Why: flipped bytes inside a tensor still parse, and the proxy would silently render garbage.
+    """
+    card_path = path.with_suffix(".json")
+    if not card_path.is_file():
+        return
+    try:
+        expected = json.loads(card_path.read_text()).get(CARD_SHA256)
+    except (OSError, ValueError, AttributeError) as e:
+        raise CheckpointError(f"model card '{card_path}' cannot be read ({e})") from None
+    if expected is not None and sha256_file(path) != expected:
+        raise CheckpointError(f"'{path}' is corrupt: its SHA-256 differs from the one in its model card "
+                              f"'{card_path.name}' (reinstall or re-export the proxy)")
+
+
 def load(name_or_path: str | os.PathLike, device: str | torch.device = "cpu") -> FrozenProxy:
     """A frozen proxy from a shipped model name, a weights file, a checkpoint folder or a run folder."""
     path = resolve(name_or_path)
+    verify_weights(path)
     tensors, card = read_weights(path)
     space = card_space(card, str(path))
     return FrozenProxy(network_from_weights(tensors, card, str(path), space), space, card).to(device)
@@ -97,7 +117,8 @@ def load(name_or_path: str | os.PathLike, device: str | torch.device = "cpu") ->
 
 def export(run_or_file: str | os.PathLike, models_dir: str | os.PathLike = MODELS_DIR,
            card_updates: Mapping[str, Any] | None = None) -> Path:
-    """Copy a run's best weights to `models_dir/<generator>.safetensors` with `<generator>.json` beside.
+    """Copy a run's best weights to `models_dir/<generator>.safetensors` with `<generator>.json` beside
+    (the model card, with the weights file's SHA-256).
 
     The weights are loaded first, so a broken checkpoint is refused before anything is overwritten.
     `card_updates` adds fields to the model card (e.g. the figures of a fresh evaluation).
@@ -106,5 +127,6 @@ def export(run_or_file: str | os.PathLike, models_dir: str | os.PathLike = MODEL
     card = {**proxy.card, **(card_updates or {})}
     out = Path(models_dir) / f"{proxy.generator}.safetensors"
     write_weights(out, prefixed(NET_PREFIX, proxy.network.state_dict()), card)
-    atomic_write_bytes(out.with_suffix(".json"), (json.dumps(card, indent=2) + "\n").encode())
+    card_json = {**card, CARD_SHA256: sha256_file(out)}
+    atomic_write_bytes(out.with_suffix(".json"), (json.dumps(card_json, indent=2) + "\n").encode())
     return out

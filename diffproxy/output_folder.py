@@ -1,0 +1,271 @@
+"""Output folders the project writes: a manifest of its own files, one writer at a time, safe `--force`.
+
+Why: `--force` and reruns must never delete or overwrite what diffproxy did not write. An open
+`OutputFolder` holds a lock file (a second writer is refused; the lock of a dead process is taken
+over) and a manifest naming every file and subfolder the project wrote there. `images` consults
+the open folders before every write, so each file is recorded (atomically, before it appears) and a
+file the project did not write is never overwritten. `clear()` removes the recorded files and the
+recorded subfolders left empty, nothing else: never the folder itself, never unrelated files.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import tempfile
+from pathlib import Path
+from typing import Iterable
+
+from .errors import DiffproxyError
+
+MANIFEST = ".diffproxy-files.json"
+LOCK = ".diffproxy.lock"
+OWN = frozenset((MANIFEST, LOCK))
+
+_OPEN: list["OutputFolder"] = []
+
+
+class OutputFolderError(DiffproxyError):
+    """An output folder is a file, in use by another process, or holds files the project did not write."""
+
+
+def write_atomically(path: Path, data: bytes) -> None:
+    """Write to a temporary file beside `path` (permissions from the umask) and rename it into place."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def folder_mode() -> int:
+    """The mode a new folder gets under the current umask (`tempfile.mkdtemp` makes 0700 ones)."""
+    return 0o777 & ~_umask()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+class OutputFolder:
+    """One command's hold on its output folder (see the module docstring). Use `open_folder`."""
+
+    def __init__(self, path: Path, kind: str, created: bool = False) -> None:
+        self.path = path
+        self.kind = kind
+        self.created = created              # this command made the folder (so it may remove it, if left empty)
+        self._root = path.resolve()
+        self.owner: str | None = None       # the command that wrote the folder before, if any
+        self.files: set[str] = set()
+        self.dirs: set[str] = set()
+        self._read_manifest()
+
+    # -- what is there ------------------------------------------------------------------------
+    def _read_manifest(self) -> None:
+        path = self.path / MANIFEST
+        if not path.exists():
+            return
+        try:
+            data = json.loads(path.read_text())
+            self.owner = str(data["owner"])
+            self.files, self.dirs = set(map(str, data["files"])), set(map(str, data["dirs"]))
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise OutputFolderError(f"output folder '{self.path}' has an unreadable {MANIFEST} ({e}); "
+                                    f"choose another folder") from None
+
+    def _write_manifest(self) -> None:
+        data = {"owner": self.owner or self.kind, "files": sorted(self.files), "dirs": sorted(self.dirs)}
+        write_atomically(self.path / MANIFEST, (json.dumps(data, indent=1) + "\n").encode())
+
+    def foreign(self) -> list[str]:
+        """Top-level entries the project did not write (its manifest and lock aside)."""
+        ours = {p.split("/")[0] for p in self.files | self.dirs} | OWN
+        return sorted(e.name for e in os.scandir(self.path) if e.name not in ours and not _own_temporary(e.name, ours))
+
+    def describe_foreign(self) -> str:
+        """The first few foreign entries, for a message."""
+        foreign = self.foreign()
+        return ", ".join(foreign[:3]) + (", …" if len(foreign) > 3 else "")
+
+    def is_empty(self) -> bool:
+        """Nothing in the folder but (possibly) its manifest and lock."""
+        return not any(e.name not in OWN for e in os.scandir(self.path))
+
+    # -- writing ------------------------------------------------------------------------------
+    def _relative(self, path: Path) -> str | None:
+        try:
+            rel = Path(os.path.abspath(path)).resolve().relative_to(self._root)
+        except ValueError:
+            return None
+        return None if rel == Path(".") else rel.as_posix()
+
+    def before_write(self, path: Path, rel: str) -> None:
+        """Record `rel` before it is written; refuse to replace a file the project did not write."""
+        if rel in self.files:
+            return
+        if os.path.lexists(path):
+            raise OutputFolderError(f"refusing to overwrite '{path}': diffproxy did not write it "
+                                    f"(move it away or choose another output folder)")
+        self.files.add(rel)
+        self._write_manifest()
+
+    def before_mkdir(self, path: Path, rel: str) -> None:
+        """Record every folder about to be created under the root."""
+        new = [rel]
+        parent = Path(rel).parent
+        while parent != Path(".") and not (self.path / parent).exists():
+            new.append(parent.as_posix())
+            parent = parent.parent
+        self.dirs.update(new)
+        self._write_manifest()
+
+    def record(self, paths: Iterable[Path]) -> None:
+        """Record files that were moved into the folder rather than written through `images`."""
+        rels = {r for r in (self._relative(Path(p)) for p in paths) if r is not None}
+        if not rels <= self.files:
+            self.files |= rels
+            self._write_manifest()
+
+    def check_free(self, names: Iterable[str]) -> None:
+        """Refuse before any work when one of `names` (relative paths) exists but is not the project's."""
+        for name in names:
+            if name not in self.files and os.path.lexists(self.path / name):
+                raise OutputFolderError(f"refusing to overwrite '{self.path / name}': diffproxy did not write "
+                                        f"it (move it away or choose another output folder)")
+
+    def clear(self) -> None:
+        """Delete what the project wrote here (recorded files, then recorded folders left empty)."""
+        for rel in sorted(self.files):
+            p = self.path / rel
+            if p.is_file() or p.is_symlink():
+                p.unlink()
+        for rel in sorted(self.dirs, key=lambda r: -r.count("/")):
+            try:
+                (self.path / rel).rmdir()
+            except OSError:      # missing, or it holds files the project did not write: kept
+                pass
+        self.files, self.dirs, self.owner = set(), set(), self.kind
+        self._write_manifest()
+
+    def claim(self) -> None:
+        """Make the folder this command's (after `clear()` or when it held no project files)."""
+        self.owner = self.kind
+        self._write_manifest()
+
+    # -- lifetime -----------------------------------------------------------------------------
+    def _lock(self) -> None:
+        lock = self.path / LOCK
+        me = f"{os.getpid()} {socket.gethostname()}\n"
+        for _ in range(2):
+            try:
+                fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
+            except FileExistsError:
+                pid = _lock_pid(lock)
+                if pid is not None and pid != os.getpid() and _alive(pid):
+                    raise OutputFolderError(f"output folder '{self.path}' is in use by another diffproxy "
+                                            f"process (pid {pid}); wait for it to finish or use another "
+                                            f"folder") from None
+                lock.unlink(missing_ok=True)   # a dead writer's lock (or our own): taken over
+                continue
+            with os.fdopen(fd, "w") as f:
+                f.write(me)
+            return
+        raise OutputFolderError(f"cannot take the lock '{lock}'")
+
+    def close(self) -> None:
+        """Release the lock; the manifest stays for the next run. A folder this command created and
+        left without a file (it failed before writing any) is removed, so a failure leaves nothing."""
+        if self in _OPEN:
+            _OPEN.remove(self)
+            (self.path / LOCK).unlink(missing_ok=True)
+            if self.created and not self.files and self.is_empty():
+                (self.path / MANIFEST).unlink(missing_ok=True)
+                try:
+                    self.path.rmdir()
+                except OSError:
+                    pass
+
+    def __enter__(self) -> "OutputFolder":
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+
+def _lock_pid(lock: Path) -> int | None:
+    try:
+        return int(lock.read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _own_temporary(name: str, ours: set[str]) -> bool:
+    """A temporary or staging entry beside one of ours (`.name.*.tmp`, `.name.*.partial`)."""
+    return name.startswith(".") and name.endswith((".tmp", ".partial")) and name[1:].split(".")[0] in {
+        o.split(".")[0] for o in ours}
+
+
+def check_folder_path(path: str | os.PathLike) -> Path:
+    """Refuse a path that names an existing file (called before any slow work, and on opening)."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise OutputFolderError(f"output '{p}' exists and is a file; a folder is expected here")
+    return p
+
+
+def open_folder(path: str | os.PathLike, kind: str) -> OutputFolder:
+    """Create (permissions from the umask) and lock `path` for command `kind`; a file there is refused."""
+    p = check_folder_path(path)
+    created = not p.exists()
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputFolderError(f"cannot create output folder '{p}': {e.strerror}") from None
+    if not os.access(p, os.W_OK):
+        raise OutputFolderError(f"output folder '{p}' is not writable")
+    folder = OutputFolder(p, kind, created)
+    folder._lock()
+    _OPEN.append(folder)
+    return folder
+
+
+def owner_of(path: str | os.PathLike) -> tuple[OutputFolder, str] | None:
+    """The open output folder `path` lies in (innermost) and its relative name there."""
+    for folder in reversed(_OPEN):
+        rel = folder._relative(Path(path))
+        if rel is not None:
+            return folder, rel
+    return None
+
+
+def before_write(path: str | os.PathLike) -> None:
+    """Called by `images` before a file appears: records it, or refuses a foreign one."""
+    hit = owner_of(path)
+    if hit is not None and Path(hit[1]).name not in OWN:
+        hit[0].before_write(Path(path), hit[1])
+
+
+def before_mkdir(path: str | os.PathLike) -> None:
+    """Called by `images` before a folder is created under an open output folder."""
+    if not Path(path).exists():
+        hit = owner_of(path)
+        if hit is not None:
+            hit[0].before_mkdir(Path(path), hit[1])
