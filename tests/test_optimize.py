@@ -246,3 +246,105 @@ def test_cli_no_polish_turns_the_polish_off(monkeypatch, tmp_path, capsys):
     assert "stopped by the test" in capsys.readouterr().err
     cli.main(["optimize", "graphs/red_brick.json", "x.png", "-o", str(tmp_path)])
     assert seen["preset"].polish_radius is None   # default: the whole artist range of each count
+
+
+class Killed(BaseException):
+    """What SIGKILL leaves behind: no handler runs, so only the periodic checkpoints are on disk."""
+
+
+def _count_renders(monkeypatch, stop_at=None, error=KeyboardInterrupt):
+    """Count `Problem.render` calls; raise `error` at call `stop_at`."""
+    from diffproxy.optimize.problem import Problem
+
+    real, calls = Problem.render, {"n": 0}
+
+    def render(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == stop_at:
+            raise error
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(Problem, "render", render)
+    return calls
+
+
+RESUME = dataclasses.replace(TINY, init_samples=4, polish_radius=0, grid_values=3, grid_sweeps=1)
+
+
+@pytest.mark.parametrize("method, error", [("ours", Killed), ("match", KeyboardInterrupt), ("match", Killed),
+                                           ("grid", KeyboardInterrupt)], ids=["ours-SIGKILL", "match-SIGINT",
+                                                                              "match-SIGKILL", "grid-SIGINT"])
+def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path, target_png, backbone, monkeypatch, method,
+                                                             error):
+    kw = dict(preset=RESUME, method=method, backbone=backbone, progress=False, proxy_loader=standin_loader(32))
+    calls = _count_renders(monkeypatch)
+    whole = run("graphs/red_brick.json", target_png, **kw)
+    with monkeypatch.context() as m:
+        _count_renders(m, stop_at=calls["n"] // 2, error=error)
+        with pytest.raises(error):
+            run("graphs/red_brick.json", target_png, out_dir=tmp_path / "cut", **kw)
+    assert json.loads((tmp_path / "cut" / "run.json").read_text())["key"]["method"] == method
+    resumed = run("graphs/red_brick.json", target_png, out_dir=tmp_path / "cut", resume=True, **kw)
+    assert resumed.final_params == whole.final_params and resumed.status == "complete"
+
+
+@pytest.mark.parametrize("error", [KeyboardInterrupt, Killed], ids=["SIGINT", "SIGKILL"])
+def test_interrupted_cmaes_resumes_its_strategy(tmp_path, target_png, backbone, monkeypatch, error):
+    from diffproxy.optimize import methods
+
+    monkeypatch.setattr(methods, "CMA_SAVE_SECONDS", 0.0)
+    kw = dict(preset=TINY, method="cmaes", backbone=backbone, progress=False, time_budget=5.0)
+    out = tmp_path / "run"
+    real, calls = methods._objective, {"n": 0}
+
+    def objective(*args, **kwargs):      # one call per generation: the third is interrupted
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise error
+        return real(*args, **kwargs)
+
+    with monkeypatch.context() as m:
+        m.setattr(methods, "_objective", objective)
+        with pytest.raises(error):
+            run("graphs/red_brick.json", target_png, out_dir=out, **kw)
+    saved = json.loads((out / "run.json").read_text())["cmaes_progress"]
+    assert len(saved["cma"]["told"]) == len(saved["history"]) == 2
+    r = run("graphs/red_brick.json", target_png, out_dir=out, resume=True, **kw)
+    stage = r.stages["cmaes"]
+    assert stage["history"][:2] == saved["history"] and stage["steps"] > 2 and stage["seconds"] >= 5.0
+    assert stage["best_loss"] <= saved["best_f"]
+
+
+def test_changed_target_refuses_resume(tmp_path, target_png, backbone):
+    target = tmp_path / "target.png"
+    target.write_bytes(target_png.read_bytes())
+    kw = dict(preset=TINY, method="match", out_dir=tmp_path / "run", backbone=backbone, progress=False)
+    run("graphs/red_brick.json", target, **kw)
+    with Image.open(target) as im:
+        flipped = np.asarray(im)[::-1].copy()
+    Image.fromarray(flipped).save(target)                     # same path, other content
+    with pytest.raises(DiffproxyError, match="target's content changed"):
+        run("graphs/red_brick.json", target, resume=True, **kw)
+    moved = tmp_path / "moved.png"
+    moved.write_bytes(target_png.read_bytes())                # the original content elsewhere: resumes
+    assert run("graphs/red_brick.json", moved, resume=True, **kw).status == "complete"
+
+
+def test_a_start_that_fails_leaves_nothing_that_blocks_the_folder(tmp_path, target_png, backbone):
+    def no_proxies(name):
+        raise DiffproxyError(f"no proxy for '{name}'")
+
+    out = tmp_path / "run"
+    with pytest.raises(DiffproxyError, match="no proxy"):
+        run("graphs/red_brick.json", target_png, preset=TINY, method="ours", out_dir=out, backbone=backbone,
+            progress=False, proxy_loader=no_proxies)
+    assert not out.exists()
+    run("graphs/red_brick.json", target_png, preset=TINY, method="match", out_dir=out, backbone=backbone,
+        progress=False)
+
+
+@pytest.mark.parametrize("budget", [-5.0, 0.0, math.nan, math.inf])
+def test_time_budget_must_be_positive_and_finite(target_png, backbone, budget):
+    with pytest.raises(DiffproxyError, match="positive, finite"):
+        run("graphs/red_brick.json", target_png, preset=TINY, method="cmaes", backbone=backbone,
+            time_budget=budget, progress=False)
