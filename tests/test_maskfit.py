@@ -220,7 +220,7 @@ class InterruptOnce(StandInMaskStripes):
         return super()._render(p, res, seed)
 
 
-@pytest.mark.parametrize("method", ["cmaes", "proxy"])
+@pytest.mark.parametrize("method", ["cmaes", "proxy", "powell"])
 def test_interrupted_fit_keeps_what_exists_and_resumes(tmp_path, target, perceptual, method):
     out = tmp_path / "fit"
     with pytest.raises(KeyboardInterrupt):
@@ -232,6 +232,57 @@ def test_interrupted_fit_keeps_what_exists_and_resumes(tmp_path, target, percept
     r = _fit(target, perceptual, method=method, out_dir=out, time_budget=1.0, resume=True)
     assert r.status == "complete" and r.history[:len(before)] == before and len(r.history) > len(before)
     assert all(a["seconds"] <= b["seconds"] for a, b in zip(r.history, r.history[1:]))
+
+
+class Killed(BaseException):
+    """What SIGKILL leaves behind: no handler runs, so only the checkpoints already written are on disk."""
+
+
+class KilledOnce(InterruptOnce):
+    def _render(self, p, res, seed):
+        if self.renders + 1 == self.after:
+            raise Killed
+        return super()._render(p, res, seed)
+
+
+@pytest.mark.parametrize("method, after", [("cmaes", 12), ("proxy", 3), ("powell", 12)])
+def test_killed_fit_resumes_from_its_last_checkpoint(tmp_path, target, perceptual, method, after, monkeypatch):
+    import diffproxy.maskfit.problem as problem_module
+
+    monkeypatch.setattr(problem_module, "CHECKPOINT_SECONDS", 0.0)
+    out = tmp_path / "fit"
+    with pytest.raises(Killed):
+        _fit(target, perceptual, method=method, out_dir=out, time_budget=1.0, generator=KilledOnce(after))
+    state = json.loads((out / "run.json").read_text())
+    assert state["status"] == "running" and state["progress"]["state"]    # a checkpoint, never a clean end
+    before = state["progress"]["history"]
+    r = _fit(target, perceptual, method=method, out_dir=out, time_budget=1.0, resume=True)
+    assert r.status == "complete" and r.history[:len(before)] == before and len(r.history) > len(before)
+
+
+def test_cmaes_state_off_the_bounds_resumes(tmp_path, target, perceptual, monkeypatch):
+    """The saved strategy's mean lies outside [0, 1] (its own coordinates): resuming must accept it."""
+    from diffproxy.cma_search import ResumableCMA
+
+    out = tmp_path / "fit"
+    with pytest.raises(KeyboardInterrupt):
+        _fit(target, perceptual, out_dir=out, time_budget=1.0, generator=InterruptOnce(10))
+    state = json.loads((out / "run.json").read_text())
+    cma_state = state["progress"]["state"]["cma"]
+    es = ResumableCMA.restore(cma_state)
+    for _ in range(25):                                  # drive the mean past the lower bound
+        xs = es.ask()
+        es.tell(xs, (xs + 0.5).sum(axis=1))
+    assert min(es.state()["mean"]) < 0.0
+    state["progress"]["state"]["cma"] = es.state()
+    (out / "run.json").write_text(json.dumps(state))
+    restored = []
+    real_restore = ResumableCMA.restore.__func__
+    monkeypatch.setattr(ResumableCMA, "restore", classmethod(lambda cls, st: restored.append(real_restore(cls, st))
+                                                             or restored[-1]))
+    r = _fit(target, perceptual, out_dir=out, time_budget=1.5, resume=True)
+    assert r.status == "complete" and len(r.history) > len(state["progress"]["history"])
+    assert len(restored) == 1 and restored[0].told[:len(es.told)] == es.told    # the strategy it left, continued
 
 
 # -- command line -------------------------------------------------------------------------------
