@@ -179,6 +179,20 @@ def test_corrupt_or_missing_shard_files_are_named(full, tmp_path):
         ShardDataset(root)
 
 
+def test_a_shard_with_flipped_bytes_is_refused_on_load_and_completeness_check(full, tmp_path):
+    root = tmp_path / "ds"
+    shutil.copytree(full, root)
+    data = bytearray((root / "shard-00001.images.npy").read_bytes())
+    data[-3] ^= 0xFF                           # one pixel: the file still parses, with the recorded shape
+    (root / "shard-00001.images.npy").write_bytes(bytes(data))
+    with pytest.raises(DatasetError, match="shard-00001.images.npy' is corrupt: its SHA-256 differs"):
+        ShardDataset(root)
+    with pytest.raises(DatasetError, match="is corrupt"):
+        index_dataset(root)
+    manifest = json.loads((root / "manifest.json").read_text())
+    assert all(len(s["images_sha256"]) == len(s["params_sha256"]) == 64 for s in manifest["shards"])
+
+
 def test_bad_arguments_and_unwritable_folder_are_clear_errors(tmp_path, capsys):
     blocker = tmp_path / "a_file"
     blocker.write_text("")
