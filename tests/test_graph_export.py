@@ -140,3 +140,16 @@ def test_cli_render_and_its_one_line_errors(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "diffproxy render: error:" in err and "node 'a'" in err
     assert not (tmp_path / "d").exists()
+
+
+def test_render_that_would_not_fit_is_refused_before_it_starts(tmp_path, capsys, monkeypatch):
+    from diffproxy import cli
+    from diffproxy.graph import memory
+
+    monkeypatch.setattr(memory, "available_bytes", lambda device: 21 << 30)   # the 21 GiB free
+    assert cli.main(["render", str(GRAPH), "--res", "8192", "-o", str(tmp_path / "big")]) == 2
+    err = capsys.readouterr().err
+    assert "8192x8192" in err and "needs about" in err and "21.0 GiB is free" in err
+    assert not (tmp_path / "big").exists()
+    assert memory.render_estimate_bytes(16, 8192, 2) > 21 << 30 > memory.render_estimate_bytes(16, 4096, 2)
+    assert cli.main(["render", str(GRAPH), "--res", "16", "-o", str(tmp_path / "small")]) == 0

@@ -16,7 +16,7 @@ import torch
 from torch import nn
 
 from ..errors import DiffproxyError, GraphError
-from .memory import check_fits
+from .memory import CACHE_BYTES, check_fits
 from .model import GENERATOR, MAPS, Graph, Node
 from .parameters import GraphParameters
 from .resample import resample_wrap
@@ -48,7 +48,7 @@ class Evaluator:
 
     def __init__(self, graph: Graph, proxy_loader: ProxyLoader | None = None, device: torch.device | str = "cpu",
                  dtype: torch.dtype = torch.float32, memory_limit: int | None = None, check_finite: bool = True,
-                 cache_bytes: int = 512 << 20):
+                 cache_bytes: int = CACHE_BYTES):
         self.graph = graph
         self.device = torch.device(device)
         self.dtype = dtype

@@ -26,17 +26,22 @@ def estimate_bytes(n_nodes: int, res: int, batch: int = 1, grad: bool = True,
     return images * image
 
 
-MAP_BYTES_PER_PIXEL = 12 * 4          # the five maps and the render: 12 float32 channels
+MAP_BYTES_PER_PIXEL = 12 * 4             # the five maps and the render: 12 float32 channels
 TILED_BYTES_PER_PIXEL = 3 * (4 + 8 + 1)  # the tiled render as float32, its float64 rounding copy, uint8
-PROCESS_BYTES = 600 << 20                           # the interpreter, torch and the project, before any image
+PROCESS_BYTES = 400 << 20                # the interpreter, torch and the project (measured 0.33 GiB at 256²)
+CACHE_BYTES = 512 << 20                  # the evaluator's cache of constant images (full at 2048²)
+MARGIN = 1.25                            # the measured per-pixel peak is 1.1× the image count's at 2048²
 
 
 def render_estimate_bytes(n_nodes: int, res: int, tile_count: int) -> int:
-    """Peak bytes of `diffproxy render` (evaluation without gradients, then the export of the maps and
-    of the tiled render), measured against the real peak RSS by benchmarks/memory_estimates.py."""
+    """Peak bytes of `diffproxy render`: the process, a full evaluator cache, and the larger of the
+    evaluation (without gradients) and the export of the maps and the tiled render, with a margin.
+
+    benchmarks/memory_estimates.py measures it against the real peak RSS (docs/RESULTS.md).
+    """
     evaluation = estimate_bytes(n_nodes, res, grad=False)
     export = res * res * MAP_BYTES_PER_PIXEL + (tile_count * res) ** 2 * TILED_BYTES_PER_PIXEL
-    return PROCESS_BYTES + max(evaluation, export)
+    return PROCESS_BYTES + CACHE_BYTES + int(MARGIN * max(evaluation, export))
 
 
 def check_render_fits(name: str, n_nodes: int, res: int, tile_count: int, limit: int | None = None) -> int:
