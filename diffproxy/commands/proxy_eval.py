@@ -9,11 +9,13 @@ from pathlib import Path
 import torch
 
 from ..errors import DiffproxyError
-from ..images import atomic_write_bytes, ensure_writable_dir, save_png
+from ..images import atomic_write_bytes, save_png
+from ..output_folder import open_folder
 from ..proxy import evaluate_proxy, export, inversion_benchmark, load
 
 NAME = "proxy-eval"
 HELP = "measure a proxy on held-out parameters: L1, SSIM, comparison grid, proxy inversion"
+OUTPUT_FILES = ("grid.png", "eval.json")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -45,6 +47,9 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, args.threads))
     if args.n < 1 or args.inversion < 0 or args.restarts < 1 or args.inversion_steps < 1 or args.search < 0:
         raise DiffproxyError("--n, --restarts and --inversion-steps must be ≥ 1, --inversion and --search ≥ 0")
+    if args.output:                      # a folder that cannot take the results fails before the slow part
+        with open_folder(args.output, NAME) as folder:
+            folder.check_free(OUTPUT_FILES)
     proxy = load(args.proxy, device=args.device)
     figures, sheet = evaluate_proxy(proxy, n=args.n)
     report = {"proxy": str(args.proxy), "model": {k: proxy.card.get(k) for k in
@@ -62,9 +67,9 @@ def run(args: argparse.Namespace) -> int:
                                                   search=args.search, oracle=args.oracle,
                                                   polish=args.polish)
     if args.output:
-        out = ensure_writable_dir(args.output)
-        save_png(Path(out) / "grid.png", sheet)
-        atomic_write_bytes(Path(out) / "eval.json", (json.dumps(report, indent=2) + "\n").encode())
+        with open_folder(args.output, NAME):
+            save_png(Path(args.output) / "grid.png", sheet)
+            atomic_write_bytes(Path(args.output) / "eval.json", (json.dumps(report, indent=2) + "\n").encode())
     if args.export:
         report["exported"] = str(export(args.proxy, card_updates={"evaluation": report}))
     if args.json:
