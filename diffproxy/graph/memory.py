@@ -6,6 +6,10 @@ evaluator frees an output once its last consumer has run, so the five maps, a fe
 and the renderer's own remain. The constants are measured on the example graphs (peak RSS, CPU)
 and rounded up by about a quarter: 2048² without gradients peaks at 0.9 GiB (estimate 1.1 GiB);
 1024² forward + backward with the render at 1.0 GiB (estimate 1.3 GiB for 16 nodes).
+
+`render_estimate_bytes` is the whole `diffproxy render` process (interpreter, evaluator cache,
+export), which `render` compares with free memory before it starts; benchmarks/memory_estimates.py
+measures it against the peak RSS of real renders.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ MAP_BYTES_PER_PIXEL = 12 * 4             # the five maps and the render: 12 floa
 TILED_BYTES_PER_PIXEL = 3 * (4 + 8 + 1)  # the tiled render as float32, its float64 rounding copy, uint8
 PROCESS_BYTES = 400 << 20                # the interpreter, torch and the project (measured 0.33 GiB at 256²)
 CACHE_BYTES = 512 << 20                  # the evaluator's cache of constant images (full at 2048²)
-MARGIN = 1.25                            # the measured per-pixel peak is 1.1× the image count's at 2048²
+MARGIN = 1.4                             # measured 1024² → 2048²: 405 B per added pixel against 288 counted
 
 
 def render_estimate_bytes(n_nodes: int, res: int, tile_count: int) -> int:
