@@ -72,3 +72,21 @@ def test_bad_input_gives_one_line_and_exit_2(case, files, capsys, monkeypatch):
     assert code == 2, err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert err.startswith(f"diffproxy {argv[0]}: error: ") and expected in err, err
+
+
+@pytest.mark.parametrize("error, expected", [
+    (OSError(28, "No space left on device", "/data/run/graph.json"), "'/data/run/graph.json': No space left on device"),
+    (RecursionError("maximum recursion depth exceeded"), "nested too deeply"),
+    (Image.DecompressionBombError("Image size (1 pixels) exceeds limit"), "too large to decode safely"),
+])
+def test_environment_errors_become_one_line(error, expected, capsys, monkeypatch):
+    from diffproxy.commands import generators
+
+    def fail(args):
+        raise error
+
+    monkeypatch.setattr(generators, "run", fail)
+    assert main(["generators"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("diffproxy generators: error: ") and expected in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
