@@ -117,6 +117,11 @@ class OutputFolder:
             return None
         return None if rel == Path(".") else rel.as_posix()
 
+    def _inside(self, path: Path) -> bool:
+        """Whether `path` (its folder resolved through any links) lies under the root: an edited
+        manifest or a link never leads `clear()` outside the folder."""
+        return self._relative(path.parent) is not None or path.parent.resolve() == self._root
+
     def before_write(self, path: Path, rel: str) -> None:
         """Record `rel` before it is written; refuse to replace a file the project did not write."""
         if rel in self.files:
@@ -155,9 +160,13 @@ class OutputFolder:
         """Delete what the project wrote here (recorded files, then recorded folders left empty)."""
         for rel in sorted(self.files):
             p = self.path / rel
+            if not self._inside(p):
+                continue
             if p.is_file() or p.is_symlink():
                 p.unlink()
         for rel in sorted(self.dirs, key=lambda r: -r.count("/")):
+            if not self._inside(self.path / rel):
+                continue
             try:
                 (self.path / rel).rmdir()
             except OSError:      # missing, or it holds files the project did not write: kept

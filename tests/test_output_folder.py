@@ -139,3 +139,17 @@ def test_a_file_where_a_folder_is_expected_and_the_reverse(tmp_path):
     with pytest.raises(DiffproxyError, match="is a folder; a file name is expected"):
         atomic_write_bytes(tmp_path, b"x")
     assert output_folder.owner_of(tmp_path / "file") is None
+
+
+def test_an_edited_manifest_or_a_link_never_leads_outside_the_folder(tmp_path):
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    (outside / "keep.txt").write_text("keep")
+    out = tmp_path / "run"
+    _run_with_files(out)
+    manifest = json.loads((out / MANIFEST).read_text())
+    manifest["files"] += ["../outside/keep.txt", "link/keep.txt"]
+    (out / MANIFEST).write_text(json.dumps(manifest))
+    (out / "link").symlink_to(outside)
+    RunDir(out, KEY, resume=False, force=True).close()
+    assert (outside / "keep.txt").read_text() == "keep" and not (out / "run.json").exists()
