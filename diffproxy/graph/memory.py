@@ -34,7 +34,7 @@ MAP_BYTES_PER_PIXEL = 12 * 4             # the five maps and the render: 12 floa
 TILED_BYTES_PER_PIXEL = 3 * (4 + 8 + 1)  # the tiled render as float32, its float64 rounding copy, uint8
 PROCESS_BYTES = 400 << 20                # the interpreter, torch and the project (measured 0.33 GiB at 256²)
 CACHE_BYTES = 512 << 20                  # the evaluator's cache of constant images (full at 2048²)
-MARGIN = 1.4                             # measured 1024² → 2048²: 405 B per added pixel against 288 counted
+MARGIN = 1.6                             # measured 1024² → 2048²: 405–462 B per added pixel, 288 counted
 
 
 def render_estimate_bytes(n_nodes: int, res: int, tile_count: int) -> int:
