@@ -22,7 +22,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backbone", default="auto", help="perceptual backbone (default auto)")
     p.add_argument("--device", default="cpu", help="cpu or cuda (proxy and loss; the PPTBF renders on the CPU)")
     p.add_argument("--resume", action="store_true", help="continue the fit held in the output folder")
-    p.add_argument("--force", action="store_true", help="discard the fit held in the output folder (only the files diffproxy wrote there)")
+    p.add_argument("--force", action="store_true",
+                   help="discard the fit held in the output folder (only the files diffproxy wrote there)")
 
 
 def run(args: argparse.Namespace) -> int:

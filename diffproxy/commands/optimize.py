@@ -21,7 +21,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-polish", action="store_true",
                    help="ours without the polish between Stages II and III (the paper's stages alone)")
     p.add_argument("--resume", action="store_true", help="continue the run held in the output folder")
-    p.add_argument("--force", action="store_true", help="discard the run held in the output folder (only the files diffproxy wrote there)")
+    p.add_argument("--force", action="store_true",
+                   help="discard the run held in the output folder (only the files diffproxy wrote there)")
 
 
 def run(args: argparse.Namespace) -> int:
