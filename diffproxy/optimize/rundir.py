@@ -85,8 +85,8 @@ class RunDir:
         folder.clear()   # --force, or files of ours without a run state (a start that failed): ours to drop
         if folder.foreign() and not force:
             raise DiffproxyError(f"output folder '{self.path}' is not empty and was not written by diffproxy "
-                                 f"({folder.describe_foreign()}); choose another folder, or use --force to write beside those "
-                                 f"files (they are kept)")
+                                 f"({folder.describe_foreign()}); choose another folder, or use --force to "
+                                 f"write beside those files (they are kept)")
         folder.claim()
         return None
 
