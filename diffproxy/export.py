@@ -25,12 +25,17 @@ from .gltf import GLTF_NAME, GLTF_NORMAL_NAME, ORM_NAME, gltf_document, orm_imag
 from .graph import Evaluator, Graph, ProxyLoader, save_graph
 from .images import atomic_write_bytes, ensure_writable_dir, require_openexr, save_exr, save_png, tile
 from .mtlx import DEFAULT_HEIGHT_SCALE, materialx_document, xml_name
+from .output_folder import folder_mode, process_alive
 from .render import CONVENTIONS, NormalConvention, render_maps
 
 MAP_BITS = {"basecolor": 8, "normal": 16, "roughness": 8, "metallic": 8, "height": 16}
 EXR_MAPS = ("normal", "roughness", "metallic", "height")   # the linear data maps; base colour is sRGB
 DEFAULT_NORMAL_CONVENTION: NormalConvention = "opengl"     # Blender's, glTF's, MaterialX's
 STAGING_OWNER = ".diffproxy-owner"                         # "host pid" of the process writing a staging folder
+EXPORT_FILES = (*(f"{name}.png" for name in MAP_BITS), *(f"{name}.exr" for name in EXR_MAPS), "render.png",
+                "tiled.png", "material.mtlx", ORM_NAME, GLTF_NORMAL_NAME, GLTF_NAME, "graph.json")
+"""Every file `export_material` may write into its output folder (the EXR copies and the OpenGL normal
+map only with `exr` or a DirectX normal.png): what a command checks is free before it exports."""
 
 
 def check_convention(convention: str) -> None:
@@ -117,6 +122,7 @@ def _publish(output: Path, write: Callable[[Path], None]) -> dict[str, Path]:
     parent = ensure_writable_dir(output.absolute().parent)
     remove_stale_staging(parent, output.name)
     staging = Path(tempfile.mkdtemp(dir=parent, prefix=f".{output.name}.", suffix=".partial"))
+    staging.chmod(folder_mode())   # the published folder's permissions follow the umask
     try:
         (staging / STAGING_OWNER).write_text(_owner(os.getpid()))
         write(staging)
@@ -148,7 +154,7 @@ def remove_stale_staging(parent: Path, name: str) -> list[Path]:
     for folder in parent.glob(f".{name}.*.partial"):
         try:
             host, pid = (folder / STAGING_OWNER).read_text().split()
-            dead = host == socket.gethostname() and not _alive(int(pid))
+            dead = host == socket.gethostname() and not process_alive(int(pid))
         except (OSError, ValueError):
             continue
         if dead and folder.is_dir() and not folder.is_symlink():
@@ -156,12 +162,3 @@ def remove_stale_staging(parent: Path, name: str) -> list[Path]:
             removed.append(folder)
     return removed
 
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True

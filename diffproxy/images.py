@@ -1,7 +1,8 @@
-"""Image files and grids: 8/16-bit PNG and float EXR writing, robust reading, contact sheets.
+"""Image files and grids: PNG (8/16-bit), JPEG, TIFF and float EXR writing, robust reading, contact sheets.
 
 Lives at the bottom of the layer stack (numpy + Pillow; OpenEXR when installed) so that datasets,
-training and reports can all write pictures.
+training and reports can all write pictures. Every write is atomic and goes through
+`atomic_path`, which records the file in the open output folder it lies in (`output_folder`).
 """
 
 from __future__ import annotations
@@ -9,24 +10,22 @@ from __future__ import annotations
 import contextlib
 import os
 import struct
-import tempfile
 import zlib
 from pathlib import Path
 from typing import Iterator, Sequence
 
 import numpy as np
-from PIL import Image, UnidentifiedImageError
+from PIL import Image, ImageOps, UnidentifiedImageError
 
+from . import output_folder
 from .errors import DiffproxyError, ImageError
-
-_UMASK = os.umask(0)
-os.umask(_UMASK)
 
 
 def ensure_writable_dir(path: str | os.PathLike) -> Path:
     """Create `path` (and parents) or raise a clear error if it cannot be written."""
     p = Path(path)
     try:
+        output_folder.before_mkdir(p)
         p.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise DiffproxyError(f"cannot create output folder '{p}': {e.strerror}") from None
@@ -38,19 +37,17 @@ def ensure_writable_dir(path: str | os.PathLike) -> Path:
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[str]:
     """A temporary file name beside `path` to write to; renamed into place when the block ends
-    without error (removed otherwise), so readers never see half a file."""
+    without error (removed otherwise), so readers never see half a file.
+
+    Inside an open output folder the file is recorded first, and one the project did not write is
+    refused (`output_folder`)."""
     path = Path(path)
+    if path.is_dir():
+        raise DiffproxyError(f"output '{path}' is a folder; a file name is expected here")
     ensure_writable_dir(path.parent)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    output_folder.before_write(path)
+    with output_folder.atomic_path(path) as tmp:
         yield tmp
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
@@ -118,9 +115,45 @@ def _encode_png16(img: np.ndarray) -> bytes:
     return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", b"".join(idat)) + chunk(b"IEND", b"")
 
 
+FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG", ".tif": "TIFF", ".tiff": "TIFF"}
+"""Image file formats by extension (`save_image`); JPEG holds 8 bits per channel only. EXR has its
+own writer, `save_exr` (float32, unclipped)."""
+
+
 def save_png(path: str | os.PathLike, img: np.ndarray, bits: int = 8) -> Path:
     """Save a [0, 1] gray (H, W) or RGB (H, W, 3) float image as an 8- or 16-bit PNG, atomically."""
+    if Path(path).suffix.lower() != ".png":
+        raise ImageError(f"output '{path}' must end in .png")
     atomic_write_bytes(path, encode_png(img, bits))
+    return Path(path)
+
+
+def save_image(path: str | os.PathLike, img: np.ndarray, bits: int = 8) -> Path:
+    """Save a [0, 1] float image in the format its extension names (`FORMATS`), atomically.
+
+    `bits` 16 applies to PNG (gray or RGB) and TIFF (gray only); a JPEG is always 8-bit. Another
+    extension is an `ImageError`, so a file never holds bytes of a format its name does not say.
+    """
+    import io
+
+    if Path(path).is_dir():
+        raise ImageError(f"output '{path}' is a folder; a file name is expected here")
+    fmt = FORMATS.get(Path(path).suffix.lower())
+    if fmt is None:
+        raise ImageError(f"output '{path}': unknown image extension '{Path(path).suffix}' "
+                         f"(use {', '.join(FORMATS)})")
+    if fmt == "PNG":
+        return save_png(path, img, bits)
+    img = _hwc(img)
+    if fmt == "TIFF" and bits == 16:
+        if img.ndim != 2:
+            raise ImageError("16-bit TIFF export supports grayscale images only (use .png for 16-bit RGB)")
+        pil = Image.fromarray(to_uint(img, 16))
+    else:
+        pil = Image.fromarray(to_uint(img, 8))
+    buf = io.BytesIO()
+    pil.save(buf, format=fmt, **({"quality": 95} if fmt == "JPEG" else {}))
+    atomic_write_bytes(path, buf.getvalue())
     return Path(path)
 
 
@@ -161,8 +194,9 @@ def require_openexr():
 def load_image(path: str | os.PathLike, mode: str = "RGB") -> np.ndarray:
     """Read an image as float32 in [0, 1]: (H, W, 3) for mode "RGB", (H, W) for "L".
 
-    Handles 8/16-bit, gray, RGBA (alpha dropped onto black) and palette images; corrupt or
-    unreadable files raise an `ImageError` naming the file.
+    Handles 8/16-bit, gray, RGBA (alpha dropped onto black) and palette images, and applies the
+    EXIF orientation (a phone photo is read upright); corrupt, unreadable or decompression-bomb
+    files raise an `ImageError` naming the file.
     """
     p = Path(path)
     if not p.is_file():
@@ -170,7 +204,9 @@ def load_image(path: str | os.PathLike, mode: str = "RGB") -> np.ndarray:
     try:
         with Image.open(p) as im:
             im.load()
-            arr = _pil_to_float(im, mode)
+            arr = _pil_to_float(ImageOps.exif_transpose(im), mode)
+    except Image.DecompressionBombError as e:
+        raise ImageError(f"image '{p}' is too large to decode safely ({e})") from None
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as e:
         raise ImageError(f"cannot read image '{p}': {e}") from None
     if min(arr.shape[:2]) < 1:

@@ -58,7 +58,7 @@ def test_every_option_has_help_and_shows_its_default():
 
 
 def test_choices_come_from_the_registries():
-    from diffproxy.commands.device_arg import available_devices
+    from diffproxy.validation import available_devices
     from diffproxy.maskfit import METHODS as MASK_METHODS
     from diffproxy.optimize import PRESETS
     from diffproxy.optimize.methods import METHODS

@@ -83,3 +83,34 @@ def test_optimize_auto_ranks_then_optimises_the_best(tmp_path, backbone):
         optimize_auto(photo, out, ["red_brick"], top=0, preset=PRESET)
     with pytest.raises(DiffproxyError, match="no candidate graphs"):
         optimize_auto(photo, out, [], preset=PRESET)
+
+
+def test_a_stored_ranking_is_reused_only_for_the_same_target_content(tmp_path, monkeypatch):
+    """The ranking beside a run identifies its photo by SHA-256 (as the run's own state does): the
+    same photo moved is reused, another photo at the same path is ranked afresh."""
+    import json
+
+    import numpy as np
+    from PIL import Image
+
+    from diffproxy.optimize import graph_choice
+
+    photo = tmp_path / "photo.png"
+    Image.fromarray(np.full((32, 32, 3), 100, np.uint8)).save(photo)
+    calls = []
+
+    def fake_rank(names, target, *args, **kwargs):
+        calls.append(target.sha256)
+        return [graph_choice.GraphScore(names[0], names[0], 1.0, 1.0, 0.0, {}, 0.1)]
+
+    monkeypatch.setattr(graph_choice, "rank_graphs", fake_rank)
+    path = tmp_path / "out" / "ranking.json"
+    graph_choice.ranked(path, photo, ["red_brick"], PRESET, None, reuse=True)
+    assert json.loads(path.read_text())["target_sha256"] == calls[0]
+    moved = tmp_path / "moved.png"
+    moved.write_bytes(photo.read_bytes())
+    graph_choice.ranked(path, moved, ["red_brick"], PRESET, None, reuse=True)
+    assert len(calls) == 1                                   # same content elsewhere: reused
+    Image.fromarray(np.full((32, 32, 3), 200, np.uint8)).save(photo)
+    graph_choice.ranked(path, photo, ["red_brick"], PRESET, None, reuse=True)
+    assert len(calls) == 2 and calls[1] != calls[0]          # same path, other content: ranked again

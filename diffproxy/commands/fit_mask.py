@@ -27,7 +27,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backbone", default="auto", help="perceptual backbone (default auto)")
     add_device_argument(p, "proxy and loss device (the PPTBF renders on the CPU)")
     p.add_argument("--resume", action="store_true", help="continue the fit held in the output folder")
-    p.add_argument("--force", action="store_true", help="discard the fit held in the output folder")
+    p.add_argument("--force", action="store_true",
+                   help="discard the fit held in the output folder (only the files diffproxy wrote there)")
     add_output_options(p)
 
 

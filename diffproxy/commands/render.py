@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 
-from ..export import DEFAULT_NORMAL_CONVENTION, export_material
+from ..errors import DiffproxyError
+from ..export import DEFAULT_NORMAL_CONVENTION, EXPORT_FILES, export_material
+from ..generators import check_resolution
 from ..graph import MODES, load_graph
+from ..graph.memory import check_render_fits
+from ..output_folder import open_folder
 from ..render import CONVENTIONS
 from .device_arg import add_device_argument
 from .output_options import add_output_options, emit
@@ -28,6 +32,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--exr", action="store_true",
                    help="also write float32 EXR copies of the normal, roughness, metallic and height maps")
     p.add_argument("-o", "--output", required=True, help="output folder")
+    p.add_argument("--force", action="store_true",
+                   help="write into a folder that holds other files (they are kept; none is overwritten)")
     add_output_options(p)
 
 
@@ -41,8 +47,20 @@ def add_normal_convention(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     graph = load_graph(args.graph)
     apply_graph_param_options(graph, args.param)
-    files = export_material(graph, args.output, res=args.res, tile_count=args.tile, mode=args.mode,
-                            device=args.device, normal_convention=args.normal_convention, exr=args.exr)
+    res = check_resolution(args.res if args.res is not None else graph.resolution)
+    check_render_fits(graph.name, len(graph.nodes), res, args.tile)
+    with open_folder(args.output, NAME) as folder:
+        theirs = folder.owner if folder.files and folder.owner != NAME else None
+        if (theirs or folder.foreign()) and not args.force:
+            what = (f"the output of `diffproxy {theirs}`" if theirs
+                    else f"files diffproxy did not write ({folder.describe_foreign()})")
+            raise DiffproxyError(f"output folder '{args.output}' holds {what}; choose another folder or use "
+                                 f"--force")
+        folder.check_free(EXPORT_FILES)
+        folder.claim()
+        files = export_material(graph, args.output, res=res, tile_count=args.tile, mode=args.mode,
+                                device=args.device, normal_convention=args.normal_convention, exr=args.exr)
+        folder.record(files.values())
     emit(args, {"graph": graph.source, "output": str(args.output), "files": {k: str(v) for k, v in files.items()}},
          [f"wrote {len(files)} files to {args.output}/: {', '.join(files)}"])
     return 0

@@ -15,8 +15,10 @@ from ..errors import DiffproxyError
 from ..export import DEFAULT_NORMAL_CONVENTION, check_convention
 from ..graph import Graph, ProxyLoader, load_graph
 from ..perceptual import Backbone, load_backbone
+from ..output_folder import check_folder_path
 from ..progress import RunProgress
 from ..render import NormalConvention
+from ..validation import check_device, check_seed, check_time_budget
 from .methods import METHODS
 from .outputs import write_outputs
 from .presets import OptimizePreset, get_preset
@@ -71,14 +73,33 @@ def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | Op
     if method not in METHODS:
         raise DiffproxyError(f"unknown method '{method}' (known: {', '.join(METHODS)})")
     check_convention(normal_convention)                 # before the run, not when its maps are written
+    seed = check_seed(seed)
+    check_device(device)
+    if out_dir is not None:
+        check_folder_path(out_dir)
+    if time_budget is not None:
+        time_budget = check_time_budget(time_budget)
     preset = get_preset(preset) if isinstance(preset, str) else preset
     graph = (load_graph(graph) if not isinstance(graph, Graph) else graph).copy()
     target = target if isinstance(target, Target) else load_target(target, preset.res, graph.normal_convention)
     torch.manual_seed(seed)
     backbone = backbone or load_backbone("auto", device=device)
-    initial_graph = graph.copy()
     folder = out_dir if out_dir is not None else Path(_tmpdir())
-    rundir = RunDir(folder, run_key(graph, target.source, method, preset.name, seed), resume, force)
+    rundir = RunDir(folder, run_key(graph, target, method, preset.name, seed), resume, force)
+    try:
+        return _run(graph, target, preset, method, rundir, out_dir, seed, device, progress, backbone,
+                    time_budget, proxy_loader, normal_convention)
+    finally:
+        rundir.close()
+        if out_dir is None:
+            shutil.rmtree(folder, ignore_errors=True)   # checkpoints of a folder-less run are not kept
+
+
+def _run(graph: Graph, target: Target, preset: OptimizePreset, method: str, rundir: RunDir,
+         out_dir: str | Path | None, seed: int, device: str, progress: bool, backbone: Backbone,
+         time_budget: float | None, proxy_loader: ProxyLoader | None,
+         normal_convention: NormalConvention) -> OptimizeResult:
+    initial_graph = graph.copy()
     problem = Problem(graph, target.image, preset, backbone, device, proxy_loader)
     bar = RunProgress(enabled=progress, desc=method)
     stages = METHODS[method](problem, rundir, seed=seed, progress=bar, time_budget=time_budget)
@@ -119,12 +140,10 @@ def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | Op
     final_loss = problem.score()
     result = OptimizeResult(method, preset.name, graph, _params(initial_graph), _params(graph), summaries,
                             initial_loss, final_loss, time.perf_counter() - t0, problem.loss.backbone_name,
-                            Path(folder) if out_dir is not None else None, status, target.notices)
+                            Path(out_dir) if out_dir is not None else None, status, target.notices)
     rundir.set(status=status)
     if out_dir is not None:
-        write_outputs(result, problem, target, initial_graph, renders, normal_convention)
-    else:
-        shutil.rmtree(folder, ignore_errors=True)   # checkpoints of a folder-less run are not kept
+        write_outputs(result, problem, target, initial_graph, renders, normal_convention, rundir.folder)
     if status == "interrupted":
         raise KeyboardInterrupt
     return result
