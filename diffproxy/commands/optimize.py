@@ -42,7 +42,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="leave out the real-generator polish between Stages II and III")
     add_normal_convention(p)
     p.add_argument("--resume", action="store_true", help="continue the run held in the output folder")
-    p.add_argument("--force", action="store_true", help="discard the run held in the output folder")
+    p.add_argument("--force", action="store_true",
+                   help="discard the run held in the output folder (only the files diffproxy wrote there)")
     add_output_options(p)
 
 

@@ -10,6 +10,7 @@ import torch
 
 from ..errors import ParamError, ResolutionError
 from ..params import ParamSpace, Params
+from ..validation import check_seed
 from .torch_params import ParamGroup, TorchValue, as_columns, batch_size, groups, merge
 
 MIN_RES = 8
@@ -49,12 +50,12 @@ class Generator(ABC):
     def render(self, params: Mapping[str, Any] | None = None, res: int = 256, seed: int = 0) -> np.ndarray:
         """Render one image: float32 (res, res) in [0, 1]. Missing parameters take their defaults."""
         p = self.space.validate(params)
-        out = self._render(p, check_resolution(res), int(seed))
+        out = self._render(p, check_resolution(res), check_seed(seed))
         return np.clip(np.asarray(out, dtype=np.float32), 0.0, 1.0)
 
     def render_batch(self, params: Sequence[Mapping[str, Any]], res: int = 256, seed: int = 0) -> np.ndarray:
         """Render many images at once: float32 (B, res, res). Override where batching is faster."""
-        res = check_resolution(res)
+        res, seed = check_resolution(res), check_seed(seed)
         if not len(params):
             return np.zeros((0, res, res), np.float32)
         return np.stack([self.render(p, res, seed) for p in params])
@@ -85,7 +86,7 @@ class Generator(ABC):
         tensors = [v for v in params.values() if isinstance(v, torch.Tensor)]
         where = torch.device(device) if device is not None else (tensors[0].device if tensors else torch.device("cpu"))
         columns = as_columns(self.space, params, batch or 1, where)
-        out = self._render_torch_groups(list(groups(self.space, columns)), res, int(seed)).clamp(0.0, 1.0)
+        out = self._render_torch_groups(list(groups(self.space, columns)), res, check_seed(seed)).clamp(0.0, 1.0)
         return out if batch is not None else out[0]
 
     def _render_torch_groups(self, parts: list[ParamGroup], res: int, seed: int) -> torch.Tensor:

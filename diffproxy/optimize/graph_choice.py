@@ -87,23 +87,25 @@ def ranked(path: Path, target: str | Path, candidates: Sequence[str | Path], pre
            backbone: Backbone, seed: int = 0, device: str = "cpu", progress: bool = True,
            proxy_loader: ProxyLoader | None = None, reuse: bool = False) -> list[GraphScore]:
     """The ranking of `candidates` against the photo at `target`, written to `path` (JSON); with
-    `reuse`, one stored there for the same target and candidates is returned instead."""
+    `reuse`, one stored there for the same target (by content: its SHA-256) and candidates is
+    returned instead."""
     import json
 
-    from ..images import atomic_write_bytes
+    from ..images import atomic_write_bytes, ensure_writable_dir
     from .target import load_target
 
     names = [str(g) for g in candidates]
     if not names:
         raise DiffproxyError("auto: no candidate graphs to choose from")
+    photo = load_target(target, preset.res)
     if reuse:
-        stored = _stored_ranking(path, str(target), names)
+        stored = _stored_ranking(path, photo.sha256, names)
         if stored is not None:
             return stored
-    ranking = rank_graphs(names, load_target(target, preset.res), preset, backbone, seed, device, progress,
-                          proxy_loader)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    doc = {"target": str(target), "candidates": names, "preset": preset.name, "ranking": [s.to_json() for s in ranking]}
+    ranking = rank_graphs(names, photo, preset, backbone, seed, device, progress, proxy_loader)
+    ensure_writable_dir(path.parent)
+    doc = {"target": str(target), "target_sha256": photo.sha256, "candidates": names, "preset": preset.name,
+           "ranking": [s.to_json() for s in ranking]}
     atomic_write_bytes(path, (json.dumps(doc, indent=2) + "\n").encode())
     return ranking
 
@@ -140,13 +142,13 @@ def _folder_name(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in name) or "graph"
 
 
-def _stored_ranking(path: Path, target: str, candidates: list[str]) -> list[GraphScore] | None:
+def _stored_ranking(path: Path, target_sha256: str, candidates: list[str]) -> list[GraphScore] | None:
     import json
 
     try:
         doc = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    if doc.get("target") != target or doc.get("candidates") != candidates:
+    if doc.get("target_sha256") != target_sha256 or doc.get("candidates") != candidates:
         return None
     return [GraphScore(**s) for s in doc["ranking"]]

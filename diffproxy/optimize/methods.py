@@ -36,6 +36,8 @@ from typing import Any, Callable, Literal
 
 import numpy as np
 import torch
+
+from ..cma_search import ResumableCMA
 from ..coordinate_descent import coordinate_descent, joint_blocks, spec_values
 from ..graph import Graph, GraphParameters
 from ..graph.model import GeneratorMode
@@ -224,10 +226,16 @@ def _objective(problem: Problem, theta: GraphParameters, res: int | None = None)
     return (t["feature"] + problem.preset.style_weight * t["style"]).cpu().numpy()
 
 
+CMA_SAVE_SECONDS = 5.0   # the least time between two checkpoints of the CMA-ES state
+
+
 def cmaes(problem: Problem, run: RunDir, seed: int, progress: RunProgress, time_budget: float | None = None,
           **_: Any) -> Plan:
-    import cma
+    """CMA-ES over every parameter with the real generators for `time_budget` seconds in all.
 
+    The strategy, the best point, the history and the seconds spent are saved in the run's state
+    every few seconds and on Ctrl-C, so `--resume` continues the same strategy with the budget left.
+    """
     budget = float(time_budget or problem.preset.cmaes_seconds)
 
     def stage() -> dict[str, Any]:
@@ -235,24 +243,43 @@ def cmaes(problem: Problem, run: RunDir, seed: int, progress: RunProgress, time_
         theta = problem.evaluator.parameters()
         theta.project_()
         pg = theta.theta_g.shape[-1]
-        x0 = torch.cat([theta.theta_g, theta.theta_f]).detach().cpu().double().numpy()
-        es = cma.CMAEvolutionStrategy(x0, 0.25, {"bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9})
-        t0 = time.perf_counter()
-        history, best_x, best_f = [], x0, math.inf
-        while time.perf_counter() - t0 < budget and not es.stop():
-            xs = np.clip(np.array(es.ask()), 0.0, 1.0)
-            xt = torch.tensor(xs, dtype=theta.theta_g.dtype, device=theta.theta_g.device)
-            fs = _objective(problem, theta.replace(theta_g=xt[:, :pg], theta_f=xt[:, pg:]))
-            es.tell(list(xs), fs.tolist())
-            if fs.min() < best_f:
-                best_f, best_x = float(fs.min()), xs[int(fs.argmin())]
-            seconds = time.perf_counter() - t0
-            progress.update(seconds - (history[-1]["seconds"] if history else 0.0), best=best_f)
-            history.append({"step": len(history), "seconds": seconds, "total": best_f})
+        saved = run.state.get("cmaes_progress")
+        if saved is not None:
+            es, best_x, best_f = ResumableCMA.restore(saved["cma"]), np.array(saved["best_x"]), saved["best_f"]
+            history, spent = saved["history"], saved["seconds"]
+        else:
+            x0 = torch.cat([theta.theta_g, theta.theta_f]).detach().cpu().double().numpy()
+            es, best_x, best_f, history, spent = ResumableCMA(x0, seed + 1), x0, math.inf, [], 0.0
+        t0 = time.perf_counter() - spent
+        progress.update(spent)                  # a resumed stage's bar starts where it was left
+
+        def save() -> None:
+            run.set(cmaes_progress={"cma": es.state(), "best_x": np.asarray(best_x).tolist(), "best_f": best_f,
+                                    "history": history, "seconds": time.perf_counter() - t0})
+
+        saved_at, shown = time.perf_counter(), spent
+        try:
+            while time.perf_counter() - t0 < budget and not es.stop():
+                xs = es.ask()
+                xt = torch.tensor(xs, dtype=theta.theta_g.dtype, device=theta.theta_g.device)
+                fs = _objective(problem, theta.replace(theta_g=xt[:, :pg], theta_f=xt[:, pg:]))
+                es.tell(xs, fs.tolist())
+                if fs.min() < best_f:
+                    best_f, best_x = float(fs.min()), xs[int(fs.argmin())]
+                seconds = time.perf_counter() - t0
+                progress.update(seconds - shown, best=best_f)
+                shown = seconds
+                history.append({"step": len(history), "seconds": seconds, "total": best_f})
+                if time.perf_counter() - saved_at >= CMA_SAVE_SECONDS:
+                    save()
+                    saved_at = time.perf_counter()
+        except KeyboardInterrupt:
+            save()
+            raise
         xb = torch.tensor(best_x, dtype=theta.theta_g.dtype)
         theta.replace(theta_g=xb[:pg], theta_f=xb[pg:]).write_to(problem.graph)
         return {"best_loss": best_f, "initial_loss": history[0]["total"] if history else math.nan,
-                "steps": len(history), "seconds": time.perf_counter() - t0, "evaluations": es.countevals,
+                "steps": len(history), "seconds": time.perf_counter() - t0, "evaluations": es.evaluations,
                 "history": history}
 
     return [("cmaes", budget, stage)]
