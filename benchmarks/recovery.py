@@ -38,8 +38,10 @@ import torch
 from diffproxy.export import render_maps
 from diffproxy.graph import Evaluator, Graph, load_graph
 from diffproxy.images import grid, load_image, save_png
+from diffproxy.judge import ints_exact
 from diffproxy.optimize import get_preset, run
 from diffproxy.optimize.target import Target, load_target
+from diffproxy.photolike import sample_prior
 from diffproxy.perceptual import load_backbone
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -58,14 +60,7 @@ def synthetic_target(graph_name: str, index: int, res: int) -> tuple[Target, dic
     Returns the target, the generator parameters it was made with, and the graph holding them all."""
     graph = load_graph(ROOT / "graphs" / f"{graph_name}.json")
     graph.set_all_modes("real")
-    ev = Evaluator(graph)
-    theta = ev.parameters()
-    rng = np.random.default_rng(1000 + index)
-    theta = theta.replace(theta_g=theta.sample_g(1, seed=1000 + index)[0],
-                          theta_f=torch.tensor(np.clip(theta.theta_f.detach().numpy()
-                                                       + rng.normal(0, 0.15, theta.theta_f.shape), 0, 1),
-                                               dtype=theta.theta_f.dtype))
-    theta.write_to(graph)
+    sample_prior(graph, 1000 + index)
     with torch.no_grad():
         img = render_maps(Evaluator(graph).maps(res=res), graph.normal_convention)
     truth = {nid: dict(graph.params(nid)) for nid in graph.generator_nodes()}
@@ -76,18 +71,6 @@ def _relative(source: str) -> str:
     """A photo target's path relative to the repository (records stay comparable across checkouts)."""
     path = Path(source)
     return str(path.relative_to(ROOT)) if path.is_absolute() and path.is_relative_to(ROOT) else source
-
-
-def optimised_ints(graph: Graph) -> list[tuple[str, str]]:
-    """(node, parameter) of every integer generator parameter the graph optimises: what `ints_exact` scores."""
-    return [(nid, name) for nid in graph.generator_nodes() for name in graph.params(nid)
-            if graph.nodes[nid].space[name].kind == "int" and name in graph.nodes[nid].optimize]
-
-
-def ints_exact(graph: Graph, found: dict, truth: dict) -> float | None:
-    """The share of the generators' optimised integer parameters whose `found` value is the truth's."""
-    hits = [found[nid][name] == truth[nid][name] for nid, name in optimised_ints(graph)]
-    return sum(hits) / len(hits) if hits else None
 
 
 def run_jobs(args: argparse.Namespace) -> list[dict]:

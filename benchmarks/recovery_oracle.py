@@ -22,12 +22,13 @@ import numpy as np
 import torch
 
 from diffproxy.graph import load_graph
+from diffproxy.judge import ints_exact, optimised_ints
 from diffproxy.optimize import get_preset
 from diffproxy.optimize.methods import _coordinate_descent
 from diffproxy.optimize.problem import Problem
 from diffproxy.perceptual import load_backbone
 
-from recovery import GRAPHS, ROOT, ints_exact, optimised_ints, synthetic_target
+from recovery import GRAPHS, ROOT, synthetic_target
 
 
 def main(argv=None) -> int:

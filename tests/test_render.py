@@ -103,3 +103,15 @@ def test_bad_maps_are_named():
         render_svbrdf(bc, n[..., :2, :2], r, m)
     with pytest.raises(ImageError, match="normal_convention 'vulkan'"):
         render_svbrdf(bc, n, r, m, "vulkan")
+
+
+def test_a_light_beside_the_camera_tends_to_the_flash_and_ambient_adds_diffuse_light():
+    m = maps(res=8)
+    flash = render_svbrdf(*m)
+    assert torch.allclose(render_svbrdf(*m, light_offset=(1e-4, 0.0)), flash, atol=1e-4)
+    moved = render_svbrdf(*m, light_offset=(10.0, 0.0))
+    assert moved[..., 4:].mean() > moved[..., :4].mean()          # the right half is nearer the light
+    grey = maps(res=8, basecolor=(0.5, 0.5, 0.5), metallic=0.0)
+    lit = render_svbrdf(*grey, light_intensity=0.0, ambient=0.5)
+    # no point light: radiance = ambient · diffuse albedo (linear), sRGB-encoded with the renderer's gamma
+    assert torch.allclose(lit, torch.full_like(lit, (0.5 * 0.5 ** 2.2) ** (1 / 2.2)), atol=1e-5)

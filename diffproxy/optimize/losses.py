@@ -1,7 +1,9 @@
 """The graph-optimisation losses, built once per run on one perceptual backbone.
 
-Stage I/III: multi-scale Gram style loss. Stage II: feature + α·style. Init search: the feature
-loss between grayscale versions of render and target. The same `MaterialLoss` scores every
+Stage I/III: multi-scale Gram style loss. Stage II: feature + α·style. Both add γ·colour, the
+distance of the per-channel Lab means and standard deviations (`colour_distance`), when the preset's
+`colour_weight` γ is not 0. Init search: the feature loss between grayscale versions of render and
+target. The same `MaterialLoss` scores every
 method in the benchmarks, so numbers are comparable.
 """
 
@@ -9,7 +11,12 @@ from __future__ import annotations
 
 import torch
 
+from ..colour import lab_moments
 from ..perceptual import Backbone, PerceptualLoss
+
+# Lab units per unit of the colour term: a ΔE of 25 in the mean (a clearly different colour) weighs
+# as much as the feature or style distance between unrelated textures (≈ 1 by calibration).
+LAB_SCALE = 25.0
 
 
 def grayscale(img: torch.Tensor) -> torch.Tensor:
@@ -20,6 +27,16 @@ def grayscale(img: torch.Tensor) -> torch.Tensor:
     return (img * w).sum(1, keepdim=True)
 
 
+def colour_distance(render: torch.Tensor, target_mean: torch.Tensor, target_std: torch.Tensor) -> torch.Tensor:
+    """Per-sample L1 of the Lab means plus L1 of the Lab standard deviations, over `LAB_SCALE` [B].
+
+    Why: a Gram of random-weight features barely constrains a texture's mean colour and contrast,
+    so speckle of the wrong hues can average to the right grey; these low-frequency moments cannot.
+    """
+    mean, std = lab_moments(render)
+    return ((mean - target_mean).abs().sum(1) + (std - target_std).abs().sum(1)) / LAB_SCALE
+
+
 class MaterialLoss:
     """Feature and style distances of renders to one target, with target features cached."""
 
@@ -28,11 +45,14 @@ class MaterialLoss:
         self.loss = PerceptualLoss(backbone, scales=factors)
         self.target = target
         self.target_gray = grayscale(target)
+        self.target_lab_mean, self.target_lab_std = lab_moments(target)
         self.backbone_name = self.loss.backbone_name
 
     def terms(self, render: torch.Tensor, reduction: str = "mean") -> dict[str, torch.Tensor]:
-        """{"feature", "style"} of `render` [B,3,R,R] against the target."""
-        return self.loss(render, self.target, reduction=reduction)
+        """{"feature", "style", "colour"} of `render` [B,3,R,R] against the target."""
+        terms = self.loss(render, self.target, reduction=reduction)
+        colour = colour_distance(render, self.target_lab_mean, self.target_lab_std)
+        return {**terms, "colour": colour.mean() if reduction == "mean" else colour}
 
     def gray_feature(self, render: torch.Tensor) -> torch.Tensor:
         """Per-sample feature loss on grayscale images [B] (the Stage II init search score)."""

@@ -117,7 +117,7 @@ def _objective(problem: Problem, theta: GraphParameters, res: int | None = None)
     loss, res = problem.loss_at(res)
     with torch.no_grad():
         t = loss.terms(problem.render(theta, res), reduction="none")
-    return (t["feature"] + problem.preset.style_weight * t["style"]).cpu().numpy()
+    return problem.global_total(t).cpu().numpy()
 
 
 def cmaes(problem: Problem, run: RunDir, seed: int, progress: bool, time_budget: float | None = None,

@@ -37,7 +37,8 @@ def _history_rows(result: "OptimizeResult") -> list[dict[str, Any]]:
         for h in s.get("history", []):
             rows.append({"method": result.method, "stage": stage, "step": h.get("step"),
                          "seconds": offset + h.get("seconds", 0.0), "total": h.get("total"),
-                         "feature": h.get("feature", ""), "style": h.get("style", "")})
+                         "feature": h.get("feature", ""), "style": h.get("style", ""),
+                         "colour": h.get("colour", "")})
         offset += s.get("seconds", 0.0) or 0.0
     return rows
 
@@ -60,7 +61,8 @@ def write_outputs(result: "OptimizeResult", problem: "Problem", target: "Target"
 
     rows = _history_rows(result)
     buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=["method", "stage", "step", "seconds", "total", "feature", "style"])
+    writer = csv.DictWriter(buf, fieldnames=["method", "stage", "step", "seconds", "total", "feature", "style",
+                                             "colour"])
     writer.writeheader()
     writer.writerows(rows)
     atomic_write_bytes(out / "loss_history.csv", buf.getvalue().encode())

@@ -27,6 +27,7 @@ class OptimizePreset:
     lr_global: float = 0.02         # Stage II, halved every `halve_every` steps
     halve_every: int = 200
     style_weight: float = 0.05      # Stage II: feature + α·style
+    colour_weight: float = 0.0      # every stage: + γ·colour (Lab mean and std distance, losses.py)
     checkpoint_every: int = 25
     cmaes_seconds: float = 900.0    # the gradient-free baseline's default time budget
     grid_sweeps: int = 5            # coordinate-descent grid baseline: sweeps over θ_g …

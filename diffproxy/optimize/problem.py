@@ -46,12 +46,17 @@ class Problem:
             t = self.loss.terms(self.render(theta))
         return {k: float(v) for k, v in t.items()}
 
+    def global_total(self, terms: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Stage II's objective (also the discrete searches'): feature + α·style + γ·colour."""
+        p = self.preset
+        return terms["feature"] + p.style_weight * terms["style"] + p.colour_weight * terms["colour"]
+
     def style_loss(self, theta: GraphParameters) -> dict[str, torch.Tensor]:
-        """Stages I and III: the multi-scale Gram loss."""
+        """Stages I and III: the multi-scale Gram loss + γ·colour."""
         t = self.loss.terms(self.render(theta))
-        return {"total": t["style"], **t}
+        return {"total": t["style"] + self.preset.colour_weight * t["colour"], **t}
 
     def global_loss(self, theta: GraphParameters) -> dict[str, torch.Tensor]:
-        """Stage II: feature + α·style."""
+        """Stage II: feature + α·style + γ·colour."""
         t = self.loss.terms(self.render(theta))
-        return {"total": t["feature"] + self.preset.style_weight * t["style"], **t}
+        return {"total": self.global_total(t), **t}

@@ -1,0 +1,90 @@
+"""Independent judges of a result against a photo: measures the optimiser never sees.
+
+Why: the optimiser's own loss (random-weight VGG features and Grams) is also what the recovery
+benchmark reports, so a method can win by exploiting that loss (speckle that scores well, the wrong
+colour). These judges are held out: colour as CIE76 ΔE of the Lab means and of the Lab standard
+deviations, scale and structure as the distance of radially averaged log power spectra, texture as
+a Gram distance under another random VGG (seed 1, max pooling: neither the optimiser's seed nor its
+pooling), and, for synthetic targets, the share of integer parameters found exactly.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from .colour import lab_moments, srgb_to_lab
+from .errors import ImageError
+from .graph import Graph
+from .perceptual import PerceptualLoss, STYLE_LAYERS, build_fallback
+
+JUDGE_BACKBONE = "vgg19-random-maxpool-seed1"
+JUDGE_SCALES = (1.0, 0.5)
+
+
+def _check_pair(x: Tensor, target: Tensor, what: str) -> None:
+    if x.ndim != 4 or target.ndim != 4 or x.shape[-2:] != target.shape[-2:]:
+        raise ImageError(f"{what} compares [B, C, H, W] images of one size, got {tuple(x.shape)} and "
+                         f"{tuple(target.shape)}")
+
+
+def colour_delta_e(x: Tensor, target: Tensor) -> tuple[Tensor, Tensor]:
+    """CIE76 ΔE (Euclidean in Lab) of the per-channel Lab means, and of the Lab standard deviations [B]."""
+    xm, xs = lab_moments(x)
+    tm, ts = lab_moments(target)
+    return (xm - tm).norm(dim=1), (xs - ts).norm(dim=1)
+
+
+def radial_log_spectrum(img: Tensor) -> Tensor:
+    """Radially averaged log10 power spectrum of the lightness (L/100, Hann-windowed, mean removed) [B, R/2].
+
+    The window keeps a photo's non-periodic borders from adding a cross to its spectrum; bin k
+    averages the frequencies of radius in [k + 0.5, k + 1.5) cycles per image (DC left out)."""
+    lum = srgb_to_lab(img)[:, 0] / 100.0
+    h, w = lum.shape[-2:]
+    if h != w or h < 8:
+        raise ImageError(f"the spectrum judge needs square images of at least 8², got {h}×{w}")
+    window = torch.hann_window(h, periodic=False, dtype=img.dtype, device=img.device)
+    lum = (lum - lum.mean(dim=(1, 2), keepdim=True)) * (window[:, None] * window[None, :])
+    power = torch.fft.fft2(lum).abs().square() / (h * w)
+    f = torch.fft.fftfreq(h, d=1.0 / h, device=img.device)
+    radius = torch.sqrt(f[:, None] ** 2 + f[None, :] ** 2).round().long()
+    bins = h // 2
+    keep = (radius >= 1) & (radius <= bins)
+    idx = (radius[keep] - 1).expand(power.shape[0], -1)
+    sums = torch.zeros(power.shape[0], bins, dtype=power.dtype, device=img.device).scatter_add_(1, idx, power[:, keep])
+    counts = torch.bincount(radius[keep] - 1, minlength=bins).to(power.dtype)
+    return torch.log10(sums / counts + 1e-10)
+
+
+def spectrum_distance(x: Tensor, target: Tensor) -> Tensor:
+    """Mean absolute difference of the radially averaged log10 power spectra [B] (decades)."""
+    _check_pair(x, target, "spectrum_distance")
+    return (radial_log_spectrum(x) - radial_log_spectrum(target)).abs().mean(dim=1)
+
+
+class HeldOutJudge:
+    """Gram (style) distance under a backbone the optimiser does not use, at two scales."""
+
+    def __init__(self, backbone: str = JUDGE_BACKBONE, device: str | torch.device = "cpu") -> None:
+        self.loss = PerceptualLoss(build_fallback(backbone).to(device), feature_layers=(), style_layers=STYLE_LAYERS,
+                                   scales=JUDGE_SCALES)
+        self.name = backbone
+
+    @torch.no_grad()
+    def __call__(self, x: Tensor, target: Tensor) -> Tensor:
+        """Per-sample style distance [B] (≈ 1 between unrelated textures, by calibration)."""
+        _check_pair(x, target, "the held-out judge")
+        return self.loss(x, target, reduction="none")["style"]
+
+
+def optimised_ints(graph: Graph) -> list[tuple[str, str]]:
+    """(node, parameter) of every integer generator parameter the graph optimises: what `ints_exact` scores."""
+    return [(nid, name) for nid in graph.generator_nodes() for name in graph.params(nid)
+            if graph.nodes[nid].space[name].kind == "int" and name in graph.nodes[nid].optimize]
+
+
+def ints_exact(graph: Graph, found: dict, truth: dict) -> float | None:
+    """The share of the generators' optimised integer parameters whose `found` value is the truth's."""
+    hits = [found[nid][name] == truth[nid][name] for nid, name in optimised_ints(graph)]
+    return sum(hits) / len(hits) if hits else None

@@ -1,0 +1,76 @@
+"""The photo benchmark's held-out judges, on known cases."""
+
+import math
+from pathlib import Path
+
+import pytest
+import torch
+
+from diffproxy.errors import ImageError
+from diffproxy.graph import load_graph
+from diffproxy.judge import (HeldOutJudge, colour_delta_e, ints_exact, optimised_ints, radial_log_spectrum,
+                             spectrum_distance)
+
+GRAPH_DIR = Path(__file__).resolve().parent.parent / "graphs"
+
+
+def _stripes(period: int, res: int = 64) -> torch.Tensor:
+    x = torch.arange(res, dtype=torch.float32)
+    row = 0.5 + 0.4 * torch.sin(2 * math.pi * x / period)
+    return row.expand(res, res).expand(1, 3, res, res).clone()
+
+
+def test_colour_delta_e_is_the_lab_distance_of_flat_colours():
+    white, black = torch.ones(1, 3, 8, 8), torch.zeros(1, 3, 8, 8)
+    de, std_de = colour_delta_e(white, black)
+    assert de.item() == pytest.approx(100.0, abs=1e-3)
+    assert std_de.item() == pytest.approx(0.0, abs=1e-2)
+    same, _ = colour_delta_e(white, white)
+    assert same.item() == pytest.approx(0.0, abs=1e-6)
+
+
+def test_colour_std_sees_speckle_that_averages_to_grey():
+    grey = torch.full((1, 3, 16, 16), 0.5)
+    teal, pink = torch.tensor([0.35, 0.6, 0.6]), torch.tensor([0.65, 0.4, 0.4])   # average to the grey
+    speckle = torch.where(torch.rand(1, 1, 16, 16, generator=torch.Generator().manual_seed(0)) < 0.5,
+                          teal.view(1, 3, 1, 1), pink.view(1, 3, 1, 1))
+    de, std_de = colour_delta_e(speckle, grey)
+    assert de.item() < 5 < std_de.item()
+
+
+def test_spectrum_peaks_at_a_stripe_frequency():
+    spec = radial_log_spectrum(_stripes(8))
+    assert int(spec[0].argmax()) + 1 == 64 // 8         # bin k holds radius k + 1 cycles per image
+
+
+def test_spectrum_distance_tells_scales_apart():
+    a, b = _stripes(8), _stripes(16)
+    assert spectrum_distance(a, a).item() == pytest.approx(0.0, abs=1e-9)
+    assert spectrum_distance(a, b).item() > 0.5
+    assert spectrum_distance(a, _stripes(8).roll(3, dims=-1)).item() < 0.05   # a shift changes no power
+
+
+def test_spectrum_refuses_mismatched_images():
+    with pytest.raises(ImageError, match="spectrum"):
+        spectrum_distance(torch.zeros(1, 3, 16, 16), torch.zeros(1, 3, 32, 32))
+
+
+def test_held_out_judge_ranks_a_similar_texture_closer():
+    judge = HeldOutJudge()
+    assert judge.name != "vgg19-random-avgpool-seed0"     # not the optimiser's backbone
+    a, near, far = _stripes(8), _stripes(8).roll(5, dims=-1), _stripes(32)
+    d = judge(torch.cat([a, near, far]), a)
+    assert d[0].item() == pytest.approx(0.0, abs=1e-6)
+    assert d[1] < d[2]
+
+
+def test_ints_exact_counts_matching_integers():
+    graph = load_graph(GRAPH_DIR / "red_brick.json")
+    ints = optimised_ints(graph)
+    assert ints, "red_brick optimises integer counts"
+    truth = {nid: dict(graph.params(nid)) for nid in graph.generator_nodes()}
+    assert ints_exact(graph, truth, truth) == 1.0
+    node, name = ints[0]
+    found = {nid: dict(values) for nid, values in truth.items()}
+    found[node][name] += 1
+    assert ints_exact(graph, found, truth) == pytest.approx(1.0 - 1.0 / len(ints))
