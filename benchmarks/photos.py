@@ -183,11 +183,15 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
         target = make_target(name, args.judge_res, out / "photos")
         small = F.interpolate(target.image, size=(preset.res, preset.res), mode="area")
         save_png(out / slug(name) / "target.png", _png(target.image))
-        ours_seconds = next((r["seconds"] for r in records if r["target"] == name
-                             and r["method"] == label("ours", args.colour_weight)), None)
         for method in args.methods:
             column = label(method, args.colour_weight)
             if (name, column) in done:
+                continue
+            ours_seconds = _ours_seconds(records + (read_records(log) if log.exists() else []), name,
+                                         args.colour_weight)
+            if method == "cmaes" and ours_seconds is None:
+                print(f"notice: {name}: no ours record at colour weight {args.colour_weight:g} yet, so no "
+                      f"equal-time budget: cmaes skipped (rerun to fill it in)", file=sys.stderr, flush=True)
                 continue
             base, changes = VARIANTS.get(method, (method, {}))
             t0 = time.perf_counter()
@@ -195,8 +199,6 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
                     method=base, out_dir=out / slug(name) / slug(column), force=True, backbone=backbone,
                     progress=False, time_budget=ours_seconds if method == "cmaes" else None)
             seconds = time.perf_counter() - t0
-            if method == "ours":
-                ours_seconds = seconds
             render = final_render(r.graph, args.judge_res)
             save_png(out / slug(name) / slug(column) / "judge_render.png", _png(render))
             rec = {"target": name, "graph": target.graph, "method": column, "base_method": method,
@@ -212,6 +214,12 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
                 f.write(json.dumps(rec) + "\n")
             print(json.dumps(rec), file=sys.stderr, flush=True)
     return records
+
+
+def _ours_seconds(records: list[dict], target: str, colour_weight: float) -> float | None:
+    """The wall time of `ours` on `target` at `colour_weight` (another process may have written it)."""
+    return next((r["seconds"] for r in records if r["target"] == target
+                 and r["method"] == label("ours", colour_weight)), None)
 
 
 def read_records(path: Path) -> list[dict]:
@@ -230,6 +238,17 @@ def complete_targets(records: list[dict]) -> list[dict]:
     for r in records:
         done.setdefault(r["target"], set()).add(r["method"])
     return [r for r in records if done[r["target"]] == methods]
+
+
+def summaries(records: list[dict]) -> dict:
+    """`all_targets`: the methods run on every target, over all of them; `photos`: every method run
+    on the real photos, over the photos they all finished."""
+    targets = {r["target"] for r in records}
+    everywhere = {m for m in {r["method"] for r in records}
+                  if {r["target"] for r in records if r["method"] == m} == targets}
+    core = complete_targets([r for r in records if r["method"] in everywhere])
+    photos = complete_targets([r for r in records if _kind(r["target"]) == "photo"])
+    return {"all_targets": summarize(core) if core else {}, "photos": summarize(photos) if photos else {}}
 
 
 def _kind(target: str) -> str:
@@ -265,7 +284,8 @@ def summarize(records: list[dict]) -> dict:
 
 
 def write_sheet(records: list[dict], root: Path, path: Path, cell: int) -> None:
-    """One row per target: target | each method's final render at the judge's resolution, `cell` px."""
+    """One row per target: target | each method's final render at the judge's resolution, `cell` px
+    (grey where a method was not run on that target)."""
     from PIL import Image
 
     methods = list(dict.fromkeys(r["method"] for r in records))
@@ -275,10 +295,12 @@ def write_sheet(records: list[dict], root: Path, path: Path, cell: int) -> None:
         im = Image.fromarray((load_image(p) * 255 + 0.5).astype(np.uint8)).resize((cell, cell), Image.LANCZOS)
         return np.asarray(im, dtype=np.float32) / 255.0
 
+    have = {(r["target"], r["method"]) for r in records}
+    blank = np.full((cell, cell, 3), 0.5, np.float32)
     cells = []
     for t in targets:
         cells.append(small(root / slug(t) / "target.png"))
-        cells += [small(root / slug(t) / slug(m) / "judge_render.png") for m in methods]
+        cells += [small(root / slug(t) / slug(m) / "judge_render.png") if (t, m) in have else blank for m in methods]
     save_png(path, grid(cells, cols=1 + len(methods)))
 
 
@@ -316,10 +338,9 @@ def main(argv=None) -> int:
         records = [r for f in args.merge for r in read_records(Path(f))]
     else:
         records = run_jobs(args)
-    records = complete_targets(records)
     if args.sheet and records:
         write_sheet(records, Path(args.out), Path(args.sheet), args.sheet_cell)
-    text = json.dumps({"records": records, "summary": summarize(records) if records else {}}, indent=2)
+    text = json.dumps({"records": records, "summary": summaries(records)}, indent=2)
     if args.json:
         Path(args.json).write_text(text + "\n")
     print(text)
