@@ -241,13 +241,15 @@ def complete_targets(records: list[dict]) -> list[dict]:
 
 
 def summaries(records: list[dict]) -> dict:
-    """`all_targets`: the methods run on every target, over all of them; `photos`: every method run
-    on the real photos, over the photos they all finished."""
-    targets = {r["target"] for r in records}
-    everywhere = {m for m in {r["method"] for r in records}
-                  if {r["target"] for r in records if r["method"] == m} == targets}
-    core = complete_targets([r for r in records if r["method"] in everywhere])
-    photos = complete_targets([r for r in records if _kind(r["target"]) == "photo"])
+    """`all_targets`: the methods run on every target, over all of them; `photos`: the methods run on
+    every real photo, over the photos. A method run on fewer targets is in the records only."""
+    def covering(rs: list[dict]) -> list[dict]:
+        targets = {r["target"] for r in rs}
+        everywhere = {m for m in {r["method"] for r in rs} if {r["target"] for r in rs if r["method"] == m} == targets}
+        return [r for r in rs if r["method"] in everywhere]
+
+    core = covering(records)
+    photos = covering([r for r in records if _kind(r["target"]) == "photo"])
     return {"all_targets": summarize(core) if core else {}, "photos": summarize(photos) if photos else {}}
 
 
@@ -321,6 +323,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sheet-cell", type=int, default=64)
     ap.add_argument("--merge", nargs="+", metavar="FILE", help="summarise earlier records (records.jsonl or JSON "
                     "outputs) instead of running; the sheet reads their renders from --out")
+    ap.add_argument("--keep", nargs="+", metavar="COLUMN", help="with --merge: only these columns (e.g. ours "
+                    "ours+colour0.5 match), over the targets that all of them finished")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args(argv)
     if args.list:
@@ -336,6 +340,8 @@ def main(argv=None) -> int:
     warnings.simplefilter("ignore", UserWarning)
     if args.merge:
         records = [r for f in args.merge for r in read_records(Path(f))]
+        if args.keep:
+            records = complete_targets([r for r in records if r["method"] in args.keep])
     else:
         records = run_jobs(args)
     if args.sheet and records:
