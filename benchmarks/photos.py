@@ -5,7 +5,7 @@ optimiser never sees (diffproxy/judge.py). Prints JSON (one record per target ×
                                 [--methods ours ours_paper match grid cmaes] [--colour-weight 0.5]
                                 [--step-scale 0.5] [--out out/photos] [--json benchmarks/results/photos.json]
                                 [--sheet docs/images/photos.png] [--threads 1]
-    python benchmarks/photos.py --merge out/a/records.jsonl out/b/records.jsonl --json … --sheet …
+    python benchmarks/photos.py --merge out/photos/records.jsonl [--keep ours match …] --json … --sheet …
 
 Targets (24, fixed seeds; `--list` prints them): the CC0 photos available offline (the bundled brick
 photo, which is scikit-image's `brick`, and scikit-image's `gravel` and `grass`), and for every
