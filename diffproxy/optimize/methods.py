@@ -223,7 +223,7 @@ def _objective(problem: Problem, theta: GraphParameters, res: int | None = None)
     loss, res = problem.loss_at(res)
     with torch.no_grad():
         t = loss.terms(problem.render(theta, res), reduction="none")
-    return (t["feature"] + problem.preset.style_weight * t["style"]).cpu().numpy()
+    return problem.global_total(t).cpu().numpy()
 
 
 CMA_SAVE_SECONDS = 5.0   # the least time between two checkpoints of the CMA-ES state
