@@ -1,12 +1,12 @@
 """The optimiser's colour term: its value on known images, its gradient, and weight 0 = the old loss."""
 
 import dataclasses
-from pathlib import Path
 
 import pytest
 import torch
 
 from diffproxy.graph import load_graph
+from diffproxy.graph.examples import EXAMPLES_DIR
 from diffproxy.optimize import get_preset
 from diffproxy.optimize.losses import LAB_SCALE, colour_distance
 from diffproxy.optimize.problem import Problem
@@ -15,7 +15,7 @@ from diffproxy.colour import lab_moments
 
 from graph_standins import standin_loader
 
-GRAPH_DIR = Path(__file__).resolve().parent.parent / "graphs"
+GRAPH_DIR = EXAMPLES_DIR
 
 
 def _flat(value: float, res: int = 8) -> torch.Tensor:

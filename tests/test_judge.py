@@ -1,17 +1,17 @@
 """The photo benchmark's held-out judges, on known cases."""
 
 import math
-from pathlib import Path
 
 import pytest
 import torch
 
 from diffproxy.errors import ImageError
 from diffproxy.graph import load_graph
+from diffproxy.graph.examples import EXAMPLES_DIR
 from diffproxy.judge import (HeldOutJudge, colour_delta_e, ints_exact, optimised_ints, radial_log_spectrum,
                              spectrum_distance)
 
-GRAPH_DIR = Path(__file__).resolve().parent.parent / "graphs"
+GRAPH_DIR = EXAMPLES_DIR
 
 
 def _stripes(period: int, res: int = 64) -> torch.Tensor:
