@@ -153,11 +153,26 @@ class OutputFolder:
         self.dirs.update(new)
         self._write_manifest()
 
-    def record(self, paths: Iterable[Path]) -> None:
-        """Record files that were moved into the folder rather than written through `images`."""
+    def record(self, paths: Iterable[Path], dirs: Iterable[Path] = ()) -> None:
+        """Record files (and folders) that were moved into the folder, or written by another process
+        or library, rather than written through `images`."""
         rels = {r for r in (self._relative(Path(p)) for p in paths) if r is not None}
-        if not rels <= self.files:
+        drels = {r for r in (self._relative(Path(p)) for p in dirs) if r is not None}
+        if not (rels <= self.files and drels <= self.dirs):
             self.files |= rels
+            self.dirs |= drels
+            self._write_manifest()
+
+    def forget(self, path: Path) -> None:
+        """Drop the records of `path` and everything under it (the project removed them)."""
+        rel = self._relative(Path(path))
+        if rel is None:
+            return
+        def gone(r: str) -> bool:
+            return r == rel or r.startswith(rel + "/")
+        files, dirs = {r for r in self.files if not gone(r)}, {r for r in self.dirs if not gone(r)}
+        if (files, dirs) != (self.files, self.dirs):
+            self.files, self.dirs = files, dirs
             self._write_manifest()
 
     def check_free(self, names: Iterable[str]) -> None:
@@ -295,3 +310,23 @@ def before_mkdir(path: str | os.PathLike) -> None:
         hit = owner_of(path)
         if hit is not None:
             hit[0].before_mkdir(Path(path), hit[1])
+
+
+def record(paths: Iterable[str | os.PathLike], dirs: Iterable[str | os.PathLike] = ()) -> None:
+    """Record files and folders written other than through `images` (renamed into place, written by
+    a library or a worker process) in the open output folder each lies in, if any."""
+    for path in paths:
+        hit = owner_of(path)
+        if hit is not None:
+            hit[0].record([Path(path)])
+    for path in dirs:
+        hit = owner_of(path)
+        if hit is not None:
+            hit[0].record((), [Path(path)])
+
+
+def forget(path: str | os.PathLike) -> None:
+    """Drop the records of `path` (and what lies under it) after the project removed it."""
+    hit = owner_of(path)
+    if hit is not None:
+        hit[0].forget(Path(path))

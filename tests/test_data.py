@@ -18,6 +18,7 @@ from diffproxy.data import OnlineDataset, ShardDataset, index_dataset, read_mani
 from diffproxy.data import online
 from diffproxy.data.sampling import sample_shard
 from diffproxy.errors import DatasetError, DiffproxyError
+from diffproxy.output_folder import LOCK, MANIFEST, OWN, OutputFolderError
 
 GEN = "scratches"  # fast, and owned by the same module set as these tests
 RES = 32
@@ -25,8 +26,9 @@ SMALL = dict(generator=GEN, num_images=10, res=RES, seed=3, sample_seed=7, shard
 
 
 def files(root: Path) -> dict[str, tuple[int, int]]:
-    """Every file name in `root` with its (inode, mtime): a file rewritten by rename changes both."""
-    return {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in sorted(root.iterdir())}
+    """Every file name in `root` with its (inode, mtime): a file rewritten by rename changes both.
+    The output folder's own manifest and lock are left out."""
+    return {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in sorted(root.iterdir()) if p.name not in OWN}
 
 
 def shard_files(index: int) -> list[str]:
@@ -133,6 +135,72 @@ def test_two_workers_write_the_same_shards(full, tmp_path):
     for i in range(3):
         for name in shard_files(i):
             assert (tmp_path / name).read_bytes() == (full / name).read_bytes(), name
+    recorded = json.loads((tmp_path / MANIFEST).read_text())   # written by the workers, recorded all the same
+    assert recorded["owner"] == "dataset" and not (tmp_path / LOCK).exists()
+    assert sorted(recorded["files"]) == sorted(["manifest.json", *(n for i in range(3) for n in shard_files(i))])
+
+
+def test_a_file_diffproxy_did_not_write_refuses_the_dataset_folder(full, tmp_path, capsys):
+    root = tmp_path / "ds"
+    root.mkdir()
+    (root / "notes.txt").write_text("mine")
+    with pytest.raises(DatasetError, match=r"holds files diffproxy did not write \(notes.txt\)"):
+        write_dataset(root, **SMALL)
+    assert sorted(p.name for p in root.iterdir()) == ["notes.txt"] and (root / "notes.txt").read_text() == "mine"
+    shutil.copytree(full, tmp_path / "done")            # beside a complete dataset: refused too, nothing touched
+    (tmp_path / "done" / "notes.txt").write_text("mine")
+    before = files(tmp_path / "done")
+    args = ["dataset", GEN, "-n", "10", "--res", str(RES), "--generator-seed", "3", "--seed", "7",
+            "--shard-size", "4", "--workers", "1", "--quiet", "-o", str(tmp_path / "done")]
+    assert cli.main(args) == 2
+    assert capsys.readouterr().err.strip().count("\n") == 0 and files(tmp_path / "done") == before
+    with pytest.raises(DatasetError, match="did not write"):
+        index_dataset(tmp_path / "done")
+
+
+def test_dataset_written_before_manifests_resumes_and_its_files_are_recorded(full, tmp_path):
+    root = tmp_path / "ds"
+    shutil.copytree(full, root)
+    (root / MANIFEST).unlink()                         # as a dataset written before the manifest existed
+    (root / "shard-00002.json").unlink()
+    write_dataset(root, **SMALL)
+    assert set(json.loads((root / MANIFEST).read_text())["files"]) == {
+        "manifest.json", *(n for i in range(3) for n in shard_files(i))}
+    assert read_manifest(root)[2]["complete"]
+
+
+def test_a_second_writer_is_refused_and_a_dead_writers_lock_is_taken_over(full, tmp_path):
+    import subprocess
+    import sys
+
+    root = tmp_path / "ds"
+    shutil.copytree(full, root)
+    (root / "shard-00001.json").unlink()
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        (root / LOCK).write_text(f"{sleeper.pid} host\n")
+        with pytest.raises(OutputFolderError, match=f"in use by another diffproxy process \\(pid {sleeper.pid}\\)"):
+            write_dataset(root, **SMALL)
+        with pytest.raises(OutputFolderError, match="in use"):
+            index_dataset(root)
+        assert not (root / "shard-00001.json").exists()
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    assert write_dataset(root, **SMALL)["complete"]     # the lock's process is dead: taken over
+    assert not (root / LOCK).exists()
+
+
+def test_another_commands_output_folder_is_refused(tmp_path):
+    from diffproxy.output_folder import open_folder
+
+    with open_folder(tmp_path / "r", "render") as folder:
+        folder.claim()
+        (tmp_path / "r" / "graph.json").write_text("{}")
+        folder.record([tmp_path / "r" / "graph.json"])
+    with pytest.raises(DatasetError, match="holds the output of `diffproxy render`"):
+        write_dataset(tmp_path / "r", **SMALL)
+    assert sorted(p.name for p in (tmp_path / "r").iterdir()) == [MANIFEST, "graph.json"]
 
 
 @pytest.mark.parametrize("change, field", [

@@ -12,6 +12,7 @@ from skimage.metrics import structural_similarity
 from diffproxy import cli
 from diffproxy.data import write_dataset
 from diffproxy.errors import CheckpointError, DatasetError
+from diffproxy.output_folder import LOCK, MANIFEST, OutputFolderError
 from diffproxy.proxy import NonFiniteLossError, Trainer, inversion_benchmark
 from diffproxy.proxy.batches import OnlineBatches, ShardBatches, open_batches
 from diffproxy.proxy.checkpoint import list_checkpoints, load_training_checkpoint
@@ -97,6 +98,66 @@ def test_run_folder_of_another_run_is_refused_and_nothing_is_overwritten(tmp_pat
         trainer(tmp_path / "other")
     assert (tmp_path / "run" / "run.json").read_text() == before
     assert (tmp_path / "other" / "notes.txt").read_text() == "mine"
+
+
+def _recorded(run_dir):
+    return set(json.loads((run_dir / MANIFEST).read_text())["files"])
+
+
+def _on_disk(run_dir):
+    return {p.relative_to(run_dir).as_posix() for p in run_dir.rglob("*") if p.is_file() and p.name not in (MANIFEST, LOCK)}
+
+
+def test_every_file_of_a_run_is_recorded_and_a_foreign_one_refuses_resume(tmp_path):
+    run = tmp_path / "run"
+    with trainer(run, keep_checkpoints=1) as t:
+        t.train(4, eval_every=2, ckpt_every=2, log_every=1, progress_bar=False)
+    assert not (run / LOCK).exists()
+    assert json.loads((run / MANIFEST).read_text())["owner"] == "train"
+    assert _recorded(run) == _on_disk(run)          # the rotated-out checkpoint's record went with it
+    assert {"run.json", "log.csv", "best.safetensors", "best.json"} <= _recorded(run)
+    (run / "notes.txt").write_text("mine")
+    with pytest.raises(CheckpointError, match=r"holds files diffproxy did not write \(notes.txt\)"):
+        trainer(run, resume=True)
+    assert (run / "notes.txt").read_text() == "mine" and not (run / LOCK).exists()
+    (run / "notes.txt").unlink()
+    with trainer(run, keep_checkpoints=1, resume=True) as t:
+        assert t.progress.step == 4 and t.train(6, eval_every=2, ckpt_every=2, progress_bar=False).step == 6
+    assert _recorded(run) == _on_disk(run)
+
+
+def test_a_second_writer_is_refused_and_a_dead_writers_lock_is_taken_over(tmp_path):
+    import subprocess
+    import sys
+
+    run = tmp_path / "run"
+    with trainer(run) as t:
+        t.train(2, eval_every=2, ckpt_every=2, progress_bar=False)
+    before = (run / "log.csv").read_text()
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        (run / LOCK).write_text(f"{sleeper.pid} host\n")
+        with pytest.raises(OutputFolderError, match=f"in use by another diffproxy process \\(pid {sleeper.pid}\\)"):
+            trainer(run, resume=True)
+        with pytest.raises(OutputFolderError, match="in use"):
+            trainer(tmp_path / "run", resume=True)
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    assert (run / "log.csv").read_text() == before
+    with trainer(run, resume=True) as t:             # the lock's process is dead: taken over
+        assert t.progress.step == 2 and t.train(3, eval_every=3, ckpt_every=3, progress_bar=False).step == 3
+
+
+def test_a_run_written_before_manifests_resumes_and_its_files_are_recorded(tmp_path):
+    run = tmp_path / "run"
+    with trainer(run) as t:
+        t.train(2, eval_every=2, ckpt_every=2, progress_bar=False)
+    (run / MANIFEST).unlink()
+    with trainer(run, resume=True) as t:
+        assert t.progress.step == 2
+        t.train(3, eval_every=3, ckpt_every=3, progress_bar=False)
+    assert _recorded(run) == _on_disk(run)
 
 
 def test_training_learns_and_writes_log_grid_and_best_weights(tmp_path):
@@ -202,8 +263,15 @@ def test_train_and_proxy_eval_commands(tmp_path, capsys, monkeypatch):
     assert json.loads(capsys.readouterr().out)["step"] == 2
     assert cli.main(args) == 2  # the folder now holds this run: refused without --resume
     assert "--resume" in capsys.readouterr().err
+    (run / "notes.txt").write_text("mine")         # a file diffproxy did not write: refused, kept
+    assert cli.main(args + ["--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "did not write (notes.txt)" in err and err.strip().count("\n") == 0
+    assert (run / "notes.txt").read_text() == "mine"
+    (run / "notes.txt").unlink()
     assert cli.main(args[:7] + ["3"] + args[8:] + ["--resume"]) == 0
     assert json.loads(capsys.readouterr().out)["step"] == 3
+    assert not (run / LOCK).exists()                # released when the command ends
     out = tmp_path / "eval"
     assert cli.main(["proxy-eval", str(run), "--n", "4", "--inversion", "1", "--restarts", "1",
                      "--inversion-steps", "2", "--l1-only", "--json", "-o", str(out), "--threads", "1"]) == 0

@@ -83,8 +83,9 @@ def run(args: argparse.Namespace) -> int:
                       backbone=perceptual.backbone_name if perceptual is not None else None, device=args.device,
                       adversarial=args.adversarial, resume=args.resume, init_from=args.init_from,
                       init_seed=args.init_seed)
-    progress = trainer.train(args.steps, time_budget=args.time_budget, eval_every=args.eval_every,
-                             ckpt_every=args.ckpt_every, log_every=args.log_every, progress_bar=not args.quiet)
+    with trainer:                          # holds the run folder's lock while it trains
+        progress = trainer.train(args.steps, time_budget=args.time_budget, eval_every=args.eval_every,
+                                 ckpt_every=args.ckpt_every, log_every=args.log_every, progress_bar=not args.quiet)
     if not trainer.ctx.is_main:
         return 0
     summary = {"run": args.output, "step": progress.step, "images_seen": progress.images_seen,

@@ -57,11 +57,14 @@ def index_dataset(root: Path) -> dict[str, Any]:
     root = Path(root)
     if not root.is_dir():
         raise DatasetError(f"dataset folder '{root}' does not exist")
-    found = scan_records(root)
-    if not found:
-        raise DatasetError(f"'{root}' holds no shard records (shard-NNNNN.json)")
-    spec = found[min(found)][0]
-    for other, record in found.values():
-        spec.check_same(other, root / record.record_name)
-        open_shard(root, spec, record)
-    return write_manifest(root, spec, (r for _, r in found.values()))
+    from .folder import open_dataset_folder
+
+    with open_dataset_folder(root):
+        found = scan_records(root)
+        if not found:
+            raise DatasetError(f"'{root}' holds no shard records (shard-NNNNN.json)")
+        spec = found[min(found)][0]
+        for other, record in found.values():
+            spec.check_same(other, root / record.record_name)
+            open_shard(root, spec, record)
+        return write_manifest(root, spec, (r for _, r in found.values()))

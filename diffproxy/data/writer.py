@@ -4,6 +4,11 @@ Shard `i` is a pure function of the dataset spec and `i` (its parameters come fr
 `sample_shard(sample_seed, i)` and every image uses the spec's one generator seed), so a run may
 produce any subset of shards, in any order, on any machine. Complete shards are skipped, files
 appear only by atomic rename, and a folder holding another dataset is refused.
+
+The folder is an `OutputFolder` (`output_folder`): one writer at a time (its lock), every file
+recorded in its manifest (a shard's files before a worker writes them). Dataset files already there
+(a run of before the manifest, or shards copied in from another machine to merge) are the
+dataset's own: they are checked against the spec and recorded; any other file is refused.
 """
 
 from __future__ import annotations
@@ -18,9 +23,10 @@ from tqdm import tqdm
 from .. import generators
 from ..errors import DatasetError
 from ..generators import check_resolution
-from ..images import ensure_writable_dir, to_uint
+from ..images import to_uint
 from ..params import PRIORS
 from ..validation import check_seed
+from .folder import open_dataset_folder, shard_file_names
 from .manifest import MANIFEST, manifest_json, read_manifest, write_manifest
 from .sampling import sample_shard, shard_seed
 from .shard import ShardRecord, open_shard, scan_records, write_shard
@@ -52,18 +58,21 @@ def write_dataset(root: str | Path, generator: str, num_images: int, res: int = 
         raise DatasetError(f"shard range {start}:{stop} is empty or outside the dataset's 0:{spec.num_shards} "
                            f"({num_images} images in shards of {shard_size})")
 
-    root = ensure_writable_dir(root)
-    done = _complete_shards(root, spec)
-    _remove_stale_temporaries(root)
-    write_manifest(root, spec, done.values())  # claims the folder for this dataset before any work
-    todo = [i for i in range(start, stop) if i not in done]
-    wanted = sum(spec.shard_count(i) for i in range(start, stop))
-    with tqdm(total=wanted, initial=wanted - sum(spec.shard_count(i) for i in todo), unit="img",
-              desc=f"{generator} dataset", disable=not progress) as bar:
-        for record in _render_all(root, spec, todo, workers):
-            done[record.index] = record
-            write_manifest(root, spec, done.values())
-            bar.update(record.count)
+    with open_dataset_folder(root) as folder:
+        root = folder.path
+        done = _complete_shards(root, spec)
+        _remove_stale_temporaries(root)
+        write_manifest(root, spec, done.values())  # claims the folder for this dataset before any work
+        todo = [i for i in range(start, stop) if i not in done]
+        # Worker processes write without the folder open: their files are recorded here, before they appear.
+        folder.record(root / name for i in todo for name in shard_file_names(i))
+        wanted = sum(spec.shard_count(i) for i in range(start, stop))
+        with tqdm(total=wanted, initial=wanted - sum(spec.shard_count(i) for i in todo), unit="img",
+                  desc=f"{generator} dataset", disable=not progress) as bar:
+            for record in _render_all(root, spec, todo, workers):
+                done[record.index] = record
+                write_manifest(root, spec, done.values())
+                bar.update(record.count)
     return manifest_json(spec, done.values())
 
 

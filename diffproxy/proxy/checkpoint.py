@@ -23,6 +23,7 @@ from safetensors import SafetensorError, safe_open
 from safetensors.torch import save as safetensors_bytes
 from torch import Tensor
 
+from .. import output_folder
 from ..errors import CheckpointError
 from ..images import atomic_write_bytes, ensure_writable_dir
 
@@ -122,16 +123,20 @@ def _tuples(x: Any) -> Any:
 # -- training checkpoints -----------------------------------------------------------------------
 def save_training_checkpoint(root: str | os.PathLike, step: int, tensors: Mapping[str, Tensor],
                              card: Mapping[str, Any], state: Mapping[str, Any], keep: int = 3) -> Path:
-    """Write `root/step_<step>/` atomically, then drop all but the newest `keep` checkpoints."""
+    """Write `root/step_<step>/` atomically, then drop all but the newest `keep` checkpoints.
+
+    The files are written in a staging folder (`.step_<step>.<pid>.partial`, not recorded under its
+    name) and recorded in the open output folder, if any, once renamed into place."""
     root = ensure_writable_dir(root)
     final = root / f"{STEP_PREFIX}{step:09d}"
-    tmp = root / f".tmp-{final.name}-{os.getpid()}"
+    tmp = root / f".{final.name}.{os.getpid()}.partial"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
     write_weights(tmp / WEIGHTS_FILE, tensors, card)
     buf = io.BytesIO()
     torch.save(dict(state), buf)
     atomic_write_bytes(tmp / STATE_FILE, buf.getvalue())
+    output_folder.record([final / WEIGHTS_FILE, final / STATE_FILE], [final])
     if final.exists():  # the same step saved again after a resume: swap, never leave a gap
         old = root / f".old-{final.name}-{os.getpid()}"
         os.replace(final, old)
@@ -141,6 +146,7 @@ def save_training_checkpoint(root: str | os.PathLike, step: int, tensors: Mappin
         os.replace(tmp, final)
     for stale in list_checkpoints(root)[:-keep]:
         shutil.rmtree(stale)
+        output_folder.forget(stale)
     return final
 
 

@@ -4,7 +4,8 @@ One `Trainer` owns a run folder (`RunDirectory`). Each step draws batch `step` f
 source, so resuming from a checkpoint (weights, Adam state, critic, step, RNG states) reproduces
 the uninterrupted run. A non-finite loss stops the run before the bad update is applied, keeping
 the last good checkpoint. Under torchrun every rank trains on its own batches through
-DistributedDataParallel and rank 0 alone writes files.
+DistributedDataParallel and rank 0 alone writes files, holding the run folder's lock from the
+Trainer's creation to `close()` (`RunDirectory`, `output_folder`).
 """
 
 from __future__ import annotations
@@ -20,9 +21,9 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 from tqdm import tqdm
 
-from .. import generators
+from .. import generators, output_folder
 from ..errors import CheckpointError, DiffproxyError
-from ..images import atomic_write_bytes, save_png
+from ..images import atomic_write_bytes, ensure_writable_dir, save_png
 from . import distributed
 from .batches import TrainingBatches
 from .card import card_space, make_card
@@ -91,14 +92,28 @@ class Trainer:
         if init_from:  # before claiming the folder, so a bad source leaves nothing behind
             self._init_from(init_from)
         resuming = self.run.claim(identity, resume) if self.ctx.is_main else resume
-        distributed.barrier(self.ctx)
-        latest = list_checkpoints(self.run.checkpoints)
-        if resuming and latest:
-            self._restore(latest[-1])
-        self.held_out = held_out_set(self.generator.name, self.cfg.eval_n, preset.network.res, batches.seed)
-        self.model = distributed.wrap(self.network, self.ctx, self.device)
-        if self.adv is not None:
-            self.adv.distribute(lambda m: distributed.wrap(m, self.ctx, self.device))
+        try:
+            distributed.barrier(self.ctx)
+            latest = list_checkpoints(self.run.checkpoints)
+            if resuming and latest:
+                self._restore(latest[-1])
+            self.held_out = held_out_set(self.generator.name, self.cfg.eval_n, preset.network.res, batches.seed)
+            self.model = distributed.wrap(self.network, self.ctx, self.device)
+            if self.adv is not None:
+                self.adv.distribute(lambda m: distributed.wrap(m, self.ctx, self.device))
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        """Release the run folder (its lock; the manifest stays). Train no further after this."""
+        self.run.close()
+
+    def __enter__(self) -> "Trainer":
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
 
     # -- one step -------------------------------------------------------------------------------
     def step(self) -> dict[str, float]:
@@ -165,6 +180,8 @@ class Trainer:
         self.save_checkpoint()
         if writer is not None:
             writer.close()
+            tb = self.run.root / "tensorboard"   # written by TensorBoard itself: recorded now
+            output_folder.record((p for p in tb.rglob("*") if p.is_file()), (p for p in tb.rglob("*") if p.is_dir()))
         return self.progress
 
     def _log(self, window: dict[str, list[float]], evaluate: bool, writer: Any) -> None:
@@ -192,7 +209,7 @@ class Trainer:
             from torch.utils.tensorboard import SummaryWriter
         except ImportError:  # TensorBoard is optional
             return None
-        return SummaryWriter(str(self.run.root / "tensorboard"))
+        return SummaryWriter(str(ensure_writable_dir(self.run.root / "tensorboard")))
 
     # -- evaluation -----------------------------------------------------------------------------
     def evaluate(self) -> tuple[dict[str, float], Tensor]:
