@@ -164,7 +164,7 @@ def test_proxy_adam_reduces_the_proxy_loss_and_moves_free_parameters_only(target
     assert state["adam"]["step"] == 40 and any(r["phase"] == "adam" for r in problem.history if r["kind"] == "real")
 
 
-def test_proxy_method_finds_the_mask_and_scores_the_final_theta_for_real(target, perceptual):
+def test_proxy_method_finds_the_mask_and_scores_the_final_theta_for_real(target, perceptual, ticking_clock):
     r = _fit(target, perceptual, method="proxy", time_budget=20.0)
     assert r.iou == 1.0 and r.params["count"] == 3 and r.params["horizontal"] is True
     assert r.stopped == "steps"
@@ -243,7 +243,7 @@ class InterruptOnce(StandInMaskStripes):
 
 
 @pytest.mark.parametrize("method", ["cmaes", "proxy", "powell"])
-def test_interrupted_fit_keeps_what_exists_and_resumes(tmp_path, target, perceptual, method):
+def test_interrupted_fit_keeps_what_exists_and_resumes(tmp_path, target, perceptual, method, ticking_clock):
     out = tmp_path / "fit"
     with pytest.raises(KeyboardInterrupt):
         _fit(target, perceptual, method=method, out_dir=out, time_budget=1.0, generator=InterruptOnce(4))
@@ -268,7 +268,8 @@ class KilledOnce(InterruptOnce):
 
 
 @pytest.mark.parametrize("method, after", [("cmaes", 12), ("proxy", 3), ("powell", 12)])
-def test_killed_fit_resumes_from_its_last_checkpoint(tmp_path, target, perceptual, method, after, monkeypatch):
+def test_killed_fit_resumes_from_its_last_checkpoint(tmp_path, target, perceptual, method, after, monkeypatch,
+                                                     ticking_clock):
     import diffproxy.maskfit.problem as problem_module
 
     monkeypatch.setattr(problem_module, "CHECKPOINT_SECONDS", 0.0)
@@ -282,7 +283,7 @@ def test_killed_fit_resumes_from_its_last_checkpoint(tmp_path, target, perceptua
     assert r.status == "complete" and r.history[:len(before)] == before and len(r.history) > len(before)
 
 
-def test_cmaes_state_off_the_bounds_resumes(tmp_path, target, perceptual, monkeypatch):
+def test_cmaes_state_off_the_bounds_resumes(tmp_path, target, perceptual, monkeypatch, ticking_clock):
     """The saved strategy's mean lies outside [0, 1] (its own coordinates): resuming must accept it."""
     from diffproxy.cma_search import ResumableCMA
 
