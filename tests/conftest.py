@@ -17,3 +17,11 @@ def standin_generators():
 
     with generators.registered(MASK_STRIPES), generators.registered(STRIPES):
         yield
+
+
+@pytest.fixture(scope="session")
+def backbone():
+    """The perceptual backbone the optimiser tests share (the offline fallback here): built once."""
+    from diffproxy.perceptual import load_backbone
+
+    return load_backbone("auto")

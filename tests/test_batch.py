@@ -3,7 +3,6 @@ one continued from its checkpoint), the gallery, and the command's errors."""
 
 import dataclasses
 import json
-import warnings
 
 import numpy as np
 import pytest
@@ -15,19 +14,11 @@ from diffproxy.batch import run as batch_run
 from diffproxy.errors import DiffproxyError
 from diffproxy.optimize import PRESETS, get_preset, run
 from diffproxy.optimize.problem import Problem
-from diffproxy.perceptual import load_backbone
 
 STEPS = 6
 TINY_QUICK = dataclasses.replace(get_preset("quick"), res=32, scales=(32,), stage1_steps=2, stage2_steps=2,
                                  stage3_steps=2, checkpoint_every=2,      # match: 6 steps, 7 evaluations
                                  init_samples=3, init_batch=4, placement_repeats=(1,))
-
-
-@pytest.fixture(scope="module")
-def backbone():
-    with warnings.catch_warnings():          # the offline fallback backbone's notice
-        warnings.simplefilter("ignore")
-        return load_backbone("auto")
 
 
 @pytest.fixture

@@ -11,16 +11,10 @@ from diffproxy.optimize.graph_choice import rank_graphs, scoring_preset
 from diffproxy.optimize.presets import get_preset
 from diffproxy.optimize.problem import Problem
 from diffproxy.optimize.target import Target
-from diffproxy.perceptual import load_backbone
 from graph_standins import standin_loader
 
 PRESET = dataclasses.replace(get_preset("quick"), res=32, scales=(32,), stage1_steps=2, init_samples=3, init_batch=4,
                              placement_repeats=(1,))
-
-
-@pytest.fixture(scope="module")
-def backbone():
-    return load_backbone("auto")
 
 
 @pytest.fixture(scope="module")

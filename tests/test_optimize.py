@@ -23,11 +23,6 @@ TINY = dataclasses.replace(get_preset("fast"), res=32, scales=(32,), stage1_step
 
 
 @pytest.fixture(scope="module")
-def backbone():
-    return load_backbone("auto")
-
-
-@pytest.fixture(scope="module")
 def target_png(tmp_path_factory):
     g = load_graph("red_brick")
     g.set_params("bricks", {"bricks_x": 6, "bricks_y": 16})

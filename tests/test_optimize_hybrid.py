@@ -14,18 +14,12 @@ from diffproxy.graph import load_graph
 from diffproxy.optimize import get_preset, run
 from diffproxy.optimize.methods import METHODS, PROXY_METHODS
 from diffproxy.optimize.problem import Problem
-from diffproxy.perceptual import load_backbone
 from graph_standins import standin_loader
 
 TINY = dataclasses.replace(get_preset("quick"), res=32, scales=(32,), stage1_steps=2, stage2_steps=3,
                            stage3_steps=6, init_samples=4, init_batch=4, checkpoint_every=2, polish_sweeps=1,
                            polish_floats=3, polish_joint=(1,), polish_restart=False, lr_exact=0.05)
 WOOD = "wood_planks"
-
-
-@pytest.fixture(scope="module")
-def backbone():
-    return load_backbone("auto")
 
 
 @pytest.fixture(scope="module")

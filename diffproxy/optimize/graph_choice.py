@@ -10,6 +10,7 @@ same judge on the same target.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import sys
 import time
@@ -89,8 +90,6 @@ def ranked(path: Path, target: str | Path, candidates: Sequence[str | Path], pre
     """The ranking of `candidates` against the photo at `target`, written to `path` (JSON); with
     `reuse`, one stored there for the same target (by content: its SHA-256) and candidates is
     returned instead."""
-    import json
-
     from ..images import atomic_write_bytes, ensure_writable_dir
     from .target import load_target
 
@@ -143,8 +142,6 @@ def _folder_name(name: str) -> str:
 
 
 def _stored_ranking(path: Path, target_sha256: str, candidates: list[str]) -> list[GraphScore] | None:
-    import json
-
     try:
         doc = json.loads(path.read_text())
     except (OSError, ValueError):
