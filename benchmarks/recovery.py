@@ -61,7 +61,9 @@ VARIANTS = {"ours_joint": ("ours_polish", {"polish_joint": (1024,)}),
             "ours_res32": ("ours", {"polish_res": 32}),
             "exact_res32": ("exact", {"polish_res": 32}),
             "ours_polish_res32": ("ours_polish", {"polish_res": 32}),
-            "exact_res32_style": ("exact", {"polish_res": 32, "exact_loss": "style"})}
+            "exact_res32_style": ("exact", {"polish_res": 32, "exact_loss": "style"}),
+            "ours_style": ("ours", {"exact_loss": "style"}),
+            "ours_global": ("ours", {"exact_loss": "global"})}
 GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
           "flagstones")
 

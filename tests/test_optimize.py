@@ -19,7 +19,8 @@ from graph_standins import standin_loader
 
 TINY = dataclasses.replace(get_preset("fast"), res=32, scales=(32,), stage1_steps=3, stage2_steps=4,
                            stage3_steps=3, init_samples=6, init_batch=4, checkpoint_every=2, polish_sweeps=1,
-                           polish_floats=3, polish_joint=(64, 1))
+                           polish_floats=3, polish_joint=(64, 1), hybrid_joint=(64, 1), hybrid_floats=3,
+                           hybrid_local_radius=1, hybrid_local_sweeps=1)
 
 
 @pytest.fixture(scope="module")
@@ -43,9 +44,10 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "stage3"]
     assert r.stages["init_search"]["samples"] == TINY.init_samples
     assert r.stages["stage2"]["best_loss"] <= r.stages["stage2"]["initial_loss"]
-    polish = r.stages["polish"]
-    assert polish["best_loss"] <= polish["initial_loss"] and polish["best_loss"] == min(polish["start_losses"])
-    assert len(polish["start_losses"]) == 4    # from Stage II's result and Stage I's state, joint and single
+    wide = r.stages["polish"]["wide"]      # the hybrid polish's wide scans, then its local one
+    assert wide["best_loss"] <= wide["initial_loss"] and wide["best_loss"] == min(wide["start_losses"])
+    assert len(wide["start_losses"]) == 4  # from Stage II's result and Stage I's state, joint and single
+    assert r.stages["polish"]["best_loss"] <= r.stages["polish"]["initial_loss"]
     assert isinstance(r.final_params["bricks"]["bricks_x"], int)
     for f in ("graph.json", "report.html", "loss_history.csv", "result.json", "timings.json", "loss_curves.png",
               "renders/target.png", "renders/initial.png", "renders/stage2.png", "renders/final_tiled.png",

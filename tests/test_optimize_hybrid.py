@@ -18,7 +18,8 @@ from graph_standins import standin_loader
 
 TINY = dataclasses.replace(get_preset("quick"), res=32, scales=(32,), stage1_steps=2, stage2_steps=3,
                            stage3_steps=6, init_samples=4, init_batch=4, checkpoint_every=2, polish_sweeps=1,
-                           polish_floats=3, polish_joint=(1,), polish_restart=False, lr_exact=0.05)
+                           polish_floats=3, polish_joint=(1,), polish_restart=False, lr_exact=0.05,
+                           hybrid_joint=(1,), hybrid_floats=3, hybrid_local_radius=1, hybrid_local_sweeps=1)
 WOOD = "wood_planks"
 
 
@@ -41,6 +42,12 @@ def planks(params: dict) -> dict:
     return params["planks"]
 
 
+def on_grid(value: float, spec, points: int) -> bool:
+    """Whether a raw value is one of the `points` evenly spaced values of its artist range."""
+    x = (value - spec.artist_low) / spec.span
+    return abs(x * (points - 1) - round(x * (points - 1))) < 1e-6
+
+
 def test_hybrid_tunes_continuous_generator_parameters_through_the_exact_generator(tmp_path, wood_target, backbone):
     out = tmp_path / "run"
     r = run(WOOD, wood_target, preset=TINY, method="ours", out_dir=out, backbone=backbone,
@@ -48,16 +55,33 @@ def test_hybrid_tunes_continuous_generator_parameters_through_the_exact_generato
     assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "stage3"]
     after_stage2 = load_graph(out / "stages" / "stage2.json").params("planks")
     after_polish = load_graph(out / "stages" / "polish.json").params("planks")
-    # the polish scans the two counts only: the continuous parameters keep Stage II's values
-    assert r.stages["polish"]["steps"] == 2
-    assert after_polish["width"] == pytest.approx(after_stage2["width"], abs=1e-6)
-    assert after_polish["softness"] == pytest.approx(after_stage2["softness"], abs=1e-6)
+    # the polish's wide scan, then its local scan; each continuous parameter keeps Stage II's value
+    # or lands on the coarse grid (3 values here), never on the 11-point one of `polish_floats`
+    polish = r.stages["polish"]
+    assert polish["wide"]["best_loss"] <= polish["wide"]["initial_loss"]
+    assert polish["best_loss"] <= polish["initial_loss"]
+    space = load_graph(WOOD).nodes["planks"].definition.space
+    for name in ("width", "softness"):
+        spec = next(s for s in space.specs if s.name == name)
+        assert after_polish[name] == pytest.approx(after_stage2[name], abs=1e-6) or on_grid(after_polish[name], spec, 3)
     final = planks(r.final_params)
     # Stage III moves the continuous ones by gradient and leaves the counts where the search put them
     assert final["width"] != pytest.approx(after_polish["width"], abs=1e-4)
     assert (final["stripes"], final["shift"]) == (after_polish["stripes"], after_polish["shift"])
     assert r.stages["stage3"]["best_loss"] < r.stages["stage3"]["initial_loss"]
     assert r.stages["stage3"]["nan_steps"] == []
+
+
+def test_the_polish_grid_is_set_per_node(backbone):
+    from diffproxy.optimize.methods import _scan_blocks
+
+    problem = Problem(load_graph(WOOD), torch.zeros(1, 3, 32, 32), TINY, backbone)
+    theta = problem.evaluator.parameters()
+    floats = [j for j, ref in enumerate(theta.refs_g) if ref.spec.kind == "float" and not ref.spec.is_fixed]
+    assert floats
+    for node_floats, points in ((None, 11), ({"planks": 3}, 3), ({"planks": 0}, 0), ({"elsewhere": 3}, 11)):
+        _, candidates = _scan_blocks(theta, None, 11, 1, node_floats)
+        assert {len(candidates(j, 0.5)) for j in floats} == {points}
 
 
 def test_exact_ablation_needs_no_proxy(wood_target, backbone):
@@ -90,7 +114,8 @@ def test_a_generator_without_an_exact_version_falls_back_to_the_polish_grid(tmp_
     assert exact_nodes(problem) == frozenset()
     r = run("red_brick", tmp_target(tmp_path, img), preset=TINY, method="ours", backbone=backbone,
             proxy_loader=standin_loader(32), progress=False)
-    # the floats' grid ran (3 values each on top of the counts) and Stage III moved filters only
+    # the local scan gridded the floats (`polish_floats`, 3 values each, on top of the counts) and
+    # Stage III moved filters only
     polish = r.stages["polish"]
     assert polish["steps"] == len(Problem(g, img, TINY, backbone).evaluator.parameters().refs_g)
     assert r.stages["stage3"]["nan_steps"] == []

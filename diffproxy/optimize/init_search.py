@@ -27,11 +27,13 @@ class InitResult:
 
 
 def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: int, seed: int = 0,
-                progress: RunProgress = SILENT, placements: Sequence[Placement] = (Placement(),)) -> InitResult:
+                progress: RunProgress = SILENT, placements: Sequence[Placement] = (Placement(),),
+                res: int | None = None, supersample: bool = False) -> InitResult:
     """Draw `samples` θ_g from the artist prior (the proxies' training distribution), render them in
     batches with the current θ_f under every placement in `placements` (applied to every generator
     node alike: the photo shows the whole material turned or at another scale), and return the
-    θ_g and placement with the lowest grayscale feature loss.
+    θ_g and placement with the lowest grayscale feature loss, scored at `res` (None: the preset's;
+    `supersample`: rendered at the preset's; see `Problem.render_scored_at`).
 
     The graph's own θ_g and placement compete too, so the search can never make the start worse.
     The graph is left with its original placement; the caller applies the winner.
@@ -42,6 +44,7 @@ def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: i
     tried = list(dict.fromkeys([start, *placements]))
     candidates = torch.cat([theta.theta_g.detach()[None], theta.sample_g(samples, seed=seed)])
     scores: dict[Placement, list[float]] = {}
+    loss, _ = problem.loss_at(res)
     try:
         with torch.no_grad():
             for placement in tried:
@@ -51,7 +54,7 @@ def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: i
                 for i in range(0, len(candidates), batch):
                     chunk = candidates[i:i + batch]
                     trial = theta.replace(theta_g=chunk, theta_f=theta.theta_f.detach().expand(len(chunk), -1))
-                    scores[placement] += problem.loss.gray_feature(problem.render(trial)).tolist()
+                    scores[placement] += loss.gray_feature(problem.render_scored_at(trial, res, supersample)).tolist()
                     progress.update(len(chunk))
     finally:
         for nid in nodes:

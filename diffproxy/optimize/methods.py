@@ -11,16 +11,17 @@ cannot cross from one integer's basin to another's, so a count Stage II leaves w
 through Stage III, while the real generator tells the few hundred count combinations apart at the
 cost of as many renders.
 
-`ours` (the hybrid): counts as in ours_polish (init search, Stage II, the polish's count scans),
-then Stage III optimises the continuous generator parameters by Adam through the exact generators
-together with the filters, so the polish no longer grids them. Why: counts need a search (the loss
-over a count is a needle), while continuous parameters have smooth basins that the exact
-gradients descend more finely than an 11-point grid. A node whose generator has no exact version
-falls back to ours_polish's treatment: real generator, continuous parameters on the polish grid,
-filters only in Stage III.
+`ours` (the hybrid): Stage I; the init search with the real generators at a coarse scoring
+resolution; Stage II through the proxies; a polish that scans each node's counts over their whole
+range and the continuous parameters of its exact generator on a coarse grid, coarse to fine
+(`_hybrid_polish`); then Stage III optimises the continuous generator parameters by Adam through the
+exact generators together with the filters. Why: counts need a search (the loss over a count is a
+needle), while continuous parameters have smooth basins that the exact gradients descend more
+finely than a grid; the coarse grid is there so that a count is not scanned at continuous values it
+would compensate for. A node whose generator has no exact version gets the polish's full
+`polish_floats` grid and no gradient in Stage III.
 
-`exact`: the hybrid without any learned proxy (init search and scans with the real generators,
-then Stage III through the exact ones).
+`exact`: the hybrid without any learned proxy (no Stage II).
 
 `match`: filters only (MATch). `cmaes`: gradient-free CMA-ES over every parameter with the real
 generators. `grid`: proxy-free coordinate-descent grid search over the generator parameters
@@ -32,7 +33,7 @@ from __future__ import annotations
 import functools
 import math
 import time
-from typing import Any, Callable, Literal
+from typing import Any, Callable, Literal, Mapping
 
 import numpy as np
 import torch
@@ -100,9 +101,11 @@ def _adam_stage(problem: Problem, run: RunDir, stage: str, mode: GeneratorMode, 
     return _summary(result, **extra)
 
 
-def _search(problem: Problem, seed: int, progress: RunProgress, mode: Literal["proxy", "real"]) -> dict[str, Any]:
-    """Stage II's init search, its samples scored through the proxies or the real generators under
-    every placement of the preset; the best θ_g and placement are written to the graph."""
+def _search(problem: Problem, seed: int, progress: RunProgress, mode: Literal["proxy", "real"],
+            res: int | None = None, supersample: bool = False) -> dict[str, Any]:
+    """Stage II's init search, its samples scored through the proxies or the real generators (at
+    `res`, None: the preset's; `supersample`: `Problem.render_scored_at`) under every placement of
+    the preset; the best θ_g and placement are written to the graph."""
     p = problem.preset
     _set_generator_mode(problem, mode)
     theta = problem.evaluator.parameters()
@@ -111,7 +114,7 @@ def _search(problem: Problem, seed: int, progress: RunProgress, mode: Literal["p
         return {"stopped": "no generator parameters", "history": [], "seconds": 0.0}
     t0 = time.perf_counter()
     found = init_search(problem, theta, p.init_samples, p.init_batch, seed, progress,
-                        placement_candidates(p.placement_repeats))
+                        placement_candidates(p.placement_repeats), res, supersample)
     theta.replace(theta_g=found.theta_g).write_to(problem.graph)
     for nid in problem.graph.generator_nodes():
         problem.graph.set_placement(nid, found.placement)
@@ -121,30 +124,102 @@ def _search(problem: Problem, seed: int, progress: RunProgress, mode: Literal["p
             "seconds": time.perf_counter() - t0, "history": []}
 
 
+def _hybrid_search(problem: Problem, seed: int, progress: RunProgress) -> dict[str, Any]:
+    """The hybrid's init search: the real generators (exact, and cheaper than the proxies: per
+    sample a sixth of a 64² proxy render's time here), drawn at the preset's resolution and scored
+    at `hybrid_search_res`."""
+    return _search(problem, seed, progress, "real", problem.preset.hybrid_search_res, supersample=True)
+
+
 def _search_units(problem: Problem) -> int:
     p = problem.preset
     return (p.init_samples + 1) * max(1, len(placement_candidates(p.placement_repeats)))
 
 
-def _polish(problem: Problem, run: RunDir, progress: RunProgress,
-            no_grid: frozenset[str] = frozenset()) -> tuple[str, float, Callable[[], dict[str, Any]]]:
-    """The real-generator coordinate descent from the current graph and Stage I's state, the lowest kept;
-    the continuous parameters of the nodes in `no_grid` are left to Stage III's gradients."""
+def _polish(problem: Problem, run: RunDir, progress: RunProgress) -> tuple[str, float, Callable[[], dict[str, Any]]]:
+    """ours_polish's real-generator coordinate descent from the current graph and Stage I's state,
+    the lowest kept."""
     p = problem.preset
     on = p.polish_radius != 0 and p.polish_sweeps > 0
 
     def polish() -> dict[str, Any]:
         if not on:
             return {"stopped": "off in this preset", "history": [], "seconds": 0.0}
-        starts = [problem.graph.copy()] + ([run.stage_graph("stage1")] if p.polish_restart else [])
         return _best_of(problem, [(start, functools.partial(
             _coordinate_descent, problem, radius=p.polish_radius, floats=p.polish_floats, sweeps=p.polish_sweeps,
-            joint_limit=joint, progress=progress, res=p.polish_res, no_grid=no_grid))
-            for start in starts for joint in p.polish_joint])
+            joint_limit=joint, progress=progress, res=p.polish_res))
+            for start in _polish_starts(problem, run) for joint in p.polish_joint])
 
     units = (1 + p.polish_restart) * sum(_scan_renders(problem, p.polish_radius, p.polish_floats, p.polish_sweeps,
-                                                       joint, no_grid) for joint in p.polish_joint) if on else 0
+                                                       joint) for joint in p.polish_joint) if on else 0
     return ("polish", units, polish)
+
+
+def _polish_starts(problem: Problem, run: RunDir) -> list[Graph]:
+    """The polish's start graphs: the current one, and Stage I's state if the preset restarts."""
+    return [problem.graph.copy()] + ([run.stage_graph("stage1")] if problem.preset.polish_restart else [])
+
+
+def _hybrid_polish(problem: Problem, run: RunDir, progress: RunProgress) -> tuple[str, float, Callable]:
+    """The hybrid's polish, coarse to fine, real generators, Stage II's objective.
+
+    First a *wide* scan from each start (`_polish_starts`) at `hybrid_scan_res`: each node's counts
+    over their whole artist range (jointly up to each `hybrid_joint` limit) and every continuous
+    parameter of a node with an exact generator on a coarse `hybrid_floats`-point grid (other
+    nodes: `polish_floats`), `hybrid_scan_sweeps` sweeps; the lowest start kept. Then a *local*
+    scan at the preset's resolution: the counts within ±`hybrid_local_radius` jointly and the same
+    grids, up to `hybrid_local_sweeps` sweeps.
+
+    Why the coarse grid: a count scan at Stage II's continuous values lets a count compensate for
+    them (red_brick: truth 5 × 14, Stage II 5 × 8, a count-only scan 12 × 10) and Stage III's
+    gradients cannot move a count back; a few values per continuous parameter let the scan reach
+    the right basin, and Stage III's exact gradients refine within it. Why coarse to fine: ranking
+    hundreds of count combinations needs few pixels (a 32² render and its loss cost a third of a
+    64² one), and the local scan at full resolution corrects a ranking the coarse one got wrong
+    between neighbouring counts. The stage's history is the local scan's; `wide` summarises the
+    first. The local scan starts from the lowest at full resolution of the wide scan's result and
+    the starts, so the polish never ends above where it began.
+    """
+    p = problem.preset
+    on = p.polish_radius != 0 and p.polish_sweeps > 0
+    floats = {nid: p.hybrid_floats for nid in exact_nodes(problem)}
+    local_joint = max(p.hybrid_joint)
+
+    def polish() -> dict[str, Any]:
+        if not on:
+            return {"stopped": "off in this preset", "history": [], "seconds": 0.0}
+        starts = _polish_starts(problem, run)
+        wide = _best_of(problem, [(start, functools.partial(
+            _coordinate_descent, problem, radius=None, floats=p.polish_floats, sweeps=p.hybrid_scan_sweeps,
+            joint_limit=joint, progress=progress, res=p.hybrid_scan_res, node_floats=floats, supersample=True))
+            for start in starts for joint in p.hybrid_joint])
+        _lowest_at_full_res(problem, [problem.graph.copy(), *starts])
+        theta = problem.evaluator.parameters()
+        theta.project_()
+        local = _coordinate_descent(problem, theta, p.hybrid_local_radius, p.polish_floats, p.hybrid_local_sweeps,
+                                    local_joint, progress, node_floats=floats)
+        return {**local, "seconds": wide["seconds"] + local["seconds"],
+                "wide": {k: wide[k] for k in ("best_loss", "initial_loss", "start_losses", "best_start", "seconds")}}
+
+    units = ((1 + p.polish_restart) * sum(_scan_renders(problem, None, p.polish_floats, p.hybrid_scan_sweeps, joint,
+                                                        floats) for joint in p.hybrid_joint)
+             + _scan_renders(problem, p.hybrid_local_radius, p.polish_floats, p.hybrid_local_sweeps, local_joint,
+                             floats)) if on else 0
+    return ("polish", units, polish)
+
+
+def _lowest_at_full_res(problem: Problem, graphs: list[Graph]) -> None:
+    """Set the graph's parameters to those of the graph in `graphs` with the lowest Stage II
+    objective at the preset's resolution (real generators)."""
+    _set_generator_mode(problem, "real")
+    losses = []
+    for g in graphs:
+        for nid in problem.graph.order:
+            problem.graph.set_params(nid, g.params(nid))
+        losses.append(float(_objective(problem, problem.evaluator.parameters())[0]))
+    best = graphs[int(np.argmin(losses))]
+    for nid in problem.graph.order:
+        problem.graph.set_params(nid, best.params(nid))
 
 
 def _stage1(problem: Problem, run: RunDir, progress: RunProgress) -> tuple[str, float, Callable]:
@@ -170,8 +245,7 @@ def _stage3_exact(problem: Problem, run: RunDir, progress: RunProgress) -> tuple
     """Stage III through the exact generators: the filters and the continuous θ_g together, on the
     preset's `exact_loss` (default Stage II's objective, feature + α·style: the structure a generator
     parameter moves is what the feature term sees). Counts get no gradient and stay as the search
-    left them. A graph without any exact generator gets the paper's Stage III, so the hybrid is then
-    exactly ours_polish."""
+    left them. A graph without any exact generator gets the paper's Stage III (filters only)."""
     p = problem.preset
     if not exact_nodes(problem):
         return _stage3_real(problem, run, progress)
@@ -182,9 +256,9 @@ def _stage3_exact(problem: Problem, run: RunDir, progress: RunProgress) -> tuple
 
 def ours(problem: Problem, run: RunDir, seed: int, progress: RunProgress, **_: Any) -> Plan:
     return [_stage1(problem, run, progress),
-            ("init_search", _search_units(problem), lambda: _search(problem, seed, progress, "proxy")),
+            ("init_search", _search_units(problem), lambda: _hybrid_search(problem, seed, progress)),
             _stage2(problem, run, progress),
-            _polish(problem, run, progress, no_grid=exact_nodes(problem)),
+            _hybrid_polish(problem, run, progress),
             _stage3_exact(problem, run, progress)]
 
 
@@ -205,8 +279,8 @@ def ours_polish(problem: Problem, run: RunDir, seed: int, progress: RunProgress,
 
 def exact(problem: Problem, run: RunDir, seed: int, progress: RunProgress, **_: Any) -> Plan:
     return [_stage1(problem, run, progress),
-            ("init_search", _search_units(problem), lambda: _search(problem, seed, progress, "real")),
-            _polish(problem, run, progress, no_grid=exact_nodes(problem)),
+            ("init_search", _search_units(problem), lambda: _hybrid_search(problem, seed, progress)),
+            _hybrid_polish(problem, run, progress),
             _stage3_exact(problem, run, progress)]
 
 
@@ -217,12 +291,13 @@ def match(problem: Problem, run: RunDir, seed: int, progress: RunProgress, **_: 
                                                      p.lr_filters, None, progress))]
 
 
-def _objective(problem: Problem, theta: GraphParameters, res: int | None = None) -> np.ndarray:
+def _objective(problem: Problem, theta: GraphParameters, res: int | None = None, supersample: bool = False
+               ) -> np.ndarray:
     """Stage II's loss for a batch of parameter sets (no gradients), one value per row, at `res`
-    (None: the preset's resolution and scales)."""
-    loss, res = problem.loss_at(res)
+    (None: the preset's resolution and scales; `supersample`: see `Problem.render_scored_at`)."""
+    loss, _ = problem.loss_at(res)
     with torch.no_grad():
-        t = loss.terms(problem.render(theta, res), reduction="none")
+        t = loss.terms(problem.render_scored_at(theta, res, supersample), reduction="none")
     return problem.global_total(t).cpu().numpy()
 
 
@@ -286,11 +361,12 @@ def cmaes(problem: Problem, run: RunDir, seed: int, progress: RunProgress, time_
 
 
 def _scan_blocks(theta: GraphParameters, radius: int | None, floats: int, joint_limit: int,
-                 no_grid: frozenset[str] = frozenset()) -> tuple[list[list[int]], Callable[[int, float], np.ndarray]]:
+                 node_floats: Mapping[str, int] | None = None
+                 ) -> tuple[list[list[int]], Callable[[int, float], np.ndarray]]:
     """The blocks of θ_g a coordinate descent scans from θ's values, and each column's candidates
-    (no continuous values on the nodes in `no_grid`)."""
+    (`floats` values per continuous parameter, `node_floats[node]` on the nodes it names)."""
     specs = [r.spec for r in theta.refs_g]
-    grids = [0 if r.node in no_grid else floats for r in theta.refs_g]
+    grids = [(node_floats or {}).get(r.node, floats) for r in theta.refs_g]
 
     def candidates(j: int, value: float) -> np.ndarray:
         return spec_values(specs[j], value, radius, grids[j])
@@ -301,31 +377,33 @@ def _scan_blocks(theta: GraphParameters, radius: int | None, floats: int, joint_
 
 
 def _scan_renders(problem: Problem, radius: int | None, floats: int, sweeps: int, joint_limit: int,
-                  no_grid: frozenset[str] = frozenset()) -> int:
+                  node_floats: Mapping[str, int] | None = None) -> int:
     """The renders a coordinate descent from the graph's current θ_g scores if it runs every sweep: its
     share of the progress bar (exact for whole-range scans; with a `radius`, counted at the current
     values)."""
     theta = problem.evaluator.parameters()
-    blocks, candidates = _scan_blocks(theta, radius, floats, joint_limit, no_grid)
+    blocks, candidates = _scan_blocks(theta, radius, floats, joint_limit, node_floats)
     x0 = theta.theta_g.detach().cpu().double().numpy()
     return 1 + sweeps * sum(math.prod(len(candidates(j, float(x0[j]))) for j in b) for b in blocks)
 
 
 def _coordinate_descent(problem: Problem, theta: GraphParameters, radius: int | None, floats: int, sweeps: int,
                         joint_limit: int = 1, progress: RunProgress = SILENT,
-                        res: int | None = None, no_grid: frozenset[str] = frozenset()) -> dict[str, Any]:
-    """Coordinate descent over θ_g with the real generators and the Stage II objective (at `res`), from
+                        res: int | None = None, node_floats: Mapping[str, int] | None = None,
+                        supersample: bool = False) -> dict[str, Any]:
+    """Coordinate descent over θ_g with the real generators and the Stage II objective (at `res`,
+    `supersample`d or not: `Problem.render_scored_at`), from
     θ's values: counts within `radius` (None: whole artist range; a node's counts jointly up to
-    `joint_limit` combinations), `floats` values per continuous parameter (none on the nodes in
-    `no_grid`). Writes the best θ_g to the graph."""
+    `joint_limit` combinations), `floats` values per continuous parameter (`node_floats[node]` on
+    the nodes it names). Writes the best θ_g to the graph."""
     _set_generator_mode(problem, "real")
     like = theta.theta_g.detach()
-    blocks, candidates = _scan_blocks(theta, radius, floats, joint_limit, no_grid)
+    blocks, candidates = _scan_blocks(theta, radius, floats, joint_limit, node_floats)
 
     def score(trial: np.ndarray) -> np.ndarray:
         t = torch.tensor(trial, dtype=like.dtype, device=like.device)
         b = problem.preset.init_batch
-        losses = np.concatenate([_objective(problem, theta.replace(theta_g=t[i:i + b]), res)
+        losses = np.concatenate([_objective(problem, theta.replace(theta_g=t[i:i + b]), res, supersample)
                                  for i in range(0, len(t), b)])
         progress.update(len(trial))
         return losses

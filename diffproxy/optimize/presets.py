@@ -44,6 +44,16 @@ class OptimizePreset:
     polish_res: int | None = None     # the polish scores at this resolution (None: the preset's)
     placement_repeats: tuple[int, ...] = (1, 2)  # the init search tries every generator pattern turned
                                       # by 0° and 90° at each of these repeats (() = as the graph has it)
+    # The hybrid (`ours`, `exact`; methods.py): its init search scores with the real generators at
+    # this resolution (they are exact, and cheaper than the proxies: a 32² real render and its loss
+    # cost a sixth of a 64² proxy one here) …
+    hybrid_search_res: int | None = 32
+    hybrid_scan_res: int | None = 32  # … its polish's wide scans score at this resolution, whole-range
+    hybrid_joint: tuple[int, ...] = (1024,)  # counts jointly up to each limit (one scan per limit),
+    hybrid_floats: int = 5            # a coarse grid on an exact node's continuous parameters,
+    hybrid_scan_sweeps: int = 1       # in this many sweeps; then a local scan at the preset's resolution:
+    hybrid_local_radius: int = 2      # counts within ± this, jointly, and the same grids,
+    hybrid_local_sweeps: int = 2      # up to this many sweeps
 
     def to_json(self) -> dict:
         return asdict(self)

@@ -35,6 +35,19 @@ class Problem:
             self._coarse[res] = MaterialLoss(self._backbone, small, res, (res,))
         return self._coarse[res], res
 
+    def render_scored_at(self, theta: GraphParameters | None, res: int | None, supersample: bool = False
+                         ) -> torch.Tensor:
+        """The render that `loss_at(res)` scores: drawn at that resolution or, with `supersample`, at
+        the preset's and area-averaged down as that loss's target was. Why supersample: a count finer
+        than the coarse grid aliases when drawn there (the wide count scan at 32² ranked 16 × 17
+        bricks first for a 5 × 14 target), while the render costs a thirtieth of its perceptual loss
+        at 64², so the coarse loss keeps nearly all its saving (measured: 0.03 s render against
+        0.78 s loss per 64² image; 0.20 s loss at 32²)."""
+        _, r = self.loss_at(res)
+        if not supersample or r == self.preset.res:
+            return self.render(theta, r)
+        return torch.nn.functional.interpolate(self.render(theta), size=(r, r), mode="area")
+
     def render(self, theta: GraphParameters | None = None, res: int | None = None) -> torch.Tensor:
         """The flash-lit render [B, 3, R, R] at `res` (default: the preset's)."""
         maps = self.evaluator.maps(theta, res or self.preset.res)
