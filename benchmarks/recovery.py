@@ -113,7 +113,7 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
             r = run(graph_name, target, preset=dataclasses.replace(preset, **changes),
                     method=base, out_dir=out, resume=args.resume, force=not args.resume, backbone=backbone,
                     progress=False, time_budget=ours_seconds if method == "cmaes" else None)
-            seconds = (sum(s.get("seconds", 0.0) for s in r.stages.values()) if args.resume
+            seconds = (sum(s.seconds for s in r.stages.values()) if args.resume
                        else time.perf_counter() - t0)
             if method == "ours":
                 ours_seconds = seconds

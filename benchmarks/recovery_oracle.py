@@ -58,7 +58,7 @@ def main(argv=None) -> int:
             out = _coordinate_descent(problem, theta, None, 0, sweeps=5, joint_limit=args.joint)
             found = {nid: dict(graph.params(nid)) for nid in truth}
             rec = {"graph": graph_name, "target": target.source, "ints_exact": ints_exact(graph, found, truth),
-                   "loss": out["best_loss"], "sweeps": out["sweeps"], "seconds": out["seconds"],
+                   "loss": out.best_loss, "sweeps": out.sweeps, "seconds": out.seconds,
                    "counts": {f"{nid}.{k}": [truth[nid][k], found[nid][k]] for nid, k in counts}}
             records.append(rec)
             print(json.dumps(rec), file=sys.stderr, flush=True)

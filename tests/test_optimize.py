@@ -13,6 +13,7 @@ from diffproxy.errors import DiffproxyError, ImageError
 from diffproxy.graph import load_graph
 from diffproxy.optimize import get_preset, run
 from diffproxy.optimize.stage import run_stage
+from diffproxy.optimize.summary import StageSummary
 from diffproxy.optimize.target import load_target
 from diffproxy.perceptual import load_backbone
 from graph_standins import standin_loader
@@ -41,11 +42,11 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     r = run("red_brick", target_png, preset=TINY, method="ours", out_dir=out, backbone=backbone,
             proxy_loader=standin_loader(32), progress=False)
     assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "stage3"]
-    assert r.stages["init_search"]["samples"] == TINY.init_samples
-    assert r.stages["stage2"]["best_loss"] <= r.stages["stage2"]["initial_loss"]
+    assert r.stages["init_search"].samples == TINY.init_samples
+    assert r.stages["stage2"].best_loss <= r.stages["stage2"].initial_loss
     polish = r.stages["polish"]
-    assert polish["best_loss"] <= polish["initial_loss"] and polish["best_loss"] == min(polish["start_losses"])
-    assert len(polish["start_losses"]) == 4    # from Stage II's result and Stage I's state, joint and single
+    assert polish.best_loss <= polish.initial_loss and polish.best_loss == min(polish.start_losses)
+    assert len(polish.start_losses) == 4    # from Stage II's result and Stage I's state, joint and single
     assert isinstance(r.final_params["bricks"]["bricks_x"], int)
     for f in ("graph.json", "report.html", "loss_history.csv", "result.json", "timings.json", "loss_curves.png",
               "renders/target.png", "renders/initial.png", "renders/stage2.png", "renders/final_tiled.png",
@@ -87,11 +88,11 @@ def test_match_moves_only_filters(target_png, backbone):
 def test_cmaes_and_grid_baselines_run(target_png, backbone):
     r = run("red_brick", target_png, preset=TINY, method="cmaes", backbone=backbone,
             time_budget=2.0, progress=False)
-    assert r.stages["cmaes"]["evaluations"] > 0
-    assert r.stages["cmaes"]["best_loss"] <= r.stages["cmaes"]["initial_loss"]
+    assert r.stages["cmaes"].evaluations > 0
+    assert r.stages["cmaes"].best_loss <= r.stages["cmaes"].initial_loss
     g = run("red_brick", target_png, preset=TINY, method="grid", backbone=backbone, progress=False)
     assert list(g.stages) == ["stage1", "grid", "stage3"]
-    assert g.stages["grid"]["best_loss"] <= g.stages["grid"]["initial_loss"]
+    assert g.stages["grid"].best_loss <= g.stages["grid"].initial_loss
 
 
 def test_integer_polish_corrects_counts_a_little_off(backbone):
@@ -107,10 +108,10 @@ def test_integer_polish_corrects_counts_a_little_off(backbone):
     problem = Problem(start, target, preset, backbone)
     theta = problem.evaluator.parameters()
     found = _coordinate_descent(problem, theta, radius=2, floats=0, sweeps=3)
-    assert found["best_loss"] < found["initial_loss"]
+    assert found.best_loss < found.initial_loss
     assert (start.params("bricks")["bricks_x"], start.params("bricks")["bricks_y"]) == (6, 16)
     off = _coordinate_descent(problem, problem.evaluator.parameters(), radius=1, floats=0, sweeps=2)
-    assert off["best_loss"] == off["initial_loss"] and off["sweeps"] == 1   # at the optimum: one sweep, no move
+    assert off.best_loss == off.initial_loss and off.sweeps == 1   # at the optimum: one sweep, no move
 
 
 def test_the_polish_can_score_at_a_coarser_resolution(backbone):
@@ -141,14 +142,15 @@ def test_polish_restart_keeps_the_better_start(backbone):
 
     def search(_theta):   # a stand-in search that only scores where it starts: 6 columns is the optimum
         loss = float(abs(problem.graph.params("bricks")["bricks_x"] - 6))
-        return {"best_loss": loss, "initial_loss": loss, "seconds": 0.5,
-                "history": [{"step": 0, "seconds": 0.0, "total": loss + 1}, {"step": 1, "seconds": 0.5, "total": loss}]}
+        return StageSummary(best_loss=loss, initial_loss=loss, seconds=0.5,
+                            history=[{"step": 0, "seconds": 0.0, "total": loss + 1},
+                                     {"step": 1, "seconds": 0.5, "total": loss}])
 
     out = _best_of(problem, [(start, search) for start in starts])
     assert problem.graph.params("bricks")["bricks_x"] == 6
-    assert out["best_start"] == 1 and out["start_losses"] == [1.0, 0.0] and out["best_loss"] == 0.0
-    assert [h["total"] for h in out["history"]] == [2.0, 1.0, 1.0, 0.0]     # best so far over both starts
-    assert [h["step"] for h in out["history"]] == [0, 1, 2, 3] and out["seconds"] == 1.0
+    assert out.best_start == 1 and out.start_losses == [1.0, 0.0] and out.best_loss == 0.0
+    assert [h["total"] for h in out.history] == [2.0, 1.0, 1.0, 0.0]     # best so far over both starts
+    assert [h["step"] for h in out.history] == [0, 1, 2, 3] and out.seconds == 1.0
 
 
 def test_ours_without_proxies_names_the_node_and_suggests_match(target_png, backbone):
@@ -234,10 +236,19 @@ def _nan_grad(x: torch.Tensor) -> torch.Tensor:
 
 
 def test_report_notes_the_skipped_nan_steps():
-    from diffproxy.optimize.outputs import _stage_note
-    assert _stage_note({"stopped": "", "nan_steps": [2, 5]}) == "2 NaN/Inf step(s) skipped: [2, 5]"
-    assert _stage_note({"stopped": "nan", "nan_steps": [7, 8, 9]}) == "nan; 3 NaN/Inf step(s) skipped: [7, 8, 9]"
-    assert _stage_note({"skipped": True}) == "skipped"
+    assert StageSummary(nan_steps=[2, 5]).note == "2 NaN/Inf step(s) skipped: [2, 5]"
+    assert StageSummary(stopped="nan", nan_steps=[7, 8, 9]).note == "nan; 3 NaN/Inf step(s) skipped: [7, 8, 9]"
+    assert StageSummary(skipped=True).note == "skipped" and StageSummary(skipped=False, nan_steps=[]).note == ""
+
+
+def test_stage_summaries_round_trip_through_the_run_folder_json():
+    polish = StageSummary(best_loss=0.5, initial_loss=1.0, steps=3, seconds=2.0, sweeps=2, start_losses=[0.5, 0.7],
+                          best_start=0, history=[{"step": 0, "seconds": 0.0, "total": 1.0}])
+    doc = json.loads(json.dumps({"stage": "polish", **polish.to_json()}))
+    assert StageSummary.from_json(doc) == polish
+    assert set(doc) == {"stage", "best_loss", "initial_loss", "steps", "seconds", "stopped", "history", "sweeps",
+                        "start_losses", "best_start"}          # the extras of other kinds of stage are not written
+    assert "history" not in polish.without_history() and polish.without_history()["sweeps"] == 2
 
 
 def test_stage_takes_one_learning_rate_per_leaf():
@@ -361,8 +372,8 @@ def test_interrupted_cmaes_resumes_its_strategy(tmp_path, target_png, backbone, 
     assert len(saved["cma"]["told"]) == len(saved["history"]) == 2
     r = run("red_brick", target_png, out_dir=out, resume=True, **kw)
     stage = r.stages["cmaes"]
-    assert stage["history"][:2] == saved["history"] and stage["steps"] > 2 and stage["seconds"] >= 5.0
-    assert stage["best_loss"] <= saved["best_f"]
+    assert stage.history[:2] == saved["history"] and stage.steps > 2 and stage.seconds >= 5.0
+    assert stage.best_loss <= saved["best_f"]
 
 
 def test_changed_target_refuses_resume(tmp_path, target_png, backbone):

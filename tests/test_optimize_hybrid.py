@@ -12,7 +12,7 @@ from PIL import Image
 from diffproxy.errors import DiffproxyError
 from diffproxy.graph import load_graph
 from diffproxy.optimize import get_preset, run
-from diffproxy.optimize.methods import METHODS, PROXY_METHODS
+from diffproxy.optimize.methods import METHODS
 from diffproxy.optimize.problem import Problem
 from graph_standins import standin_loader
 
@@ -49,22 +49,22 @@ def test_hybrid_tunes_continuous_generator_parameters_through_the_exact_generato
     after_stage2 = load_graph(out / "stages" / "stage2.json").params("planks")
     after_polish = load_graph(out / "stages" / "polish.json").params("planks")
     # the polish scans the two counts only: the continuous parameters keep Stage II's values
-    assert r.stages["polish"]["steps"] == 2
+    assert r.stages["polish"].steps == 2
     assert after_polish["width"] == pytest.approx(after_stage2["width"], abs=1e-6)
     assert after_polish["softness"] == pytest.approx(after_stage2["softness"], abs=1e-6)
     final = planks(r.final_params)
     # Stage III moves the continuous ones by gradient and leaves the counts where the search put them
     assert final["width"] != pytest.approx(after_polish["width"], abs=1e-4)
     assert (final["stripes"], final["shift"]) == (after_polish["stripes"], after_polish["shift"])
-    assert r.stages["stage3"]["best_loss"] < r.stages["stage3"]["initial_loss"]
-    assert r.stages["stage3"]["nan_steps"] == []
+    assert r.stages["stage3"].best_loss < r.stages["stage3"].initial_loss
+    assert r.stages["stage3"].nan_steps == []
 
 
 def test_exact_ablation_needs_no_proxy(wood_target, backbone):
     r = run(WOOD, wood_target, preset=TINY, method="exact", backbone=backbone, proxy_loader=no_proxies,
             progress=False)
     assert list(r.stages) == ["stage1", "init_search", "polish", "stage3"]
-    assert r.stages["init_search"]["samples"] == TINY.init_samples
+    assert r.stages["init_search"].samples == TINY.init_samples
     assert r.final_loss["feature"] < r.initial_loss["feature"]
     assert planks(r.final_params) != planks(r.initial_params)
 
@@ -86,14 +86,13 @@ def test_a_generator_without_an_exact_version_falls_back_to_the_polish_grid(tmp_
     with torch.no_grad():
         img = Problem(g, torch.zeros(1, 3, 32, 32), TINY, backbone).render()
     problem = Problem(g, img, TINY, backbone)
-    from diffproxy.optimize.methods import exact_nodes
-    assert exact_nodes(problem) == frozenset()
+    assert problem.exact_nodes() == frozenset()
     r = run("red_brick", tmp_target(tmp_path, img), preset=TINY, method="ours", backbone=backbone,
             proxy_loader=standin_loader(32), progress=False)
     # the floats' grid ran (3 values each on top of the counts) and Stage III moved filters only
     polish = r.stages["polish"]
-    assert polish["steps"] == len(Problem(g, img, TINY, backbone).evaluator.parameters().refs_g)
-    assert r.stages["stage3"]["nan_steps"] == []
+    assert polish.steps == len(Problem(g, img, TINY, backbone).evaluator.parameters().refs_g)
+    assert r.stages["stage3"].nan_steps == []
 
 
 def tmp_target(tmp_path, img: torch.Tensor):
@@ -104,7 +103,8 @@ def tmp_target(tmp_path, img: torch.Tensor):
 
 def test_method_lists_agree():
     from diffproxy.cli import build_parser
-    assert PROXY_METHODS < set(METHODS) and {"ours", "ours_paper", "exact", "match"} <= set(METHODS)
+    needs_proxies = {name for name, m in METHODS.items() if m.needs_proxies}
+    assert needs_proxies == {"ours", "ours_paper", "ours_polish"} and {"exact", "match", "cmaes", "grid"} <= set(METHODS)
     parser = build_parser()
     for command in ("optimize", "demo"):
         sub = parser._subparsers._group_actions[0].choices[command]

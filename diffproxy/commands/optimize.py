@@ -19,8 +19,7 @@ if TYPE_CHECKING:
 NAME = "optimize"
 AUTO = "auto"
 HELP = "optimise a material graph's parameters to match a target (photo or SVBRDF map folder)"
-METHOD_HELP = ("ours: the paper's three stages through the proxies, plus the polish; match: filters only; "
-               "cmaes: gradient-free on the real generators; grid: coordinate-descent grid search")
+METHOD_HELP = "; ".join(f"{m.name}: {m.description}" for m in METHODS.values())
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -29,10 +29,11 @@ between two filter stages (Li et al. 2023).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
-from typing import Any, Callable, Literal
+from typing import Callable
 
 import numpy as np
 import torch
@@ -43,178 +44,136 @@ from ..graph import Graph, GraphParameters
 from ..graph.model import GeneratorMode
 from ..graph.placement import placement_candidates
 from ..progress import SILENT, RunProgress
+from .adam_stage import AdamStage
 from .init_search import init_search
+from .method import Method, Plan, PlannedStage, RunContext
 from .problem import Problem
-from .rundir import RunDir
-from .stage import run_stage
+from .summary import StageSummary
 
-# A method's plan: (stage name, planned units, the stage) in run order. The units (renders scored;
-# seconds for CMA-ES) size each stage's share of the run's one progress bar.
-Plan = list[tuple[str, float, Callable[[], dict[str, Any]]]]
+METHODS: dict[str, Method] = {}
 
 
-def exact_nodes(problem: Problem) -> frozenset[str]:
-    """The generator nodes whose generator has an exact differentiable version."""
-    return frozenset(nid for nid in problem.graph.generator_nodes() if problem.graph.nodes[nid].definition.has_torch)
+def method(name: str, *, needs_proxies: bool, description: str) -> Callable[[Callable[[RunContext], Plan]], Method]:
+    """Define a method by its plan function and register it under `name`."""
+    def define(plan: Callable[[RunContext], Plan]) -> Method:
+        METHODS[name] = Method(name, needs_proxies, description, plan)
+        return METHODS[name]
+    return define
 
 
-def _set_generator_mode(problem: Problem, mode: GeneratorMode) -> None:
-    """Every generator node to `mode`; for "exact", the nodes without an exact version run real."""
-    exact = exact_nodes(problem)
-    for nid in problem.graph.generator_nodes():
-        problem.graph.set_mode(nid, "real" if mode == "exact" and nid not in exact else mode)
-
-
-def _summary(result, **extra: Any) -> dict[str, Any]:
-    return {"best_loss": result.best_loss, "initial_loss": result.initial_loss, "steps": result.steps_run,
-            "seconds": result.seconds, "stopped": result.stopped, "history": result.history, **extra}
-
-
-def _write_back(problem: Problem, theta: GraphParameters, which: str) -> None:
-    """Store the optimised group(s) in the graph; untouched parameters keep their exact values."""
-    moved = {(r.node, r.name) for r in (theta.refs_f if which == "f" else theta.refs_f + theta.refs_g)}
-    for node, values in theta.to_raw().items():
-        problem.graph.set_params(node, {k: v for k, v in values.items() if (node, k) in moved})
-
-
-def _adam_stage(problem: Problem, run: RunDir, stage: str, mode: GeneratorMode, which: Literal["f", "gf"],
-                loss: Literal["style", "global"], steps: int, lr: float, halve: int | None, progress: RunProgress,
-                lr_g: float | None = None) -> dict[str, Any]:
-    """One Adam stage: `which` is "f" (θ_f only) or "gf" (θ_g and θ_f, θ_g at `lr_g` if given);
-    writes θ back to the graph."""
-    _set_generator_mode(problem, mode)
-    theta = problem.evaluator.parameters()
-    theta.project_()
-    pairs = ([(theta.theta_g, lr if lr_g is None else lr_g)] if which == "gf" else []) + [(theta.theta_f, lr)]
-    pairs = [(t, r) for t, r in pairs if t.shape[-1] > 0]
-    if not pairs or steps <= 0:
-        return {"best_loss": math.nan, "initial_loss": math.nan, "steps": 0, "seconds": 0.0,
-                "stopped": "nothing to optimise", "history": []}
-    fn = problem.style_loss if loss == "style" else problem.global_loss
-    rates = lr if lr_g is None else [r for _, r in pairs]
-    result = run_stage(stage, [t for t, _ in pairs], lambda: fn(theta), theta.project_, steps, rates, halve,
-                       run.checkpoint(stage), problem.preset.checkpoint_every, progress)
-    _write_back(problem, theta, which)
-    extra = {"skipped": stage == "stage1" and not result.best_loss < result.initial_loss,
-             "nan_steps": result.skipped}
-    return _summary(result, **extra)
-
-
-def _search(problem: Problem, seed: int, progress: RunProgress, mode: Literal["proxy", "real"]) -> dict[str, Any]:
+def _search(ctx: RunContext, mode: GeneratorMode) -> StageSummary:
     """Stage II's init search, its samples scored through the proxies or the real generators under
     every placement of the preset; the best θ_g and placement are written to the graph."""
+    problem = ctx.problem
     p = problem.preset
-    _set_generator_mode(problem, mode)
+    problem.set_generator_mode(mode)
     theta = problem.evaluator.parameters()
     theta.project_()
     if theta.theta_g.shape[-1] == 0:
-        return {"stopped": "no generator parameters", "history": [], "seconds": 0.0}
+        return StageSummary(stopped="no generator parameters")
     t0 = time.perf_counter()
-    found = init_search(problem, theta, p.init_samples, p.init_batch, seed, progress,
+    found = init_search(problem, theta, p.init_samples, p.init_batch, ctx.seed, ctx.progress,
                         placement_candidates(p.placement_repeats))
     theta.replace(theta_g=found.theta_g).write_to(problem.graph)
     for nid in problem.graph.generator_nodes():
         problem.graph.set_placement(nid, found.placement)
     first = next(iter(found.scores.values()))
-    return {"best_loss": found.best_loss, "initial_loss": first[0], "samples": len(first) - 1,
-            "placement": found.placement.to_json(), "placements": len(found.scores),
-            "seconds": time.perf_counter() - t0, "history": []}
+    return StageSummary(best_loss=found.best_loss, initial_loss=first[0], samples=len(first) - 1,
+                        placement=found.placement.to_json(), placements=len(found.scores),
+                        seconds=time.perf_counter() - t0)
 
 
-def _search_units(problem: Problem) -> int:
-    p = problem.preset
-    return (p.init_samples + 1) * max(1, len(placement_candidates(p.placement_repeats)))
+def _init_search(ctx: RunContext, mode: GeneratorMode) -> PlannedStage:
+    p = ctx.problem.preset
+    units = (p.init_samples + 1) * max(1, len(placement_candidates(p.placement_repeats)))
+    return PlannedStage("init_search", units, lambda: _search(ctx, mode))
 
 
-def _polish(problem: Problem, run: RunDir, progress: RunProgress,
-            no_grid: frozenset[str] = frozenset()) -> tuple[str, float, Callable[[], dict[str, Any]]]:
+def _polish(ctx: RunContext, no_grid: frozenset[str] = frozenset()) -> PlannedStage:
     """The real-generator coordinate descent from the current graph and Stage I's state, the lowest kept;
     the continuous parameters of the nodes in `no_grid` are left to Stage III's gradients."""
+    problem = ctx.problem
     p = problem.preset
     on = p.polish_radius != 0 and p.polish_sweeps > 0
 
-    def polish() -> dict[str, Any]:
+    def polish() -> StageSummary:
         if not on:
-            return {"stopped": "off in this preset", "history": [], "seconds": 0.0}
-        starts = [problem.graph.copy()] + ([run.stage_graph("stage1")] if p.polish_restart else [])
+            return StageSummary(stopped="off in this preset")
+        starts = [problem.graph.copy()] + ([ctx.run.stage_graph("stage1")] if p.polish_restart else [])
         return _best_of(problem, [(start, functools.partial(
             _coordinate_descent, problem, radius=p.polish_radius, floats=p.polish_floats, sweeps=p.polish_sweeps,
-            joint_limit=joint, progress=progress, res=p.polish_res, no_grid=no_grid))
+            joint_limit=joint, progress=ctx.progress, res=p.polish_res, no_grid=no_grid))
             for start in starts for joint in p.polish_joint])
 
     units = (1 + p.polish_restart) * sum(_scan_renders(problem, p.polish_radius, p.polish_floats, p.polish_sweeps,
                                                        joint, no_grid) for joint in p.polish_joint) if on else 0
-    return ("polish", units, polish)
+    return PlannedStage("polish", units, polish)
 
 
-def _stage1(problem: Problem, run: RunDir, progress: RunProgress) -> tuple[str, float, Callable]:
-    p = problem.preset
-    return ("stage1", p.stage1_steps + 1, lambda: _adam_stage(problem, run, "stage1", "real", "f", "style",
-                                                              p.stage1_steps, p.lr_filters, None, progress))
+def _stage1(ctx: RunContext) -> PlannedStage:
+    """Stage I: the filters on the style loss, the generators as the artist set them."""
+    p = ctx.problem.preset
+    return AdamStage(name="stage1", mode="real", moves="filters", loss="style", steps=p.stage1_steps,
+                     lr=p.lr_filters, optional=True).planned(ctx)
 
 
-def _stage2(problem: Problem, run: RunDir, progress: RunProgress) -> tuple[str, float, Callable]:
-    p = problem.preset
-    return ("stage2", p.stage2_steps + 1, lambda: _adam_stage(problem, run, "stage2", "proxy", "gf", "global",
-                                                              p.stage2_steps, p.lr_global, p.halve_every, progress))
+def _stage2(ctx: RunContext) -> PlannedStage:
+    """Stage II: every parameter through the proxies on the global loss, the rate halving."""
+    p = ctx.problem.preset
+    return AdamStage(name="stage2", mode="proxy", moves="generators_and_filters", loss="global",
+                     steps=p.stage2_steps, lr=p.lr_global, halve_every=p.halve_every).planned(ctx)
 
 
-def _stage3_real(problem: Problem, run: RunDir, progress: RunProgress) -> tuple[str, float, Callable]:
+def _stage3_real(ctx: RunContext) -> PlannedStage:
     """The paper's Stage III: the filters alone, the real generators at Stage II's θ_g."""
-    p = problem.preset
-    return ("stage3", p.stage3_steps + 1, lambda: _adam_stage(problem, run, "stage3", "real", "f", "style",
-                                                              p.stage3_steps, p.lr_filters, None, progress))
+    p = ctx.problem.preset
+    return AdamStage(name="stage3", mode="real", moves="filters", loss="style", steps=p.stage3_steps,
+                     lr=p.lr_filters).planned(ctx)
 
 
-def _stage3_exact(problem: Problem, run: RunDir, progress: RunProgress) -> tuple[str, float, Callable]:
+def _stage3_exact(ctx: RunContext) -> PlannedStage:
     """Stage III through the exact generators: the filters and the continuous θ_g together, on the
     preset's `exact_loss` (default Stage II's objective, feature + α·style: the structure a generator
     parameter moves is what the feature term sees). Counts get no gradient and stay as the search
     left them. A graph without any exact generator gets the paper's Stage III, so the hybrid is then
     exactly ours_polish."""
-    p = problem.preset
-    if not exact_nodes(problem):
-        return _stage3_real(problem, run, progress)
-    return ("stage3", p.stage3_steps + 1, lambda: _adam_stage(problem, run, "stage3", "exact", "gf", p.exact_loss,
-                                                              p.stage3_steps, p.lr_filters, None, progress,
-                                                              lr_g=p.lr_exact))
+    p = ctx.problem.preset
+    if not ctx.problem.exact_nodes():
+        return _stage3_real(ctx)
+    return AdamStage(name="stage3", mode="exact", moves="generators_and_filters", loss=p.exact_loss,
+                     steps=p.stage3_steps, lr=p.lr_filters, lr_generators=p.lr_exact).planned(ctx)
 
 
-def ours(problem: Problem, run: RunDir, seed: int, progress: RunProgress, **_: Any) -> Plan:
-    return [_stage1(problem, run, progress),
-            ("init_search", _search_units(problem), lambda: _search(problem, seed, progress, "proxy")),
-            _stage2(problem, run, progress),
-            _polish(problem, run, progress, no_grid=exact_nodes(problem)),
-            _stage3_exact(problem, run, progress)]
+@method("ours", needs_proxies=True, description="the hybrid: counts by proxy search and real-generator scans, "
+        "continuous generator parameters through the exact generators")
+def ours(ctx: RunContext) -> Plan:
+    return [_stage1(ctx), _init_search(ctx, "proxy"), _stage2(ctx), _polish(ctx, no_grid=ctx.problem.exact_nodes()),
+            _stage3_exact(ctx)]
 
 
-def ours_paper(problem: Problem, run: RunDir, seed: int, progress: RunProgress, **_: Any) -> Plan:
-    return [_stage1(problem, run, progress),
-            ("init_search", _search_units(problem), lambda: _search(problem, seed, progress, "proxy")),
-            _stage2(problem, run, progress),
-            _stage3_real(problem, run, progress)]
+@method("ours_paper", needs_proxies=True, description="the paper's three stages through the proxies")
+def ours_paper(ctx: RunContext) -> Plan:
+    return [_stage1(ctx), _init_search(ctx, "proxy"), _stage2(ctx), _stage3_real(ctx)]
 
 
-def ours_polish(problem: Problem, run: RunDir, seed: int, progress: RunProgress, **_: Any) -> Plan:
-    return [_stage1(problem, run, progress),
-            ("init_search", _search_units(problem), lambda: _search(problem, seed, progress, "proxy")),
-            _stage2(problem, run, progress),
-            _polish(problem, run, progress),
-            _stage3_real(problem, run, progress)]
+@method("ours_polish", needs_proxies=True,
+        description="the paper's three stages plus the real-generator polish between II and III")
+def ours_polish(ctx: RunContext) -> Plan:
+    return [_stage1(ctx), _init_search(ctx, "proxy"), _stage2(ctx), _polish(ctx), _stage3_real(ctx)]
 
 
-def exact(problem: Problem, run: RunDir, seed: int, progress: RunProgress, **_: Any) -> Plan:
-    return [_stage1(problem, run, progress),
-            ("init_search", _search_units(problem), lambda: _search(problem, seed, progress, "real")),
-            _polish(problem, run, progress, no_grid=exact_nodes(problem)),
-            _stage3_exact(problem, run, progress)]
+@method("exact", needs_proxies=False, description="the hybrid without proxies (search and scans with the real "
+        "generators, Stage III through the exact ones)")
+def exact(ctx: RunContext) -> Plan:
+    return [_stage1(ctx), _init_search(ctx, "real"), _polish(ctx, no_grid=ctx.problem.exact_nodes()),
+            _stage3_exact(ctx)]
 
 
-def match(problem: Problem, run: RunDir, seed: int, progress: RunProgress, **_: Any) -> Plan:
-    p = problem.preset
-    steps = p.stage1_steps + p.stage2_steps + p.stage3_steps
-    return [("match", steps + 1, lambda: _adam_stage(problem, run, "match", "real", "f", "style", steps,
-                                                     p.lr_filters, None, progress))]
+@method("match", needs_proxies=False, description="filters only (MATch)")
+def match(ctx: RunContext) -> Plan:
+    p = ctx.problem.preset
+    return [AdamStage(name="match", mode="real", moves="filters", loss="style",
+                      steps=p.stage1_steps + p.stage2_steps + p.stage3_steps, lr=p.lr_filters).planned(ctx)]
 
 
 def _objective(problem: Problem, theta: GraphParameters, res: int | None = None) -> np.ndarray:
@@ -229,17 +188,18 @@ def _objective(problem: Problem, theta: GraphParameters, res: int | None = None)
 CMA_SAVE_SECONDS = 5.0   # the least time between two checkpoints of the CMA-ES state
 
 
-def cmaes(problem: Problem, run: RunDir, seed: int, progress: RunProgress, time_budget: float | None = None,
-          **_: Any) -> Plan:
-    """CMA-ES over every parameter with the real generators for `time_budget` seconds in all.
+@method("cmaes", needs_proxies=False, description="gradient-free CMA-ES over every parameter on the real generators")
+def cmaes(ctx: RunContext) -> Plan:
+    """CMA-ES over every parameter with the real generators for the run's time budget in all.
 
     The strategy, the best point, the history and the seconds spent are saved in the run's state
     every few seconds and on Ctrl-C, so `--resume` continues the same strategy with the budget left.
     """
-    budget = float(time_budget or problem.preset.cmaes_seconds)
+    problem, run, progress = ctx.problem, ctx.run, ctx.progress
+    budget = float(ctx.time_budget or problem.preset.cmaes_seconds)
 
-    def stage() -> dict[str, Any]:
-        _set_generator_mode(problem, "real")
+    def stage() -> StageSummary:
+        problem.set_generator_mode("real")
         theta = problem.evaluator.parameters()
         theta.project_()
         pg = theta.theta_g.shape[-1]
@@ -249,7 +209,7 @@ def cmaes(problem: Problem, run: RunDir, seed: int, progress: RunProgress, time_
             history, spent = saved["history"], saved["seconds"]
         else:
             x0 = torch.cat([theta.theta_g, theta.theta_f]).detach().cpu().double().numpy()
-            es, best_x, best_f, history, spent = ResumableCMA(x0, seed + 1), x0, math.inf, [], 0.0
+            es, best_x, best_f, history, spent = ResumableCMA(x0, ctx.seed + 1), x0, math.inf, [], 0.0
         t0 = time.perf_counter() - spent
         progress.update(spent)                  # a resumed stage's bar starts where it was left
 
@@ -278,11 +238,11 @@ def cmaes(problem: Problem, run: RunDir, seed: int, progress: RunProgress, time_
             raise
         xb = torch.tensor(best_x, dtype=theta.theta_g.dtype)
         theta.replace(theta_g=xb[:pg], theta_f=xb[pg:]).write_to(problem.graph)
-        return {"best_loss": best_f, "initial_loss": history[0]["total"] if history else math.nan,
-                "steps": len(history), "seconds": time.perf_counter() - t0, "evaluations": es.evaluations,
-                "history": history}
+        return StageSummary(best_loss=best_f, initial_loss=history[0]["total"] if history else math.nan,
+                            steps=len(history), seconds=time.perf_counter() - t0, evaluations=es.evaluations,
+                            history=history)
 
-    return [("cmaes", budget, stage)]
+    return [PlannedStage("cmaes", budget, stage)]
 
 
 def _scan_blocks(theta: GraphParameters, radius: int | None, floats: int, joint_limit: int,
@@ -313,12 +273,12 @@ def _scan_renders(problem: Problem, radius: int | None, floats: int, sweeps: int
 
 def _coordinate_descent(problem: Problem, theta: GraphParameters, radius: int | None, floats: int, sweeps: int,
                         joint_limit: int = 1, progress: RunProgress = SILENT,
-                        res: int | None = None, no_grid: frozenset[str] = frozenset()) -> dict[str, Any]:
+                        res: int | None = None, no_grid: frozenset[str] = frozenset()) -> StageSummary:
     """Coordinate descent over θ_g with the real generators and the Stage II objective (at `res`), from
     θ's values: counts within `radius` (None: whole artist range; a node's counts jointly up to
     `joint_limit` combinations), `floats` values per continuous parameter (none on the nodes in
     `no_grid`). Writes the best θ_g to the graph."""
-    _set_generator_mode(problem, "real")
+    problem.set_generator_mode("real")
     like = theta.theta_g.detach()
     blocks, candidates = _scan_blocks(theta, radius, floats, joint_limit, no_grid)
 
@@ -341,12 +301,12 @@ def _coordinate_descent(problem: Problem, theta: GraphParameters, radius: int | 
 
     x, best, done = coordinate_descent(x0, blocks, candidates, score, initial, sweeps, log)
     theta.replace(theta_g=torch.tensor(x, dtype=like.dtype, device=like.device)).write_to(problem.graph)
-    return {"best_loss": best, "initial_loss": initial, "steps": len(history) - 1,
-            "seconds": time.perf_counter() - t0, "sweeps": done, "history": history}
+    return StageSummary(best_loss=best, initial_loss=initial, steps=len(history) - 1,
+                        seconds=time.perf_counter() - t0, sweeps=done, history=history)
 
 
-def _best_of(problem: Problem, starts: list[tuple[Graph, Callable[[GraphParameters], dict[str, Any]]]]
-             ) -> dict[str, Any]:
+def _best_of(problem: Problem, starts: list[tuple[Graph, Callable[[GraphParameters], StageSummary]]]
+             ) -> StageSummary:
     """Run each search from its start graph's parameters and keep the lowest result in the graph.
 
     Why: a count that Stage II leaves at a harmonic (28 rows of alternating height for 14) is a local
@@ -356,8 +316,8 @@ def _best_of(problem: Problem, starts: list[tuple[Graph, Callable[[GraphParamete
     best-so-far over the starts; `start_losses` and `best_start` follow the order of `starts`
     (in the polish: each start graph's joint scan, then its one-at-a-time scan).
     """
-    best: tuple[float, dict, dict] | None = None
-    history: list[dict[str, Any]] = []
+    best: tuple[StageSummary, dict] | None = None
+    history: list[dict[str, float]] = []
     seconds, seen = 0.0, []
     for start, search in starts:
         for nid in problem.graph.order:
@@ -365,35 +325,31 @@ def _best_of(problem: Problem, starts: list[tuple[Graph, Callable[[GraphParamete
         theta = problem.evaluator.parameters()
         theta.project_()
         out = search(theta)
-        floor = best[0] if best else math.inf
+        floor = best[0].best_loss if best else math.inf
         history += [{**h, "step": len(history) + i, "seconds": seconds + h["seconds"], "total": min(h["total"], floor)}
-                    for i, h in enumerate(out["history"])]
-        seconds += out["seconds"]
-        if best is None or out["best_loss"] < best[0]:
-            best = (out["best_loss"], {nid: dict(problem.graph.params(nid)) for nid in problem.graph.order},
-                    {**out, "best_start": len(seen)})
-        seen.append(out["best_loss"])
-    _, params, out = best
+                    for i, h in enumerate(out.history)]
+        seconds += out.seconds
+        if best is None or out.best_loss < best[0].best_loss:
+            best = (dataclasses.replace(out, best_start=len(seen)),
+                    {nid: dict(problem.graph.params(nid)) for nid in problem.graph.order})
+        seen.append(out.best_loss)
+    out, params = best
     for nid, values in params.items():
         problem.graph.set_params(nid, values)
-    return {**out, "initial_loss": history[0]["total"], "seconds": seconds, "steps": len(history) - 1,
-            "start_losses": seen, "history": history}
+    return dataclasses.replace(out, initial_loss=history[0]["total"], seconds=seconds, steps=len(history) - 1,
+                               start_losses=seen, history=history)
 
 
-def grid(problem: Problem, run: RunDir, seed: int, progress: RunProgress, **_: Any) -> Plan:
+@method("grid", needs_proxies=False, description="coordinate-descent grid search over the generator parameters "
+        "between two filter stages (Li et al. 2023)")
+def grid(ctx: RunContext) -> Plan:
+    problem = ctx.problem
     p = problem.preset
 
-    def search() -> dict[str, Any]:
+    def search() -> StageSummary:
         theta = problem.evaluator.parameters()
         theta.project_()
-        return _coordinate_descent(problem, theta, None, p.grid_values, p.grid_sweeps, progress=progress)
+        return _coordinate_descent(problem, theta, None, p.grid_values, p.grid_sweeps, progress=ctx.progress)
 
-    return [_stage1(problem, run, progress),
-            ("grid", _scan_renders(problem, None, p.grid_values, p.grid_sweeps, 1), search),
-            _stage3_real(problem, run, progress)]
-
-
-METHODS = {"ours": ours, "ours_paper": ours_paper, "ours_polish": ours_polish, "exact": exact, "match": match,
-           "cmaes": cmaes, "grid": grid}
-# The methods whose init search and Stage II run through the learned proxies.
-PROXY_METHODS = frozenset({"ours", "ours_paper", "ours_polish"})
+    return [_stage1(ctx), PlannedStage("grid", _scan_renders(problem, None, p.grid_values, p.grid_sweeps, 1), search),
+            _stage3_real(ctx)]

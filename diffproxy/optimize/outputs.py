@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -37,12 +36,12 @@ def _image(t: torch.Tensor):
 def _history_rows(result: "OptimizeResult") -> list[dict[str, Any]]:
     rows, offset = [], 0.0
     for stage, s in result.stages.items():
-        for h in s.get("history", []):
+        for h in s.history:
             rows.append({"method": result.method, "stage": stage, "step": h.get("step"),
                          "seconds": offset + h.get("seconds", 0.0), "total": h.get("total"),
                          "feature": h.get("feature", ""), "style": h.get("style", ""),
                          "colour": h.get("colour", "")})
-        offset += s.get("seconds", 0.0) or 0.0
+        offset += s.seconds
     return rows
 
 
@@ -78,7 +77,7 @@ def write_outputs(result: "OptimizeResult", problem: "Problem", target: "Target"
                 ylabel="stage loss")
 
     atomic_write_bytes(out / "result.json", json.dumps(result.to_json(), indent=2, default=str).encode())
-    timings = {k: s.get("seconds") for k, s in result.stages.items()} | {"total": result.seconds}
+    timings = {k: s.seconds for k, s in result.stages.items()} | {"total": result.seconds}
     atomic_write_bytes(out / "timings.json", json.dumps(timings, indent=2).encode())
     write_report(out / "report.html", _report(result, figures))
 
@@ -100,8 +99,8 @@ def _parameter_groups(result: "OptimizeResult") -> list[tuple[str, list[tuple[tu
 
 
 def _report(result: "OptimizeResult", figures: list[Figure]) -> Report:
-    stage_rows = [(k, s.get("initial_loss", math.nan), s.get("best_loss", math.nan), s.get("steps", ""),
-                   s.get("seconds", 0.0), _stage_note(s)) for k, s in result.stages.items()]
+    stage_rows = [(k, s.initial_loss, s.best_loss, s.steps, s.seconds, s.note)
+                  for k, s in result.stages.items()]
     maps = [Figure(f"material/{m}.png", m) for m in ("basecolor", "normal", "roughness", "metallic", "height")]
     return Report(
         title=f"diffproxy: {result.graph.name} ({result.method}, preset {result.preset})",
@@ -119,10 +118,3 @@ def _report(result: "OptimizeResult", figures: list[Figure]) -> Report:
         warning=fallback_note(result.backbone) if is_fallback(result.backbone) else None,
     )
 
-
-def _stage_note(summary: dict) -> str:
-    """Why a stage stopped, and the steps it skipped because their loss or gradient was NaN/Inf."""
-    notes = ["skipped" if summary.get("skipped") else summary.get("stopped", "")]
-    if summary.get("nan_steps"):
-        notes.append(f"{len(summary['nan_steps'])} NaN/Inf step(s) skipped: {summary['nan_steps']}")
-    return "; ".join(n for n in notes if n)

@@ -6,6 +6,7 @@ import torch
 
 from ..render import render_maps
 from ..graph import Evaluator, Graph, GraphParameters, ProxyLoader
+from ..graph.model import GeneratorMode
 from ..perceptual import Backbone
 from .losses import MaterialLoss
 from .presets import OptimizePreset
@@ -23,6 +24,19 @@ class Problem:
         self.loss = MaterialLoss(backbone.to(self.device), target.to(self.device), preset.res, preset.scales)
         self._backbone = backbone
         self._coarse: dict[int, MaterialLoss] = {}
+
+    def exact_nodes(self) -> frozenset[str]:
+        """The generator nodes whose generator has an exact differentiable version."""
+        return frozenset(nid for nid in self.graph.generator_nodes() if self.graph.nodes[nid].definition.has_torch)
+
+    def set_generator_mode(self, mode: GeneratorMode) -> None:
+        """Every generator node to `mode`; for "exact", the nodes without an exact version run real."""
+        if mode != "exact":
+            self.graph.set_all_modes(mode)
+            return
+        exact = self.exact_nodes()
+        for nid in self.graph.generator_nodes():
+            self.graph.set_mode(nid, "exact" if nid in exact else "real")
 
     def loss_at(self, res: int | None) -> tuple[MaterialLoss, int]:
         """The loss at `res` (one scale, target area-averaged down) and that resolution; the run's own

@@ -19,11 +19,13 @@ from ..output_folder import check_folder_path
 from ..progress import RunProgress
 from ..render import NormalConvention
 from ..validation import check_device, check_seed, check_time_budget
-from .methods import METHODS, PROXY_METHODS
+from .method import RunContext
+from .methods import METHODS
 from .outputs import write_outputs
 from .presets import OptimizePreset, get_preset
 from .problem import Problem
 from .rundir import RunDir, run_key
+from .summary import StageSummary
 from .target import Target, load_target
 
 
@@ -36,7 +38,7 @@ class OptimizeResult:
     graph: Graph
     initial_params: dict[str, dict[str, Any]]
     final_params: dict[str, dict[str, Any]]
-    stages: dict[str, dict[str, Any]]
+    stages: dict[str, StageSummary]
     initial_loss: dict[str, float]
     final_loss: dict[str, float]
     seconds: float
@@ -49,7 +51,7 @@ class OptimizeResult:
         """The summary (`result.json`, `optimize --json`): everything but the graph object, the
         folder and the per-step histories (`loss_history.csv` holds those)."""
         summary = {k: v for k, v in self.__dict__.items() if k not in ("graph", "out_dir")}
-        summary["stages"] = {k: {kk: vv for kk, vv in s.items() if kk != "history"} for k, s in self.stages.items()}
+        summary["stages"] = {k: s.without_history() for k, s in self.stages.items()}
         return summary
 
 
@@ -64,12 +66,8 @@ def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | Op
         normal_convention: NormalConvention = DEFAULT_NORMAL_CONVENTION) -> OptimizeResult:
     """Optimise `graph` so its render matches `target` and return the result.
 
-    `method`: "ours" (the hybrid: counts by search, continuous generator parameters through the
-    exact generators), "ours_paper" (the paper's three stages), "ours_polish" (the paper's stages
-    plus the real-generator polish), "exact" (the hybrid without proxies), "match" (filters only),
-    "cmaes" (gradient-free, real generators, `time_budget` seconds) or "grid" (coordinate-descent
-    grid search); see `methods.py`. With
-    `out_dir` every stage is checkpointed there, the run can be resumed, and the folder receives
+    `method`: a name in `methods.METHODS` (each with its description; "cmaes" runs for
+    `time_budget` seconds). With `out_dir` every stage is checkpointed there, the run can be resumed, and the folder receives
     the optimised graph, maps (normal.png in `normal_convention`), renders, loss history, timings
     and `report.html`.
     """
@@ -105,24 +103,24 @@ def _run(graph: Graph, target: Target, preset: OptimizePreset, method: str, rund
     initial_graph = graph.copy()
     problem = Problem(graph, target.image, preset, backbone, device, proxy_loader)
     bar = RunProgress(enabled=progress, desc=method)
-    stages = METHODS[method](problem, rundir, seed=seed, progress=bar, time_budget=time_budget)
-    _check_proxies(problem, method)
-    bar.plan([(name, units) for name, units, _ in stages],
-             done=[name for name, _, _ in stages if rundir.done(name) is not None])
+    stages = METHODS[method].plan(RunContext(problem, rundir, bar, seed, time_budget))
+    if METHODS[method].needs_proxies:
+        _check_proxies(problem)
+    bar.plan([(s.name, s.units) for s in stages], done=[s.name for s in stages if rundir.done(s.name) is not None])
 
     t0 = time.perf_counter()
-    summaries: dict[str, dict[str, Any]] = {}
+    summaries: dict[str, StageSummary] = {}
     status = "complete"
     renders: dict[str, torch.Tensor] = {}
     with torch.no_grad():
-        _set_real(graph)
+        graph.set_all_modes("real")
         renders["initial"] = problem.render(res=preset.res).cpu()
     initial_loss = problem.score()
     try:
         for name, _, stage in stages:
             done = rundir.done(name)
             if done is not None:
-                summaries[name] = done
+                summaries[name] = StageSummary.from_json(done)
                 restored = rundir.stage_graph(name)
                 for nid in graph.order:
                     graph.set_params(nid, restored.params(nid))
@@ -134,12 +132,12 @@ def _run(graph: Graph, target: Target, preset: OptimizePreset, method: str, rund
             bar.end(name)
             with torch.no_grad():
                 renders[name] = problem.render(res=preset.res).cpu()
-            rundir.complete(name, graph, summaries[name])
+            rundir.complete(name, graph, summaries[name].to_json())
     except KeyboardInterrupt:
         status = "interrupted"
     finally:
         bar.close()
-    _set_real(graph)
+    graph.set_all_modes("real")
     final_loss = problem.score()
     result = OptimizeResult(method, preset.name, graph, _params(initial_graph), _params(graph), summaries,
                             initial_loss, final_loss, time.perf_counter() - t0, problem.loss.backbone_name,
@@ -152,15 +150,8 @@ def _run(graph: Graph, target: Target, preset: OptimizePreset, method: str, rund
     return result
 
 
-def _set_real(graph: Graph) -> None:
-    for nid in graph.generator_nodes():
-        graph.set_mode(nid, "real")
-
-
-def _check_proxies(problem: Problem, method: str) -> None:
-    """Fail before any work if a proxy method needs a proxy that cannot be loaded."""
-    if method not in PROXY_METHODS:
-        return
+def _check_proxies(problem: Problem) -> None:
+    """Fail before any work if a proxy that the method needs cannot be loaded."""
     theta = problem.evaluator.parameters()
     for nid in dict.fromkeys(r.node for r in theta.refs_g):
         problem.graph.set_mode(nid, "proxy")

@@ -1,0 +1,63 @@
+"""What a finished stage reports: one typed record, kept in the run folder and in `result.json`."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+# The fields written for every stage; the extras below them only by the stages that know them.
+CORE_FIELDS = ("best_loss", "initial_loss", "steps", "seconds", "stopped", "history")
+
+
+@dataclass
+class StageSummary:
+    """A stage's losses, length and timing, and the extras of its kind (None: not this kind of stage).
+
+    `history` is one record per step or improvement: step, seconds and the loss terms (total first).
+    """
+
+    best_loss: float = math.nan
+    initial_loss: float = math.nan
+    steps: int = 0
+    seconds: float = 0.0
+    stopped: str = ""                       # why it ended early: "nan", "interrupted", "off in this preset", …
+    history: list[dict[str, float]] = field(default_factory=list)
+    # Adam stages
+    skipped: bool | None = None             # an optional stage that found nothing better than its start
+    nan_steps: list[int] | None = None      # steps whose loss or gradient was NaN/Inf
+    # the init search
+    samples: int | None = None              # prior samples scored per placement (the start not counted)
+    placement: dict[str, int] | None = None  # the placement the best sample was scored under
+    placements: int | None = None           # placements tried
+    # coordinate descents (polish, grid)
+    sweeps: int | None = None
+    start_losses: list[float] | None = None  # each start's best, in the order the starts ran
+    best_start: int | None = None
+    # CMA-ES
+    evaluations: int | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The core fields and the extras this stage set."""
+        out = {k: getattr(self, k) for k in CORE_FIELDS}
+        return out | {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                      if f.name not in CORE_FIELDS and getattr(self, f.name) is not None}
+
+    @classmethod
+    def from_json(cls, doc: dict[str, Any]) -> StageSummary:
+        """A summary read back from the run folder (keys it does not know, like the stage's name, ignored)."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in doc.items() if k in known})
+
+    def without_history(self) -> dict[str, Any]:
+        """`to_json` less the per-step history (`loss_history.csv` holds that)."""
+        return {k: v for k, v in self.to_json().items() if k != "history"}
+
+    @property
+    def note(self) -> str:
+        """Why the stage stopped, and the steps it skipped because their loss or gradient was NaN/Inf."""
+        notes = ["skipped" if self.skipped else self.stopped]
+        if self.nan_steps:
+            notes.append(f"{len(self.nan_steps)} NaN/Inf step(s) skipped: {self.nan_steps}")
+        return "; ".join(n for n in notes if n)
