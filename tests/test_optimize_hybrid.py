@@ -12,7 +12,7 @@ from PIL import Image
 from diffproxy.errors import DiffproxyError
 from diffproxy.graph import load_graph
 from diffproxy.optimize import get_preset, run
-from diffproxy.optimize.methods import METHODS, PROXY_METHODS
+from diffproxy.optimize.methods import METHODS
 from diffproxy.optimize.problem import Problem
 from graph_standins import standin_loader
 
@@ -58,8 +58,8 @@ def test_hybrid_tunes_continuous_generator_parameters_through_the_exact_generato
     # the polish's wide scan, then its local scan; each continuous parameter keeps Stage II's value
     # or lands on the coarse grid (3 values here), never on the 11-point one of `polish_floats`
     polish = r.stages["polish"]
-    assert polish["wide"]["best_loss"] <= polish["wide"]["initial_loss"]
-    assert polish["best_loss"] <= polish["initial_loss"]
+    assert polish.wide["best_loss"] <= polish.wide["initial_loss"]
+    assert polish.best_loss <= polish.initial_loss
     space = load_graph(WOOD).nodes["planks"].definition.space
     for name in ("width", "softness"):
         spec = next(s for s in space.specs if s.name == name)
@@ -68,8 +68,8 @@ def test_hybrid_tunes_continuous_generator_parameters_through_the_exact_generato
     # Stage III moves the continuous ones by gradient and leaves the counts where the search put them
     assert final["width"] != pytest.approx(after_polish["width"], abs=1e-4)
     assert (final["stripes"], final["shift"]) == (after_polish["stripes"], after_polish["shift"])
-    assert r.stages["stage3"]["best_loss"] < r.stages["stage3"]["initial_loss"]
-    assert r.stages["stage3"]["nan_steps"] == []
+    assert r.stages["stage3"].best_loss < r.stages["stage3"].initial_loss
+    assert r.stages["stage3"].nan_steps == []
 
 
 def test_the_polish_grid_is_set_per_node(backbone):
@@ -88,7 +88,7 @@ def test_exact_ablation_needs_no_proxy(wood_target, backbone):
     r = run(WOOD, wood_target, preset=TINY, method="exact", backbone=backbone, proxy_loader=no_proxies,
             progress=False)
     assert list(r.stages) == ["stage1", "init_search", "polish", "stage3"]
-    assert r.stages["init_search"]["samples"] == TINY.init_samples
+    assert r.stages["init_search"].samples == TINY.init_samples
     assert r.final_loss["feature"] < r.initial_loss["feature"]
     assert planks(r.final_params) != planks(r.initial_params)
 
@@ -110,15 +110,14 @@ def test_a_generator_without_an_exact_version_falls_back_to_the_polish_grid(tmp_
     with torch.no_grad():
         img = Problem(g, torch.zeros(1, 3, 32, 32), TINY, backbone).render()
     problem = Problem(g, img, TINY, backbone)
-    from diffproxy.optimize.methods import exact_nodes
-    assert exact_nodes(problem) == frozenset()
+    assert problem.exact_nodes() == frozenset()
     r = run("red_brick", tmp_target(tmp_path, img), preset=TINY, method="ours", backbone=backbone,
             proxy_loader=standin_loader(32), progress=False)
     # the local scan gridded the floats (`polish_floats`, 3 values each, on top of the counts) and
     # Stage III moved filters only
     polish = r.stages["polish"]
-    assert polish["steps"] == len(Problem(g, img, TINY, backbone).evaluator.parameters().refs_g)
-    assert r.stages["stage3"]["nan_steps"] == []
+    assert polish.steps == len(Problem(g, img, TINY, backbone).evaluator.parameters().refs_g)
+    assert r.stages["stage3"].nan_steps == []
 
 
 def tmp_target(tmp_path, img: torch.Tensor):
@@ -129,7 +128,8 @@ def tmp_target(tmp_path, img: torch.Tensor):
 
 def test_method_lists_agree():
     from diffproxy.cli import build_parser
-    assert PROXY_METHODS < set(METHODS) and {"ours", "ours_paper", "exact", "match"} <= set(METHODS)
+    needs_proxies = {name for name, m in METHODS.items() if m.needs_proxies}
+    assert needs_proxies == {"ours", "ours_paper", "ours_polish"} and {"exact", "match", "cmaes", "grid"} <= set(METHODS)
     parser = build_parser()
     for command in ("optimize", "demo"):
         sub = parser._subparsers._group_actions[0].choices[command]
