@@ -19,10 +19,12 @@ recovered exactly. `cmaes` gets the wall time `ours` took on the same target (in
 `--ours-time-from` outputs of an earlier one). Besides the optimiser's methods (`ours`, `ours_paper`,
 `ours_polish`, `exact`, `match`, `cmaes`, `grid`), `ours_joint` is ours_polish without the polish's
 one-at-a-time scans and `ours_ints` its first polish (each count alone, from Stage II's result only);
-`ours_single` and `exact_single` are ours and exact with that one count scan (each count alone, from
-one start) instead of the joint and one-at-a-time scans from two starts; `ours_res32`,
-`ours_polish_res32` and `exact_res32` score their polish at 32² (a quarter of the pixels, for a loaded machine), and
-`exact_res32_style` runs its Stage III on the style loss.
+`ours_single` and `exact_single` are ours and exact with one wide count scan (each count alone, from
+one start) instead of the joint and one-at-a-time scans from two starts; `ours_polish_res32` scores
+its polish at 32² (a quarter of the pixels, for a loaded machine); `ours_global` is the hybrid with
+its Stage III on Stage II's objective, `ours_filters3` with its Stage III moving the filters only
+(θ_g's rate 0). (The hybrid's own polish scores its wide scans at `hybrid_scan_res`, 32² in every
+preset, so the earlier `*_res32` variants of ours and exact are its default now.)
 `--resume` continues each run from the stages its folder already holds (a stage's result does not
 depend on the later stages' settings); a resumed record's seconds are the sum of its stages'. `--photos` adds the CC0
 scikit-image brick, gravel and grass photos as targets (for red_brick, paving_stones and flagstones).
@@ -56,14 +58,11 @@ PHOTOS = {"brick": "red_brick", "gravel": "paving_stones", "grass": "flagstones"
 # Benchmark names for a method run with preset changes.
 VARIANTS = {"ours_joint": ("ours_polish", {"polish_joint": (1024,)}),
             "ours_ints": ("ours_polish", {"polish_floats": 0, "polish_joint": (1,), "polish_restart": False}),
-            "ours_single": ("ours", {"polish_joint": (1,), "polish_restart": False}),
-            "exact_single": ("exact", {"polish_joint": (1,), "polish_restart": False}),
-            "ours_res32": ("ours", {"polish_res": 32}),
-            "exact_res32": ("exact", {"polish_res": 32}),
+            "ours_single": ("ours", {"hybrid_joint": (1,), "polish_restart": False}),
+            "exact_single": ("exact", {"hybrid_joint": (1,), "polish_restart": False}),
             "ours_polish_res32": ("ours_polish", {"polish_res": 32}),
-            "exact_res32_style": ("exact", {"polish_res": 32, "exact_loss": "style"}),
-            "ours_style": ("ours", {"exact_loss": "style"}),
-            "ours_global": ("ours", {"exact_loss": "global"})}
+            "ours_global": ("ours", {"exact_loss": "global"}),
+            "ours_filters3": ("ours", {"lr_exact": 0.0})}
 GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
           "flagstones")
 

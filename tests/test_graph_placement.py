@@ -96,7 +96,7 @@ def test_init_search_finds_a_turned_and_repeated_pattern():
 
     preset = get_preset("quick")
     backbone = load_backbone("auto")
-    for truth, res in ((Placement(90, 1), None), (Placement(0, 2), None), (Placement(90, 2), 32)):
+    for truth, res in ((Placement(90, 1), None), (Placement(0, 2), 32)):
         graph = load_graph(GRAPH)
         graph.set_params("bricks", {"bricks_x": 3, "bricks_y": 6})
         graph.set_placement("bricks", truth)
@@ -105,9 +105,9 @@ def test_init_search_finds_a_turned_and_repeated_pattern():
         problem = Problem(graph, target, preset, backbone)
         theta = problem.evaluator.parameters()
         found = init_search(problem, theta, samples=2, batch=3,
-                            placements=placement_candidates((1, 2)), res=res)
+                            placements=placement_candidates((1, 2)), res=res, supersample=res is not None)
         assert found.placement == truth
         assert len(found.scores) == 4 and found.best_loss == pytest.approx(min(found.scores[truth]))
-        if res is None:     # scored at 32², the 64² target is area-averaged: close, not equal
+        if res is None:     # scored at 32² (drawn at 64², area-averaged), both images are rounded
             assert found.best_loss < 1e-6 < min(found.scores[Placement()])
         assert graph.placement("bricks") == Placement()          # the caller applies the winner

@@ -21,7 +21,7 @@ from graph_standins import standin_loader
 TINY = dataclasses.replace(get_preset("fast"), res=32, scales=(32,), stage1_steps=3, stage2_steps=4,
                            stage3_steps=3, init_samples=6, init_batch=4, checkpoint_every=2, polish_sweeps=1,
                            polish_floats=3, polish_joint=(64, 1), hybrid_joint=(64, 1), hybrid_floats=3,
-                           hybrid_local_radius=1, hybrid_local_sweeps=1)
+                           hybrid_scan_sweeps=1, hybrid_local_radius=1, hybrid_local_sweeps=1)
 
 
 @pytest.fixture(scope="module")

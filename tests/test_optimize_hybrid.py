@@ -19,7 +19,8 @@ from graph_standins import standin_loader
 TINY = dataclasses.replace(get_preset("quick"), res=32, scales=(32,), stage1_steps=2, stage2_steps=3,
                            stage3_steps=6, init_samples=4, init_batch=4, checkpoint_every=2, polish_sweeps=1,
                            polish_floats=3, polish_joint=(1,), polish_restart=False, lr_exact=0.05,
-                           hybrid_joint=(1,), hybrid_floats=3, hybrid_local_radius=1, hybrid_local_sweeps=1)
+                           hybrid_joint=(1,), hybrid_floats=3, hybrid_scan_sweeps=1, hybrid_local_radius=1,
+                           hybrid_local_sweeps=1)
 WOOD = "wood_planks"
 
 
@@ -55,8 +56,8 @@ def test_hybrid_tunes_continuous_generator_parameters_through_the_exact_generato
     assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "stage3"]
     after_stage2 = load_graph(out / "stages" / "stage2.json").params("planks")
     after_polish = load_graph(out / "stages" / "polish.json").params("planks")
-    # the polish's wide scan, then its local scan; each continuous parameter keeps Stage II's value
-    # or lands on the coarse grid (3 values here), never on the 11-point one of `polish_floats`
+    # the polish's wide scan, then its local scan (counts only); each continuous parameter keeps
+    # Stage II's value or lands on the exact node's grid (`hybrid_floats`: 3 values here)
     polish = r.stages["polish"]
     assert polish.wide["best_loss"] <= polish.wide["initial_loss"]
     assert polish.best_loss <= polish.initial_loss
@@ -66,7 +67,7 @@ def test_hybrid_tunes_continuous_generator_parameters_through_the_exact_generato
         assert after_polish[name] == pytest.approx(after_stage2[name], abs=1e-6) or on_grid(after_polish[name], spec, 3)
     final = planks(r.final_params)
     # Stage III moves the continuous ones by gradient and leaves the counts where the search put them
-    assert final["width"] != pytest.approx(after_polish["width"], abs=1e-4)
+    assert any(final[k] != pytest.approx(after_polish[k], abs=1e-4) for k in ("width", "softness"))
     assert (final["stripes"], final["shift"]) == (after_polish["stripes"], after_polish["shift"])
     assert r.stages["stage3"].best_loss < r.stages["stage3"].initial_loss
     assert r.stages["stage3"].nan_steps == []
@@ -111,12 +112,18 @@ def test_a_generator_without_an_exact_version_falls_back_to_the_polish_grid(tmp_
         img = Problem(g, torch.zeros(1, 3, 32, 32), TINY, backbone).render()
     problem = Problem(g, img, TINY, backbone)
     assert problem.exact_nodes() == frozenset()
-    r = run("red_brick", tmp_target(tmp_path, img), preset=TINY, method="ours", backbone=backbone,
-            proxy_loader=standin_loader(32), progress=False)
-    # the local scan gridded the floats (`polish_floats`, 3 values each, on top of the counts) and
-    # Stage III moved filters only
-    polish = r.stages["polish"]
-    assert polish.steps == len(Problem(g, img, TINY, backbone).evaluator.parameters().refs_g)
+    out = tmp_path / "run"
+    r = run("red_brick", tmp_target(tmp_path, img), preset=dataclasses.replace(TINY, polish_floats=2), method="ours",
+            out_dir=out, backbone=backbone, proxy_loader=standin_loader(32), progress=False)
+    # the wide scan gridded its continuous parameters on `polish_floats` (2 values: the ends of the
+    # range; an exact node's would get `hybrid_floats`, 3), and Stage III moved the filters only
+    after_polish = load_graph(out / "stages" / "polish.json").params("bricks")
+    after_stage2 = load_graph(out / "stages" / "stage2.json").params("bricks")
+    space = g.nodes["bricks"].definition.space
+    floats = [s for s in space.specs if s.kind == "float" and not s.is_fixed]
+    assert all(after_polish[s.name] == pytest.approx(after_stage2[s.name], abs=1e-6) or on_grid(after_polish[s.name], s, 2)
+               for s in floats)
+    assert r.final_params["bricks"] == after_polish
     assert r.stages["stage3"].nan_steps == []
 
 

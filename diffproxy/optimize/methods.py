@@ -167,14 +167,13 @@ def _hybrid_polish(ctx: RunContext) -> PlannedStage:
         _keep_lowest(problem, [problem.graph.copy(), *starts])
         theta = problem.evaluator.parameters()
         theta.project_()
-        local = _coordinate_descent(problem, theta, p.hybrid_local_radius, p.polish_floats, p.hybrid_local_sweeps,
-                                    local_joint, ctx.progress, node_floats=floats)
+        local = _coordinate_descent(problem, theta, p.hybrid_local_radius, 0, p.hybrid_local_sweeps, local_joint,
+                                    ctx.progress)
         return dataclasses.replace(local, seconds=wide.seconds + local.seconds, wide=wide.without_history())
 
     units = ((1 + p.polish_restart) * sum(_scan_renders(problem, None, p.polish_floats, p.hybrid_scan_sweeps, joint,
                                                         floats) for joint in p.hybrid_joint)
-             + _scan_renders(problem, p.hybrid_local_radius, p.polish_floats, p.hybrid_local_sweeps, local_joint,
-                             floats)) if on else 0
+             + _scan_renders(problem, p.hybrid_local_radius, 0, p.hybrid_local_sweeps, local_joint)) if on else 0
     return PlannedStage("polish", units, polish)
 
 

@@ -26,8 +26,7 @@ class OptimizePreset:
     init_batch: int
     lr_filters: float = 0.002       # Stages I and III
     lr_global: float = 0.02         # Stage II, halved every `halve_every` steps
-    lr_exact: float = 0.01          # the hybrid's Stage III: continuous θ_g through the exact generators,
-    exact_loss: Literal["global", "style"] = "global"  # on Stage II's objective or on Stage III's style loss
+    lr_exact: float = 0.01          # the hybrid's Stage III: continuous θ_g through the exact generators
     halve_every: int = 200
     style_weight: float = 0.05      # Stage II: feature + α·style
     colour_weight: float = 0.0      # every stage: + γ·colour (Lab mean and std distance, losses.py)
@@ -49,26 +48,29 @@ class OptimizePreset:
     # cost a sixth of a 64² proxy one here) …
     hybrid_search_res: int | None = 32
     hybrid_scan_res: int | None = 32  # … its polish's wide scans score at this resolution, whole-range
-    hybrid_joint: tuple[int, ...] = (1024,)  # counts jointly up to each limit (one scan per limit),
-    hybrid_floats: int = 5            # a coarse grid on an exact node's continuous parameters,
-    hybrid_scan_sweeps: int = 1       # in this many sweeps; then a local scan at the preset's resolution:
-    hybrid_local_radius: int = 2      # counts within ± this, jointly, and the same grids,
+    hybrid_joint: tuple[int, ...] = (1024, 1)  # counts jointly up to each limit (one scan per limit),
+    hybrid_floats: int = 11           # a grid on an exact node's continuous parameters,
+    hybrid_scan_sweeps: int = 3       # in at most this many sweeps; then a local scan at the preset's
+    hybrid_local_radius: int = 2      # resolution: counts within ± this, jointly, no grid,
     hybrid_local_sweeps: int = 2      # up to this many sweeps
+    exact_loss: Literal["global", "style"] = "style"  # the hybrid's Stage III: Stage II's objective or the style loss
 
     def to_json(self) -> dict:
         return asdict(self)
 
 
 PRESETS = {
-    # Paper: the published schedule; the polish (ours) scores its hundreds of renders at 128².
+    # Paper: the published schedule; the polishes score their hundreds of renders at 128².
     "paper": OptimizePreset("paper", res=256, scales=(256, 128, 64), stage1_steps=300, stage2_steps=1000,
-                            stage3_steps=300, init_samples=500, init_batch=25, polish_res=128),
-    # Fast: 128² and one fewer scale, 4–6× fewer steps and a 5× smaller init search, the polish
-    # scored at 64². Trades the finest detail and some robustness against local minima for minutes
+                            stage3_steps=300, init_samples=500, init_batch=25, polish_res=128,
+                            hybrid_search_res=128, hybrid_scan_res=128),
+    # Fast: 128² and one fewer scale, 4–6× fewer steps and a 5× smaller init search, the polishes
+    # and the hybrid's init search scored at 64². Trades the finest detail and some robustness against local minima for minutes
     # on 2 CPU cores.
     "fast": OptimizePreset("fast", res=128, scales=(128, 64), stage1_steps=40, stage2_steps=150,
                            stage3_steps=40, init_samples=100, init_batch=25, halve_every=50,
-                           checkpoint_every=10, cmaes_seconds=60.0, grid_sweeps=2, grid_values=11, polish_res=64),
+                           checkpoint_every=10, cmaes_seconds=60.0, grid_sweeps=2, grid_values=11, polish_res=64,
+                           hybrid_search_res=64, hybrid_scan_res=64),
     # Quick: the CPU proxies' own resolution (64²) at one scale, for benchmarks over many targets;
     # about 5× cheaper per step than fast, at the price of everything finer than 64² pixels. Stage III
     # runs until its style loss has levelled off (about 130 steps at lr 0.002 on the recovery targets).
