@@ -28,7 +28,8 @@ import torch
 
 from diffproxy import generators
 from diffproxy.images import grid, load_image, save_png
-from diffproxy.maskfit import METHODS, fit_mask, load_mask, mask_target, time_to_reach
+from diffproxy.maskfit import METHODS, fit_mask, load_mask, mask_target
+from diffproxy.search import time_to_reach
 from diffproxy.perceptual import PerceptualLoss, load_backbone
 from diffproxy.proxy.evaluate import HELD_OUT_SEED
 

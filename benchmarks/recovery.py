@@ -34,6 +34,7 @@ import argparse
 import csv
 import dataclasses
 import json
+import math
 import sys
 import time
 import warnings
@@ -49,6 +50,7 @@ from diffproxy.judge import ints_exact
 from diffproxy.optimize import get_preset, run
 from diffproxy.optimize.target import Target, load_target
 from diffproxy.photolike import sample_prior
+from diffproxy.search import time_to_reach
 from diffproxy.perceptual import load_backbone
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -132,6 +134,10 @@ def _history(root: Path, record: dict, stages: tuple[str, ...]) -> list[dict]:
         return [h for h in csv.DictReader(f) if h["stage"] in stages]
 
 
+def _never_as_none(seconds: float) -> float | None:
+    return None if math.isinf(seconds) else seconds
+
+
 def cmaes_time_ratio(root: Path, records: list[dict]) -> list[dict]:
     """Per target, both ways round, on the Stage II objective (feature + α·style, real generators):
 
@@ -153,14 +159,14 @@ def cmaes_time_ratio(root: Path, records: list[dict]) -> list[dict]:
         goal = rs["ours"]["feature"] + alpha * rs["ours"]["style"]
         history = [{"seconds": float(h["seconds"]), "total": float(h["total"])}
                    for h in _history(root, rs["cmaes"], ("cmaes",))]
-        reached = next((h["seconds"] for h in history if h["total"] <= goal), None)
+        reached = _never_as_none(time_to_reach(history, goal, value="total"))
         cmaes_final = history[-1]["total"] if history else None
-        ours_real = [(float(h["seconds"]), float(h["total"]) if h["stage"] == "polish"
-                      else float(h["feature"]) + alpha * float(h["style"]))
+        ours_real = [{"seconds": float(h["seconds"]), "total": float(h["total"]) if h["stage"] == "polish"
+                      else float(h["feature"]) + alpha * float(h["style"])}
                      for h in _history(root, rs["ours"], ("polish", "stage3") if preset.polish_res in (None, preset.res)
                                        else ("stage3",))]
-        ours_real.append((rs["ours"]["seconds"], goal))
-        ours_reached = (next((t for t, v in ours_real if v <= cmaes_final), None)
+        ours_real.append({"seconds": rs["ours"]["seconds"], "total": goal})
+        ours_reached = (_never_as_none(time_to_reach(ours_real, cmaes_final, value="total"))
                         if cmaes_final is not None else None)
         out.append({"graph": graph, "target": target, "ours_seconds": rs["ours"]["seconds"],
                     "cmaes_budget": rs["cmaes"]["seconds"], "ours_total": goal, "cmaes_total": cmaes_final,

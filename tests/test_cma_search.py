@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from diffproxy.cma_search import ResumableCMA
+from diffproxy.search import ResumableCMA
 from diffproxy.errors import CheckpointError
 
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from diffproxy.coordinate_descent import coordinate_descent, joint_blocks, spec_values
+from diffproxy.search import coordinate_descent, joint_blocks, spec_values
 from diffproxy.params import ParamSpec
 
 COUNT = ParamSpec("count", "int", low=1, high=64, default=4, artist_low=2, artist_high=6)

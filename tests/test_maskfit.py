@@ -14,7 +14,8 @@ from PIL import Image
 
 from diffproxy.cli import main
 from diffproxy.errors import CheckpointError, DiffproxyError, ImageError, ParamError
-from diffproxy.maskfit import MaskLoss, ProxyOptions, coverage_error, fit_mask, load_mask, mask_target, time_to_reach
+from diffproxy.maskfit import MaskLoss, ProxyOptions, coverage_error, fit_mask, load_mask, mask_target
+from diffproxy.search import time_to_reach
 from diffproxy.maskfit.methods import _adam
 from diffproxy.maskfit.problem import MaskProblem, OutOfTime
 from diffproxy.proxy.evaluate import evaluate_proxy, mask_iou
@@ -285,7 +286,7 @@ def test_killed_fit_resumes_from_its_last_checkpoint(tmp_path, target, perceptua
 
 def test_cmaes_state_off_the_bounds_resumes(tmp_path, target, perceptual, monkeypatch, ticking_clock):
     """The saved strategy's mean lies outside [0, 1] (its own coordinates): resuming must accept it."""
-    from diffproxy.cma_search import ResumableCMA
+    from diffproxy.search import ResumableCMA
 
     out = tmp_path / "fit"
     with pytest.raises(KeyboardInterrupt):

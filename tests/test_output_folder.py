@@ -12,7 +12,7 @@ from diffproxy import output_folder
 from diffproxy.cli import main
 from diffproxy.errors import DiffproxyError
 from diffproxy.images import atomic_write_bytes, ensure_writable_dir
-from diffproxy.optimize.rundir import RunDir
+from diffproxy.search import RunDir
 from diffproxy.output_folder import LOCK, MANIFEST, OutputFolderError, open_folder
 
 GRAPH = "red_brick"

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..generators.hashing import hash_u64
+from ..hashing import hash_u64
 from ..params import ParamSpace, Params
 
 

@@ -15,7 +15,7 @@ import torch
 from torch import Tensor
 
 from ..errors import ParamError
-from ..generators.hashing import hash_uniform
+from ..hashing import hash_uniform
 from ..params import ParamSpace
 from .registry import FilterDef, choice_param, float_param, int_param, register, seed_param
 from .tensors import Scalar, source_like

@@ -39,7 +39,7 @@ import torch
 from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
-from .hashing import hash_uniform, random_factor
+from ..hashing import hash_uniform, random_factor
 from .shapes import array_module, lower_bound
 
 #: Arc radius in group units: a quarter circle whose chord is one column (½) wide.

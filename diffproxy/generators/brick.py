@@ -17,7 +17,7 @@ import torch
 from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
-from .hashing import hash_uniform
+from ..hashing import hash_uniform
 from .shapes import array_module, as_float, lower_bound, ramp_integral
 
 SALT_LUMINANCE = 1

@@ -29,7 +29,7 @@ import torch
 from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
-from .hashing import hash_uniform
+from ..hashing import hash_uniform
 from .shapes import array_module, lower_bound
 from .torch_params import ParamGroup
 

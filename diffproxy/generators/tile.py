@@ -20,7 +20,7 @@ import torch
 from ..params import ParamSpace, ParamSpec, Params
 from . import register, shapes
 from .base import Generator
-from .hashing import hash_uniform, random_factor
+from ..hashing import hash_uniform, random_factor
 from .shapes import array_module, lower_bound
 
 #: Salts of the per-tile random attributes (one independent uniform per attribute and tile).

@@ -9,9 +9,9 @@
 
 from .loss import MaskLoss, coverage_error
 from .methods import METHODS, ProxyOptions
-from .problem import MaskProblem, OutOfTime, time_to_reach
+from .problem import MaskProblem, OutOfTime
 from .run import DEFAULT_BUDGET, FitResult, fit_mask
 from .target import MaskTarget, load_mask, mask_target
 
 __all__ = ["DEFAULT_BUDGET", "FitResult", "METHODS", "MaskLoss", "MaskProblem", "MaskTarget", "OutOfTime",
-           "ProxyOptions", "coverage_error", "fit_mask", "load_mask", "mask_target", "time_to_reach"]
+           "ProxyOptions", "coverage_error", "fit_mask", "load_mask", "mask_target"]

@@ -26,8 +26,7 @@ import torch._dynamo  # noqa: F401  (torch.optim loads it on first use, seconds 
 from scipy.optimize import minimize
 from torch import nn
 
-from ..cma_search import ResumableCMA
-from ..coordinate_descent import coordinate_descent
+from ..search import ResumableCMA, coordinate_descent
 from ..generators.pptbf import STEPWISE
 from .loss import MaskLoss
 from .problem import MaskProblem, OutOfTime

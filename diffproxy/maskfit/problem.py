@@ -10,7 +10,6 @@ and a θ whose rounded parameters were already scored in this session is answere
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -20,7 +19,7 @@ import torch
 from tqdm import tqdm
 
 from ..generators.base import Generator
-from ..optimize.rundir import RunDir
+from ..search import RunDir
 from ..params import Params
 from .loss import MaskLoss
 from .target import MaskTarget
@@ -203,7 +202,3 @@ class MaskProblem:
     def close(self) -> None:
         self._bar.close()
 
-
-def time_to_reach(history: list[dict[str, Any]], loss: float) -> float:
-    """Seconds until a fit's best real loss first reached `loss` (inf if it never did)."""
-    return next((r["seconds"] for r in history if r["kind"] == "real" and r["best"] <= loss), math.inf)

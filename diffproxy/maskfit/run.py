@@ -22,7 +22,7 @@ from torch import nn
 from .. import generators
 from ..errors import CheckpointError, ParamError
 from ..generators.base import Generator
-from ..optimize.rundir import RunDir
+from ..search import RunDir
 from ..output_folder import check_folder_path
 from ..params import Params
 from ..validation import check_device, check_seed, check_time_budget

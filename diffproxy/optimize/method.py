@@ -13,7 +13,8 @@ from typing import TYPE_CHECKING, Callable, NamedTuple
 if TYPE_CHECKING:
     from ..progress import RunProgress
     from .problem import Problem
-    from .rundir import RunDir
+    from ..graph import Graph
+    from ..search import RunDir
     from .summary import StageSummary
 
 
@@ -27,6 +28,12 @@ class RunContext:
     progress: RunProgress
     seed: int
     time_budget: float | None = None
+
+    def stage_graph(self, stage: str) -> Graph:
+        """The graph as the finished `stage` left it (from the run folder)."""
+        from ..graph import graph_from_json
+
+        return graph_from_json(self.run.stage_document(stage), source=str(self.run.stage_path(stage)))
 
 
 class PlannedStage(NamedTuple):

@@ -38,12 +38,11 @@ from typing import Callable
 import numpy as np
 import torch
 
-from ..cma_search import ResumableCMA
-from ..coordinate_descent import coordinate_descent, joint_blocks, spec_values
 from ..graph import Graph, GraphParameters
 from ..graph.model import GeneratorMode
 from ..graph.placement import placement_candidates
 from ..progress import SILENT, RunProgress
+from ..search import ResumableCMA, coordinate_descent, joint_blocks, spec_values
 from .adam_stage import AdamStage
 from .init_search import init_search
 from .method import Method, Plan, PlannedStage, RunContext
@@ -99,7 +98,7 @@ def _polish(ctx: RunContext, no_grid: frozenset[str] = frozenset()) -> PlannedSt
     def polish() -> StageSummary:
         if not on:
             return StageSummary(stopped="off in this preset")
-        starts = [problem.graph.copy()] + ([ctx.run.stage_graph("stage1")] if p.polish_restart else [])
+        starts = [problem.graph.copy()] + ([ctx.stage_graph("stage1")] if p.polish_restart else [])
         return _best_of(problem, [(start, functools.partial(
             _coordinate_descent, problem, radius=p.polish_radius, floats=p.polish_floats, sweeps=p.polish_sweeps,
             joint_limit=joint, progress=ctx.progress, res=p.polish_res, no_grid=no_grid))

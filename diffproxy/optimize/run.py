@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import shutil
 import tempfile
 import time
@@ -18,13 +20,13 @@ from ..perceptual import Backbone, load_backbone
 from ..output_folder import check_folder_path
 from ..progress import RunProgress
 from ..render import NormalConvention
+from ..search import RunDir
 from ..validation import check_device, check_seed, check_time_budget
 from .method import RunContext
 from .methods import METHODS
 from .outputs import write_outputs
 from .presets import OptimizePreset, get_preset
 from .problem import Problem
-from .rundir import RunDir, run_key
 from .summary import StageSummary
 from .target import Target, load_target
 
@@ -53,6 +55,16 @@ class OptimizeResult:
         summary = {k: v for k, v in self.__dict__.items() if k not in ("graph", "out_dir")}
         summary["stages"] = {k: s.without_history() for k, s in self.stages.items()}
         return summary
+
+
+def run_key(graph: Graph, target: Target, method: str, preset: str, seed: int) -> dict[str, Any]:
+    """What identifies a run: the graph's content, the target's content (SHA-256 of its file or map
+    files), the method, preset and seed. The target's path is not part of it: a moved target resumes,
+    a changed one does not."""
+    digest = hashlib.sha256(json.dumps(graph.to_json(), sort_keys=True).encode()).hexdigest()[:16]
+    content = target.sha256 or hashlib.sha256(target.image.cpu().numpy().tobytes()).hexdigest()
+    return {"graph": digest, "target": content, "method": method, "preset": preset, "seed": seed}
+
 
 
 def _params(graph: Graph) -> dict[str, dict[str, Any]]:
@@ -103,7 +115,8 @@ def _run(graph: Graph, target: Target, preset: OptimizePreset, method: str, rund
     initial_graph = graph.copy()
     problem = Problem(graph, target.image, preset, backbone, device, proxy_loader)
     bar = RunProgress(enabled=progress, desc=method)
-    stages = METHODS[method].plan(RunContext(problem, rundir, bar, seed, time_budget))
+    ctx = RunContext(problem, rundir, bar, seed, time_budget)
+    stages = METHODS[method].plan(ctx)
     if METHODS[method].needs_proxies:
         _check_proxies(problem)
     bar.plan([(s.name, s.units) for s in stages], done=[s.name for s in stages if rundir.done(s.name) is not None])
@@ -121,7 +134,7 @@ def _run(graph: Graph, target: Target, preset: OptimizePreset, method: str, rund
             done = rundir.done(name)
             if done is not None:
                 summaries[name] = StageSummary.from_json(done)
-                restored = rundir.stage_graph(name)
+                restored = ctx.stage_graph(name)
                 for nid in graph.order:
                     graph.set_params(nid, restored.params(nid))
                 for nid in graph.generator_nodes():
@@ -132,7 +145,7 @@ def _run(graph: Graph, target: Target, preset: OptimizePreset, method: str, rund
             bar.end(name)
             with torch.no_grad():
                 renders[name] = problem.render(res=preset.res).cpu()
-            rundir.complete(name, graph, summaries[name].to_json())
+            rundir.complete(name, summaries[name].to_json(), graph.to_json())
     except KeyboardInterrupt:
         status = "interrupted"
     finally:

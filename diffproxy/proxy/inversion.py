@@ -25,7 +25,7 @@ import torch
 from torch import Tensor, nn
 
 from .. import generators
-from ..coordinate_descent import coordinate_descent
+from ..search import coordinate_descent
 from .evaluate import HELD_OUT_SEED, held_out_set
 
 RESTART_SEED = 2 ** 41 + 3  # also disjoint from training seeds, and from the held-out targets

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..hashing import hash_uniform
+from ...hashing import hash_uniform
 from .lattice import axis_periods, integer_lattice
 from .scalars import Scalar, linear_in, plain
 from .tilings import BlockGrid, TilingContext, TilingType

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import torch
 
-from ..hashing import hash_uniform
+from ...hashing import hash_uniform
 from .scalars import Scalar, constant_in, plain, shortcut
 
 SALT_NOISE = 501

@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from ...errors import ParamError
-from ..hashing import hash_uniform
+from ...hashing import hash_uniform
 
 MAX_CELLS = 4096
 SALT_OFFSET = 601

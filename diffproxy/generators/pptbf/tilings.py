@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from ..hashing import hash_uniform
+from ...hashing import hash_uniform
 from .lattice import reduce_anchor
 
 SALT_COLUMN = 101

@@ -13,7 +13,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .params import ParamSpec
+from ..params import ParamSpec
 
 Candidates = Callable[[int, float], np.ndarray]   # (column, current value) → values to try there
 Score = Callable[[np.ndarray], np.ndarray]         # candidates [C, P] → losses [C] (lower is better)

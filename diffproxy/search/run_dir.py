@@ -1,4 +1,5 @@
-"""The run folder: what run it holds, which stages are done, and the graph after each stage.
+"""The run folder of a resumable search: what run it holds, which stages are done, and each finished
+stage's document (the optimiser's: the graph as the stage left it).
 
 A folder holding another run is refused unless the caller resumes the same run or forces a fresh
 start (which removes only the files diffproxy wrote there); completed stages are skipped on resume
@@ -7,29 +8,15 @@ and the stage in progress continues from its checkpoint.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from ..errors import DiffproxyError
-from ..graph import Graph, graph_from_json, save_graph
 from ..images import atomic_write_bytes, ensure_writable_dir
 from ..output_folder import open_folder
 
-if TYPE_CHECKING:
-    from .target import Target
-
 STATE_FILE = "run.json"
-
-
-def run_key(graph: Graph, target: Target, method: str, preset: str, seed: int) -> dict[str, Any]:
-    """What identifies a run: the graph's content, the target's content (SHA-256 of its file or map
-    files), the method, preset and seed. The target's path is not part of it: a moved target resumes,
-    a changed one does not."""
-    digest = hashlib.sha256(json.dumps(graph.to_json(), sort_keys=True).encode()).hexdigest()[:16]
-    content = target.sha256 or hashlib.sha256(target.image.cpu().numpy().tobytes()).hexdigest()
-    return {"graph": digest, "target": content, "method": method, "preset": preset, "seed": seed}
 
 
 class RunDir:
@@ -107,18 +94,23 @@ class RunDir:
         """The saved summary of a completed stage, or None."""
         return next((s for s in self.state["completed"] if s["stage"] == stage), None)
 
-    def complete(self, stage: str, graph: Graph, summary: dict[str, Any]) -> None:
-        """Record a finished stage with the graph as it left it (atomically)."""
-        save_graph(graph, ensure_writable_dir(self.path / "stages") / f"{stage}.json")
+    def complete(self, stage: str, summary: dict[str, Any], document: dict[str, Any]) -> None:
+        """Record a finished stage with its summary and the document it left (`stage_path`), atomically."""
+        text = json.dumps(document, indent=2, ensure_ascii=False) + "\n"
+        ensure_writable_dir(self.path / "stages")
+        atomic_write_bytes(self.stage_path(stage), text.encode("utf-8"))
         self.state["completed"].append({"stage": stage, **summary})
         self._write_state()
         ckpt = self.path / "checkpoints" / f"{stage}.safetensors"
         if ckpt.exists():
             ckpt.unlink()
 
-    def stage_graph(self, stage: str) -> Graph:
-        path = self.path / "stages" / f"{stage}.json"
-        return graph_from_json(json.loads(path.read_text()), source=str(path))
+    def stage_path(self, stage: str) -> Path:
+        """Where a finished stage's document is kept."""
+        return self.path / "stages" / f"{stage}.json"
+
+    def stage_document(self, stage: str) -> Any:
+        return json.loads(self.stage_path(stage).read_text())
 
     def set(self, **fields: Any) -> None:
         self.state.update(fields)

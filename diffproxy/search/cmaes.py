@@ -15,7 +15,7 @@ from typing import Any, Callable, Sequence
 import cma
 import numpy as np
 
-from .errors import CheckpointError
+from ..errors import CheckpointError
 
 SIGMA0 = 0.25   # initial step size in normalised units
 
