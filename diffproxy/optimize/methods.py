@@ -39,12 +39,11 @@ from typing import Callable, Mapping
 import numpy as np
 import torch
 
-from ..cma_search import ResumableCMA
-from ..coordinate_descent import coordinate_descent, joint_blocks, spec_values
 from ..graph import Graph, GraphParameters
 from ..graph.model import GeneratorMode
 from ..graph.placement import placement_candidates
 from ..progress import SILENT, RunProgress
+from ..search import ResumableCMA, coordinate_descent, joint_blocks, spec_values
 from .adam_stage import AdamStage
 from .init_search import init_search
 from .method import Method, Plan, PlannedStage, RunContext
@@ -126,7 +125,7 @@ def _polish(ctx: RunContext) -> PlannedStage:
 
 def _polish_starts(ctx: RunContext) -> list[Graph]:
     """The polish's start graphs: the current one, and Stage I's state if the preset restarts."""
-    return [ctx.problem.graph.copy()] + ([ctx.run.stage_graph("stage1")] if ctx.problem.preset.polish_restart else [])
+    return [ctx.problem.graph.copy()] + ([ctx.stage_graph("stage1")] if ctx.problem.preset.polish_restart else [])
 
 
 def _hybrid_polish(ctx: RunContext) -> PlannedStage:
