@@ -97,7 +97,8 @@ def _search_units(p: OptimizePreset) -> int:
 def _hybrid_init_search(ctx: RunContext) -> PlannedStage:
     """The hybrid's init search: the real generators (exact, and cheaper than the proxies: per
     sample a sixth of a 64² proxy render's time here), drawn at the preset's resolution and scored
-    at `hybrid_search_res`."""
+    at `hybrid_search_res`. Measured risk: on red_brick's first recovery target this chose the
+    pattern repeated twice where the proxies' search at 64² kept it once (docs/RESULTS.md)."""
     p = ctx.problem.preset
     return PlannedStage("init_search", _search_units(p),
                         lambda: _search(ctx, "real", p.hybrid_search_res, supersample=True))
