@@ -12,10 +12,10 @@ from PIL import Image
 from diffproxy.errors import DiffproxyError, ImageError
 from diffproxy.graph import load_graph
 from diffproxy.optimize import get_preset, run
-from diffproxy.optimize.stage import run_stage
 from diffproxy.optimize.summary import StageSummary
 from diffproxy.optimize.target import load_target
 from diffproxy.perceptual import load_backbone
+from diffproxy.search import run_adam
 from graph_standins import standin_loader
 
 TINY = dataclasses.replace(get_preset("fast"), res=32, scales=(32,), stage1_steps=3, stage2_steps=4,
@@ -177,7 +177,7 @@ def _quadratic():
 
 def test_stage_resume_matches_uninterrupted_run(tmp_path):
     x, loss, proj = _quadratic()
-    run_stage("s", [x], loss, proj, steps=10, lr=0.05)
+    run_adam("s", [x], loss, proj, steps=10, lr=0.05)
     y, loss_y, proj_y = _quadratic()
     ckpt = tmp_path / "c.safetensors"
     calls = {"n": 0}
@@ -189,10 +189,10 @@ def test_stage_resume_matches_uninterrupted_run(tmp_path):
         return loss_y()
 
     with pytest.raises(KeyboardInterrupt):
-        run_stage("s", [y], interrupting, proj_y, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2)
+        run_adam("s", [y], interrupting, proj_y, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2)
     assert ckpt.exists()
     z, loss_z, proj_z = _quadratic()
-    run_stage("s", [z], loss_z, proj_z, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2)
+    run_adam("s", [z], loss_z, proj_z, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2)
     torch.testing.assert_close(z, x)
 
 
@@ -205,7 +205,7 @@ def test_nan_stops_the_stage_and_keeps_the_best(tmp_path):
         out = loss()
         return {"total": out["total"] * (math.nan if calls["n"] > 4 else 1.0)}
 
-    r = run_stage("s", [x], flaky, proj, steps=20, lr=0.05)
+    r = run_adam("s", [x], flaky, proj, steps=20, lr=0.05)
     assert r.stopped == "nan" and math.isfinite(r.best_loss)
     assert torch.isfinite(x).all()
 
@@ -222,11 +222,11 @@ def test_a_nan_gradient_step_is_skipped_reported_and_never_reaches_adam():
             out = out + _nan_grad(x)
         return {"total": out}
 
-    r = run_stage("s", [x], poisoned, proj, steps=12, lr=0.05)
+    r = run_adam("s", [x], poisoned, proj, steps=12, lr=0.05)
     assert r.skipped == [2] and r.stopped == "" and r.steps_run == 12
     assert torch.isfinite(x).all()
     # the skipped step changed nothing: the run is the clean one, one step behind
-    run_stage("s", [clean], loss_clean, proj_clean, steps=11, lr=0.05)
+    run_adam("s", [clean], loss_clean, proj_clean, steps=11, lr=0.05)
     torch.testing.assert_close(x, clean)
 
 
@@ -254,7 +254,7 @@ def test_stage_summaries_round_trip_through_the_run_folder_json():
 def test_stage_takes_one_learning_rate_per_leaf():
     a = torch.tensor([0.9], requires_grad=True)
     b = torch.tensor([0.9], requires_grad=True)
-    run_stage("s", [a, b], lambda: {"total": (a - 0.2).square().sum() + (b - 0.2).square().sum()},
+    run_adam("s", [a, b], lambda: {"total": (a - 0.2).square().sum() + (b - 0.2).square().sum()},
               lambda: None, steps=5, lr=[0.05, 0.0])
     assert a.item() < 0.9 - 0.1 and b.item() == pytest.approx(0.9)
 

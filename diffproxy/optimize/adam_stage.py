@@ -7,9 +7,9 @@ from typing import Literal
 
 from ..graph import GraphParameters
 from ..graph.model import GeneratorMode
+from ..search import run_adam
 from .method import PlannedStage, RunContext
 from .problem import Problem
-from .stage import run_stage
 from .summary import StageSummary
 
 # Which parameters a stage moves: θ_f (the filters) alone, or θ_g (the generators) and θ_f.
@@ -58,9 +58,9 @@ def run_adam_stage(ctx: RunContext, stage: AdamStage) -> StageSummary:
         return StageSummary(stopped="nothing to optimise")
     fn = problem.style_loss if stage.loss == "style" else problem.global_loss
     rates = stage.lr if stage.lr_generators is None else [r for _, r in pairs]
-    result = run_stage(stage.name, [t for t, _ in pairs], lambda: fn(theta), theta.project_, stage.steps, rates,
-                       stage.halve_every, ctx.run.checkpoint(stage.name), problem.preset.checkpoint_every,
-                       ctx.progress)
+    result = run_adam(stage.name, [t for t, _ in pairs], lambda: fn(theta), theta.project_, stage.steps, rates,
+                      stage.halve_every, ctx.run.checkpoint(stage.name), problem.preset.checkpoint_every,
+                      ctx.progress)
     _write_back(problem, theta, stage.moves)
     return StageSummary(best_loss=result.best_loss, initial_loss=result.initial_loss, steps=result.steps_run,
                         seconds=result.seconds, stopped=result.stopped, history=result.history,

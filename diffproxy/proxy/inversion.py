@@ -25,7 +25,7 @@ import torch
 from torch import Tensor, nn
 
 from .. import generators
-from ..search import coordinate_descent
+from ..search import coordinate_descent, run_adam
 from .evaluate import HELD_OUT_SEED, held_out_set
 
 RESTART_SEED = 2 ** 41 + 3  # also disjoint from training seeds, and from the held-out targets
@@ -91,14 +91,16 @@ def invert(proxy: nn.Module, target: Tensor, perceptual: nn.Module | None, resta
     free = torch.tensor([not s.is_fixed for s in proxy.space], dtype=torch.bool, device=device)
     features = _target_features(proxy, perceptual, target)
     theta = starting_points(proxy, target, perceptual, restarts, search, seed, features).requires_grad_(True)
-    opt = torch.optim.Adam([theta], lr=lr)
-    for _ in range(steps):
-        opt.zero_grad(set_to_none=True)
-        matching_loss(proxy(theta), target, perceptual, target_features=features).sum().backward()
+
+    def loss() -> dict[str, Tensor]:
+        return {"total": matching_loss(proxy(theta), target, perceptual, target_features=features).sum()}
+
+    def hold_fixed() -> None:
         theta.grad[:, ~free] = 0
-        opt.step()
-        with torch.no_grad():
-            theta.clamp_(0.0, 1.0)
+
+    # every restart's last θ goes on to the real comparison, not the step of lowest summed proxy loss
+    run_adam("invert", [theta], loss, lambda: theta.clamp_(0.0, 1.0), steps, lr, keep_best=False,
+             mask_gradients=hold_fixed)
     theta = theta.detach().cpu()
     return theta[int(_real_losses(proxy, theta.double().numpy(), target, perceptual, features).argmin())]
 

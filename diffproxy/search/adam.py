@@ -1,5 +1,6 @@
-"""One optimisation stage: Adam on normalised leaves with projection, best-so-far tracking,
-NaN/Inf safety, step halving, atomic checkpoints and resume."""
+"""The one Adam loop of the searches: normalised leaves with projection, best-so-far tracking,
+NaN/Inf safety, step halving, atomic checkpoints and resume (the optimiser's stages and the proxy
+inversion run it)."""
 
 from __future__ import annotations
 
@@ -24,8 +25,9 @@ MAX_SKIPPED_IN_A_ROW = 3
 
 
 @dataclass
-class StageResult:
-    """What a stage leaves behind: the best values (already written into the leaves)."""
+class AdamResult:
+    """What an Adam run leaves behind: its losses and history (the best values, if kept, are already
+    written into the leaves)."""
 
     name: str
     best_loss: float
@@ -68,14 +70,17 @@ def _load_checkpoint(path: Path, leaves: Sequence[torch.Tensor], best: list[torc
     return meta
 
 
-def run_stage(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project: Callable[[], None],
-              steps: int, lr: float | Sequence[float], halve_every: int | None = None,
-              checkpoint: Path | None = None, checkpoint_every: int = 25,
-              progress: RunProgress = SILENT) -> StageResult:
+def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project: Callable[[], None],
+             steps: int, lr: float | Sequence[float], halve_every: int | None = None,
+             checkpoint: Path | None = None, checkpoint_every: int = 25,
+             progress: RunProgress = SILENT, keep_best: bool = True,
+             mask_gradients: Callable[[], None] | None = None) -> AdamResult:
     """Minimise `loss_fn()["total"]` over `leaves` with Adam (β = 0.9, 0.999).
 
     `lr` is one rate for every leaf or one per leaf. `project` clamps the leaves back into [0, 1]
-    after each step. The best leaves seen are written back at the end. A step whose loss or
+    after each step. The best leaves seen are written back at the end (`keep_best`; otherwise the
+    leaves keep their last values). `mask_gradients`, if given, edits the leaves' gradients after
+    each backward pass (the inversion zeroes the columns its space fixes). A step whose loss or
     gradient holds NaN/Inf is skipped (neither the leaves nor Adam's moments see it) and listed in
     `skipped`; `MAX_SKIPPED_IN_A_ROW` of them in a row stop the stage ("nan") with the best state.
     If `checkpoint` exists the stage resumes from it; it is rewritten atomically every
@@ -123,6 +128,8 @@ def run_stage(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, projec
             if step == steps:          # the last evaluation scores the final state; no more update
                 break
             total.backward()
+            if mask_gradients is not None:
+                mask_gradients()
             if any(t.grad is not None and not torch.isfinite(t.grad).all() for t in leaves):
                 opt.zero_grad(set_to_none=True)
                 if _skip(skipped, step):
@@ -142,11 +149,11 @@ def run_stage(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, projec
                                                              "best_loss": best_loss, "initial_loss": initial})
         raise
     finally:
-        if best_loss < math.inf:
+        if keep_best and best_loss < math.inf:
             with torch.no_grad():
                 for b, t in zip(best, leaves):
                     t.copy_(b)
-    return StageResult(name, best_loss, initial, step, history, time.perf_counter() - t0, stopped, skipped)
+    return AdamResult(name, best_loss, initial, step, history, time.perf_counter() - t0, stopped, skipped)
 
 
 def _skip(skipped: list[int], step: int) -> bool:
