@@ -68,7 +68,9 @@ class Generator(ABC):
     @property
     def has_torch(self) -> bool:
         """Whether this generator has an exact torch version (`render_torch`)."""
-        return type(self)._render_torch is not Generator._render_torch
+        cls = type(self)
+        return (cls._render_torch is not Generator._render_torch
+                or cls._render_torch_groups is not Generator._render_torch_groups)
 
     def render_torch(self, params: Mapping[str, TorchValue] | None = None, res: int = 256, seed: int = 0,
                      device: torch.device | str | None = None) -> torch.Tensor:
@@ -86,20 +88,28 @@ class Generator(ABC):
         tensors = [v for v in params.values() if isinstance(v, torch.Tensor)]
         where = torch.device(device) if device is not None else (tensors[0].device if tensors else torch.device("cpu"))
         columns = as_columns(self.space, params, batch or 1, where)
-        out = self._render_torch_groups(list(groups(self.space, columns)), res, check_seed(seed)).clamp(0.0, 1.0)
+        out = self._render_torch_groups(list(groups(self.space, columns)), res, check_seed(seed))
+        # In place when no gradient is recorded (clamp's backward needs its input): one image batch less.
+        out = out.clamp(0.0, 1.0) if out.requires_grad else out.clamp_(0.0, 1.0)
         return out if batch is not None else out[0]
 
     def _render_torch_groups(self, parts: list[ParamGroup], res: int, seed: int) -> torch.Tensor:
-        """Render every group of a batch: (batch, res, res) in batch order. Override where groups
-        can share work that does not depend on the counts (scratches rasterise every group's
-        segments in one pass)."""
+        """Render every group of a batch: a new (batch, res, res) tensor in batch order (the caller
+        clamps it in place). Override where groups can share work that does not depend on the
+        counts (scratches rasterise every group's segments in one pass)."""
         return merge([(g.index, self._render_torch(g.discrete, g.continuous, res, seed)) for g in parts])
 
     def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
                       seed: int) -> torch.Tensor:
         """Render b items that share `discrete` values: float32 (b, res, res), any range (clamped
-        by the caller). `continuous` holds one (b,) tensor per continuous parameter, in range."""
-        raise NotImplementedError
+        by the caller). `continuous` holds one (b,) tensor per continuous parameter, in range.
+        A generator that overrides `_render_torch_groups` instead gets this as one group."""
+        if type(self)._render_torch_groups is Generator._render_torch_groups:
+            raise NotImplementedError
+        batch = next(iter(continuous.values())).shape[0]
+        device = next(iter(continuous.values())).device
+        return self._render_torch_groups([ParamGroup(torch.arange(batch, device=device), discrete, continuous)],
+                                         res, seed)
 
     def __repr__(self) -> str:
         return f"<generator {self.name}: {len(self.space)} parameters>"

@@ -257,12 +257,6 @@ class Scratches(Generator):
         img = rasterize(spline_segments(params, seed), res * k)
         return img.reshape(res, k, res, k).mean(axis=(1, 3))
 
-    def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
-                      seed: int) -> torch.Tensor:
-        batch = next(iter(continuous.values())).shape[0]
-        whole = ParamGroup(torch.arange(batch), discrete, continuous)
-        return self._render_torch_groups([whole], res, seed)
-
     def _render_torch_groups(self, parts: list[ParamGroup], res: int, seed: int) -> torch.Tensor:
         """Every group's segments, then one rasterisation for the whole batch: the counts only
         change how many segments there are."""

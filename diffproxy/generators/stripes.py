@@ -8,12 +8,15 @@ Substance's Align and Filtering are held fixed: centred stripes, always (analyti
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import torch
 
 from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
+from .torch_params import ParamGroup, merge
 from .shapes import lower_bound, ramp_integral
 
 SPACE = ParamSpace((
@@ -28,16 +31,17 @@ SPACE = ParamSpace((
 ))
 
 
-def smoothed_step(z, blur, footprint: float):
+def smoothed_step(z, blur, footprint):
     """A unit step at z = 0, box-blurred by width `blur` and then by width `footprint` (> 0).
 
-    `z` and `blur` are numpy arrays or floats, or torch tensors (the exact torch version)."""
+    `z`, `blur` and `footprint` are numpy arrays or floats, or torch tensors (the exact torch
+    version, one footprint per item)."""
     blur = lower_bound(blur, 1e-3 * footprint)
     lo = (z + 0.5 * (blur - footprint)) / blur
     return (ramp_integral(lo + footprint / blur) - ramp_integral(lo)) * (blur / footprint)
 
 
-def stripe_profile(d, width, softness, footprint: float):
+def stripe_profile(d, width, softness, footprint):
     """Pixel value at distance `d` ∈ [0, ½] (in periods) from a stripe centre.
 
     Softness trades plateau for ramps and keeps the foot at `width` (plateau + blur = width). A
@@ -63,6 +67,23 @@ def phase_index(res: int, n: int, shift: int) -> np.ndarray:
     return (odd * n % period)[:, None] + (period - odd * shift % period)[None, :]
 
 
+#: Phase tables up to this resolution are kept (16 of them, 8 MiB each at 1024²).
+CACHED_PHASE_RES = 1024
+
+
+def phase_table(res: int, n: int, shift: int, device: torch.device) -> torch.Tensor:
+    """`phase_index` flattened, as a tensor on `device`: it depends on the counts only, and
+    building it (a fresh (res, res) integer array) costs more than the gather it serves, so an
+    optimiser that holds the counts builds it once."""
+    build = _cached_phase_table if res <= CACHED_PHASE_RES else _cached_phase_table.__wrapped__
+    return build(res, n, shift, device)
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_phase_table(res: int, n: int, shift: int, device: torch.device) -> torch.Tensor:
+    return torch.from_numpy(phase_index(res, n, shift).ravel()).to(device)
+
+
 def footprint_in_periods(res: int, n: int, shift: int) -> float:
     """The pixel's footprint in periods: both axes' boxes folded into one of equal variance. A box
     one period wide already averages to the mean, so wider footprints are capped there."""
@@ -81,16 +102,23 @@ class StripesGenerator(Generator):
                                  footprint_in_periods(res, n, shift))
         return np.tile(profile.astype(np.float32), 2)[phase_index(res, n, shift)]
 
-    def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
-                      seed: int) -> torch.Tensor:
-        n, shift = discrete["stripes"], discrete["shift"]
-        width, softness = continuous["width"][:, None], continuous["softness"][:, None]
+    def _render_torch_groups(self, parts: list[ParamGroup], res: int, seed: int) -> torch.Tensor:
+        """Every item's profile in one pass, whatever its counts (they only set its footprint and
+        its phases), then one gather per group from its cached phase table."""
+        width = torch.cat([part.continuous["width"] for part in parts])[:, None]
+        softness = torch.cat([part.continuous["softness"] for part in parts])[:, None]
         device = width.device
+        footprint = torch.tensor([footprint_in_periods(res, part.discrete["stripes"], part.discrete["shift"])
+                                  for part in parts for _ in range(len(part.index))],
+                                 dtype=torch.float32, device=device)[:, None]
         phases = torch.arange(2 * res, device=device, dtype=torch.float32) / (2 * res)
-        distance = (phases - 0.5).abs()[None, :]
-        profile = stripe_profile(distance, width, softness, footprint_in_periods(res, n, shift))
-        index = torch.from_numpy(phase_index(res, n, shift)).to(device)
-        return profile.repeat(1, 2)[:, index]
+        profile = stripe_profile((phases - 0.5).abs(), width, softness, footprint).repeat(1, 2)  # (b, 4·res)
+
+        images = []
+        for part, rows in zip(parts, profile.split([len(part.index) for part in parts])):
+            phases_of_pixels = phase_table(res, part.discrete["stripes"], part.discrete["shift"], device)
+            images.append((part.index, rows.index_select(1, phases_of_pixels).view(-1, res, res)))
+        return merge(images)
 
 
 register(StripesGenerator())

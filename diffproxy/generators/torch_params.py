@@ -91,16 +91,22 @@ def groups(space: ParamSpace, columns: Mapping[str, torch.Tensor]) -> Iterator[P
     for i, row in enumerate(rows):
         members.setdefault(row, []).append(i)
     device = next(iter(columns.values())).device
+    clamped = {n: columns[n].clamp(space[n].low, space[n].high) for n in continuous}
+    if len(members) == 1:  # one group, the optimiser's case: the columns as they are
+        yield ParamGroup(torch.arange(batch, device=device), dict(zip(discrete, next(iter(members)))), clamped)
+        return
     for row, items in members.items():
         index = torch.tensor(items, dtype=torch.int64, device=device)
-        yield ParamGroup(index, dict(zip(discrete, row)),
-                         {n: columns[n].clamp(space[n].low, space[n].high).index_select(0, index) for n in continuous})
+        yield ParamGroup(index, dict(zip(discrete, row)), {n: c.index_select(0, index) for n, c in clamped.items()})
 
 
 def merge(parts: list[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
     """Put (index, images) groups back in batch order as one (batch, res, res) tensor, keeping
-    gradients (one concatenation and one gather, whatever the number of groups)."""
+    gradients: one stack of the images in batch order, so one new tensor whatever the number of
+    groups (on a CPU a fresh tensor's first touch can cost more than the copy)."""
     if len(parts) == 1:
         return parts[0][1]
-    order = torch.cat([index for index, _ in parts])
-    return torch.cat([images for _, images in parts]).index_select(0, torch.argsort(order))
+    by_position = {}
+    for index, images in parts:
+        by_position.update(zip(index.tolist(), images.unbind(0)))
+    return torch.stack([by_position[i] for i in range(len(by_position))])
