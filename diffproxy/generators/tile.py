@@ -207,9 +207,11 @@ def on_support(fn: Callable[..., np.ndarray], on, *arrays):
     """fn(*arrays) where the boolean `on` holds and 0 elsewhere, evaluating `fn` on those elements
     only (found once): numpy arrays or torch tensors, with gradients through the values."""
     if isinstance(on, torch.Tensor):
-        index = on.flatten().nonzero().squeeze(1)
+        # On the CPU numpy finds the elements: this torch build's nonzero is ~7× slower than numpy's.
+        index = (torch.from_numpy(np.flatnonzero(on.numpy())) if on.device.type == "cpu"
+                 else on.flatten().nonzero().squeeze(1))
         values = fn(*(a.flatten().index_select(0, index) for a in arrays))
-        return values.new_zeros(on.numel()).index_put((index,), values).view(on.shape)
+        return values.new_zeros(on.numel()).index_put_((index,), values).view(on.shape)  # in place: one image less
     index = np.flatnonzero(on)
     out = np.zeros(on.shape, arrays[0].dtype)
     out.ravel()[index] = fn(*(a.ravel()[index] for a in arrays))
@@ -221,8 +223,10 @@ def _brick_value(gx, gy, extras: Arrays):
     more per pixel than selecting the few pixels one tile covers."""
     shift_x, shift_y, var = extras
     ax, ay = abs(gx) + shift_x, abs(gy) + shift_y
-    return on_support(lambda a, b, v: shapes.brick(lower_bound(a, 0.0), lower_bound(b, 0.0), v),
-                      shapes.inside(ax, ay), ax, ay, var)
+    # The shifts are ≥ −½ (ρ ≤ 1, grow ≤ ½), so a ≥ −½ and the support |a| ≤ 1 is a ≤ 1: two
+    # passes over the image fewer than `shapes.inside`.
+    on = array_module(ax).maximum(ax, ay) <= 1.0
+    return on_support(lambda a, b, v: shapes.brick(lower_bound(a, 0.0), lower_bound(b, 0.0), v), on, ax, ay, var)
 
 
 PARABOLOID = TilePattern(_paraboloid_frame, _paraboloid_value, _ellipse_extent)
