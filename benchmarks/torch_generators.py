@@ -12,6 +12,7 @@ With --shared-counts the timed batch keeps the first sample's discrete values (c
 item, as when an optimiser varies the continuous parameters of one graph: one vectorised group.
 With --cpu-time and --repeats N each figure is the best of N runs by this process's CPU clock,
 which leaves out the time other processes take on a shared machine (not their use of its caches).
+The timed functions take turns in each of the N rounds, so load changes reach them alike.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import argparse
 import functools
 import json
 import math
+import os
 import platform
 import time
 from typing import Any, Callable
@@ -30,20 +32,24 @@ import torch
 from diffproxy import generators
 
 
-def images_per_s(fn, count: int, clock: Callable[[], float] = time.perf_counter, repeats: int = 1) -> float:
-    """`count` over the best of `repeats` timed runs, after a warm-up run (first-call costs are not
-    throughput)."""
-    fn()
-    best = math.inf
-    for _ in range(repeats):
-        start = clock()
+def images_per_s(fns: dict[str, Callable[[], Any]], count: int, clock: Callable[[], float] = time.perf_counter,
+                 repeats: int = 1) -> dict[str, float]:
+    """`count` over the best of `repeats` timed runs of each function, after a warm-up run of each
+    (first-call costs are not throughput). The functions take turns within each round, so a change
+    in the machine's load reaches all of them alike rather than whichever ran during it."""
+    for fn in fns.values():
         fn()
-        best = min(best, clock() - start)
-    return count / best
+    best = dict.fromkeys(fns, math.inf)
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            start = clock()
+            fn()
+            best[name] = min(best[name], clock() - start)
+    return {name: count / seconds for name, seconds in best.items()}
 
 
 def measure(name: str, res: int, n: int, batch: int, shared_counts: bool,
-            timed: Callable[[Callable[[], Any], int], float] = images_per_s) -> dict[str, Any]:
+            timed: Callable[[dict[str, Callable[[], Any]], int], dict[str, float]] = images_per_s) -> dict[str, Any]:
     g = generators.get(name)
     samples = g.space.sample(n, seed=0)
     worst = max(float(np.abs(g.render_torch(p, res, seed=i).numpy() - g.render(p, res, seed=i)).max())
@@ -57,20 +63,27 @@ def measure(name: str, res: int, n: int, batch: int, shared_counts: bool,
     # The optimiser's case: the same batch with every count set to the first sample's (one group).
     same_counts = {k: v if k in floats else v[:1].expand(len(chunk)) for k, v in stacked.items()}
 
+    def no_grad(fn: Callable[[], Any]) -> Callable[[], Any]:
+        def run() -> None:
+            with torch.no_grad():
+                fn()
+        return run
+
     def backward() -> None:
         leaves = {k: v.clone().requires_grad_(k in floats) for k, v in stacked.items()}
         g.render_torch(leaves, res).sum().backward()
 
-    with torch.no_grad():
-        numpy_single = timed(lambda: [g.render(p, res) for p in chunk], len(chunk))
-        torch_single = timed(lambda: [g.render_torch(p, res) for p in chunk], len(chunk))
-        torch_batched = timed(lambda: g.render_torch(stacked, res), len(chunk))
-        torch_same_counts = timed(lambda: g.render_torch(same_counts, res), len(chunk))
-    return {"generator": name, "samples": n, "max_abs_diff": worst, "shared_counts": shared_counts,
-            "numpy_images_per_s": numpy_single, "torch_images_per_s": torch_single,
-            "torch_batched_images_per_s": torch_batched, "torch_batched_same_counts_images_per_s": torch_same_counts,
-            "torch_batched_backward_images_per_s": timed(backward, len(chunk)),
-            "batched_over_numpy": torch_batched / numpy_single}
+    speed = timed({
+        "numpy": lambda: [g.render(p, res) for p in chunk],
+        "torch": no_grad(lambda: [g.render_torch(p, res) for p in chunk]),
+        "torch_batched": no_grad(lambda: g.render_torch(stacked, res)),
+        "torch_batched_same_counts": no_grad(lambda: g.render_torch(same_counts, res)),
+        "torch_batched_backward": backward,
+    }, len(chunk))
+    return {"generator": name, "samples": n, "batch": len(chunk), "max_abs_diff": worst, "shared_counts": shared_counts,
+            **{f"{key}_images_per_s": value for key, value in speed.items()},
+            "batched_over_numpy": speed["torch_batched"] / speed["numpy"],
+            "batched_backward_over_numpy": speed["torch_batched_backward"] / speed["numpy"]}
 
 
 def main() -> None:
@@ -87,10 +100,12 @@ def main() -> None:
     names = args.names or [n for n in generators.names() if generators.get(n).has_torch]
     timed = functools.partial(images_per_s, clock=time.process_time if args.cpu_time else time.perf_counter,
                               repeats=args.repeats)
+    load_before = os.getloadavg()
     rows = [measure(n, args.res, args.n, args.batch, args.shared_counts, timed) for n in names]
     print(json.dumps({"res": args.res, "torch_threads": 1, "clock": "cpu" if args.cpu_time else "wall",
                       "repeats": args.repeats, "machine": platform.processor() or platform.machine(),
-                      "torch": torch.__version__, "results": rows}, indent=2))
+                      "torch": torch.__version__, "load_average_before_after": [load_before[0], os.getloadavg()[0]],
+                      "results": rows}, indent=2))
 
 
 if __name__ == "__main__":
