@@ -41,6 +41,7 @@ from . import register
 from .base import Generator
 from .hashing import hash_uniform, random_factor
 from .shapes import array_module, lower_bound
+from .torch_params import cached_by_counts
 
 #: Arc radius in group units: a quarter circle whose chord is one column (½) wide.
 ARC_RADIUS = math.sqrt(2.0) / 4.0
@@ -248,6 +249,12 @@ def pixel_geometry(res: int, g: int, n: int, a: int, device: torch.device | None
     return PixelGeometry(base, nearest, odd, t, px_slot, q - np.float32(0.5), px_row, junction_px)
 
 
+@cached_by_counts
+def pixel_geometry_torch(res: int, g: int, n: int, a: int, device: torch.device) -> PixelGeometry:
+    """`pixel_geometry` on `device`, kept per counts: it is most of a render's per-pixel work."""
+    return pixel_geometry(res, g, n, a, device)
+
+
 def _lookup(table, index):
     """table[index] for a flat numpy table or tensor (for tensors, the faster index_select)."""
     if isinstance(table, torch.Tensor):
@@ -306,7 +313,7 @@ class ArcPavement(Generator):
         p = {name: value[:, None, None, None] for name, value in continuous.items()}
         tables = brick_tables(p, BrickDraws(**{f.name: tensor(getattr(draws, f.name)) for f in fields(BrickDraws)}), n)
         flat = BrickTables(**{f.name: getattr(tables, f.name).reshape(-1) for f in fields(BrickTables)})
-        geo = pixel_geometry(res, g, n, a, device)
+        geo = pixel_geometry_torch(res, g, n, a, device)
         junction = junction_coverage(geo.junction_px[None, :], mortar_px(p, res, g, n)[:, :, 0, 0])
         # Shade one block of an image's rows at a time: the chain of elementwise ops is bound by
         # memory traffic, so a block's intermediates should stay in cache.

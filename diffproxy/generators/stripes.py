@@ -8,15 +8,13 @@ Substance's Align and Filtering are held fixed: centred stripes, always (analyti
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 import torch
 
 from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
-from .torch_params import ParamGroup, merge
+from .torch_params import ParamGroup, cached_by_counts, merge
 from .shapes import lower_bound, ramp_integral
 
 SPACE = ParamSpace((
@@ -67,20 +65,10 @@ def phase_index(res: int, n: int, shift: int) -> np.ndarray:
     return (odd * n % period)[:, None] + (period - odd * shift % period)[None, :]
 
 
-#: Phase tables up to this resolution are kept (16 of them, 8 MiB each at 1024²).
-CACHED_PHASE_RES = 1024
-
-
+@cached_by_counts
 def phase_table(res: int, n: int, shift: int, device: torch.device) -> torch.Tensor:
-    """`phase_index` flattened, as a tensor on `device`: it depends on the counts only, and
-    building it (a fresh (res, res) integer array) costs more than the gather it serves, so an
-    optimiser that holds the counts builds it once."""
-    build = _cached_phase_table if res <= CACHED_PHASE_RES else _cached_phase_table.__wrapped__
-    return build(res, n, shift, device)
-
-
-@functools.lru_cache(maxsize=16)
-def _cached_phase_table(res: int, n: int, shift: int, device: torch.device) -> torch.Tensor:
+    """`phase_index` flattened, as a tensor on `device`: building it (a fresh (res, res) integer
+    array) costs more than the gather it serves."""
     return torch.from_numpy(phase_index(res, n, shift).ravel()).to(device)
 
 

@@ -9,8 +9,9 @@ render with fixed tile counts.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
-from typing import Iterator, Mapping
+from typing import Callable, Iterator, Mapping, TypeVar
 
 import torch
 
@@ -21,6 +22,23 @@ TorchValue = float | int | bool | torch.Tensor
 
 # Continuous values may sit this far outside their range (float32 steps of an optimiser that clamps).
 RANGE_TOLERANCE = 1e-5
+
+#: Per-pixel tables that depend on the counts only are kept up to this resolution, 16 per function.
+CACHED_TABLE_RES = 1024
+
+T = TypeVar("T")
+
+
+def cached_by_counts(build: Callable[..., T]) -> Callable[..., T]:
+    """Keep the last 16 results of `build(res, *counts, device)`, a per-pixel table that depends
+    on the counts only, for res ≤ CACHED_TABLE_RES: an optimiser that holds the counts renders
+    the same tables every step, and building them costs as much as the render that uses them."""
+    cached = functools.lru_cache(maxsize=16)(build)
+
+    @functools.wraps(build)
+    def table(res: int, *counts_and_device):
+        return (cached if res <= CACHED_TABLE_RES else build)(res, *counts_and_device)
+    return table
 
 
 @dataclass(frozen=True)
