@@ -29,6 +29,7 @@ does the choice of a pixel's slot (where the coverage on either side of a joint 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping
@@ -105,6 +106,17 @@ def brick_draws(n: int, rows_per_group: int, groups: int, seed: int) -> BrickDra
     u_joint, u_width, u_height, u_color = (hash_uniform(seed, *keys, salt)
                                            for salt in (SALT_JOINT, SALT_WIDTH, SALT_HEIGHT, SALT_COLOR))
     return BrickDraws(slot, n + odd, odd, u_joint, u_width, u_height, u_color)
+
+
+@functools.lru_cache(maxsize=64)
+def brick_draws_torch(n: int, rows_per_group: int, groups: int, seed: int, device: torch.device) -> BrickDraws:
+    """`brick_draws` as tensors on `device` (float32, int32), kept per counts: hashing them costs
+    about half a 256² render, and an optimiser that holds the counts asks for the same ones."""
+    draws = brick_draws(n, rows_per_group, groups, seed)
+
+    def tensor(x: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(x).to(device=device, dtype=torch.float32 if x.dtype.kind == "f" else torch.int32)
+    return BrickDraws(**{f.name: tensor(getattr(draws, f.name)) for f in fields(BrickDraws)})
 
 
 @dataclass(frozen=True)
@@ -306,19 +318,16 @@ class ArcPavement(Generator):
         device = next(iter(continuous.values())).device
         batch = next(iter(continuous.values())).shape[0]
 
-        def tensor(x: np.ndarray) -> torch.Tensor:
-            return torch.from_numpy(x).to(device=device, dtype=torch.float32 if x.dtype.kind == "f" else torch.int32)
-
-        draws = brick_draws(n, a, g, seed)
+        draws = brick_draws_torch(n, a, g, seed, device)
         p = {name: value[:, None, None, None] for name, value in continuous.items()}
-        tables = brick_tables(p, BrickDraws(**{f.name: tensor(getattr(draws, f.name)) for f in fields(BrickDraws)}), n)
+        tables = brick_tables(p, draws, n)
         flat = BrickTables(**{f.name: getattr(tables, f.name).reshape(-1) for f in fields(BrickTables)})
         geo = pixel_geometry_torch(res, g, n, a, device)
         junction = junction_coverage(geo.junction_px[None, :], mortar_px(p, res, g, n)[:, :, 0, 0])
         # Shade one block of an image's rows at a time: the chain of elementwise ops is bound by
         # memory traffic, so a block's intermediates should stay in cache.
         rows = max(1, SHADE_BLOCK_PIXELS // res)
-        per_item = draws.slot.size  # table entries per image
+        per_item = draws.slot.numel()  # table entries per image
         images = [torch.cat([shade(geo.row_block(top, top + rows, item * per_item), flat, junction[item][None, :], n)
                              for top in range(0, res, rows)]) for item in range(batch)]
         return torch.stack(images)

@@ -16,6 +16,11 @@ from .torch_params import ParamGroup, TorchValue, as_columns, batch_size, groups
 MIN_RES = 8
 MAX_RES = 8192
 
+#: Pixels per `_render_torch` call: a group is rendered in chunks of this many pixels' items
+#: (at least one): two 256² images, whose per-pixel temporaries (512 KiB each) stay in the CPU's cache.
+#: On this project's CPU a 16-image brick batch in one call ran at about half the speed of 8 calls.
+RENDER_CHUNK_PIXELS = 1 << 17
+
 
 def check_resolution(res: Any) -> int:
     """Return `res` as an int, or raise a clear error for a non-positive or absurd size."""
@@ -97,7 +102,11 @@ class Generator(ABC):
         """Render every group of a batch: a new (batch, res, res) tensor in batch order (the caller
         clamps it in place). Override where groups can share work that does not depend on the
         counts (scratches rasterise every group's segments in one pass)."""
-        return merge([(g.index, self._render_torch(g.discrete, g.continuous, res, seed)) for g in parts])
+        per_chunk = max(1, RENDER_CHUNK_PIXELS // (res * res))
+        return merge([(g.index[start:start + per_chunk],
+                       self._render_torch(g.discrete, {k: v[start:start + per_chunk] for k, v in g.continuous.items()},
+                                          res, seed))
+                      for g in parts for start in range(0, len(g.index), per_chunk)])
 
     def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
                       seed: int) -> torch.Tensor:

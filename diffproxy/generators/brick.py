@@ -11,6 +11,8 @@ resolution, bevel 0 included. Per-brick luminance and slope come from `hash_unif
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import torch
 
@@ -130,6 +132,13 @@ def brick_hashes(seed: int, cols: int, rows: int) -> tuple[np.ndarray, np.ndarra
             hash_uniform(seed, np.arange(rows), SALT_ROW))
 
 
+@functools.lru_cache(maxsize=64)
+def brick_hashes_torch(seed: int, cols: int, rows: int, device: torch.device) -> tuple[torch.Tensor, ...]:
+    """`brick_hashes` as float32 tensors on `device`, kept per counts (an optimiser that holds the
+    counts asks for the same ones; hashing is a sixth of a 256² render)."""
+    return tuple(torch.from_numpy(a).to(device, torch.float32) for a in brick_hashes(seed, cols, rows))
+
+
 def constant_zero(value: torch.Tensor) -> bool:
     """Whether a parameter is 0 for the whole batch and needs no gradient: the terms it scales can
     then be left out, which saves full-image passes and changes no value or gradient."""
@@ -189,7 +198,7 @@ class BrickGenerator(Generator):
         device = p["gap"].device
         pixel = 1.0 / res
         t = (torch.arange(res, dtype=torch.float32, device=device) + 0.5) * pixel
-        lum_u, cos, sin, row_u = (torch.from_numpy(a).to(device, torch.float32) for a in brick_hashes(seed, cols, rows))
+        lum_u, cos, sin, row_u = brick_hashes_torch(seed, cols, rows, device)
 
         # The same small per-row (b, res) and per-(brick row, x) (b, rows, res) arrays as `_render`,
         # gathered to 2-D by each pixel row's brick row.

@@ -10,8 +10,10 @@ and keeps the maximum (blending max over a background of 0).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -103,6 +105,14 @@ def tile_uniforms(seed: int, nx: int, ny: int) -> dict[int, np.ndarray]:
     j, i = np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij")
     return {salt: hash_uniform(seed, i, j, salt)
             for salt in (SALT_JITTER_X, SALT_JITTER_Y, SALT_SCALE, SALT_ROTATION, SALT_LUMINANCE, SALT_MASK)}
+
+
+@functools.lru_cache(maxsize=64)
+def tile_uniforms_torch(seed: int, nx: int, ny: int, device: torch.device) -> Mapping[int, torch.Tensor]:
+    """`tile_uniforms` as float32 tensors on `device`, kept per counts: hashing costs about a
+    quarter of a 256² render, and an optimiser that holds the counts asks for the same ones."""
+    return MappingProxyType({salt: torch.from_numpy(a).to(device, torch.float32)
+                             for salt, a in tile_uniforms(seed, nx, ny).items()})
 
 
 def tile_layout(p: Params, seed: int) -> TileLayout:
@@ -299,7 +309,7 @@ class TileGenerator(Generator):
         nx, ny = discrete["x_amount"], discrete["y_amount"]
         p = {name: value[:, None, None] for name, value in continuous.items()}  # (b, 1, 1)
         device = p["scale"].device
-        u = {salt: torch.from_numpy(a).to(device, torch.float32) for salt, a in tile_uniforms(seed, nx, ny).items()}
+        u = tile_uniforms_torch(seed, nx, ny, device)
         layout = place_tiles(p, u, torch.arange(ny, dtype=torch.float32, device=device)[:, None])
         cos, sin = torch.cos(layout.angle), torch.sin(layout.angle)
         half_x, half_y = lower_bound(layout.half_x, 1e-9), lower_bound(layout.half_y, 1e-9)
