@@ -244,7 +244,7 @@ class BrickGenerator(Generator):
         flat, tilt_x, tilt_y = brick_shading(lum_u, cos, sin, p)  # (b, rows, cols)
         base = flat.gather(2, col) + tilt_x.gather(2, col) * (off_x / width_x)
         along_y = tilt_y.gather(2, col)
-        return profile * (by_row(base) + by_row(along_y) * (off_y / width_y)[:, :, None])
+        return profile * torch.addcmul(by_row(base), by_row(along_y), (off_y / width_y)[:, :, None])
 
 
 register(BrickGenerator())

@@ -49,8 +49,11 @@ def ramp_integral(u, smoothness=0.0):
     this formula, and it is differentiable in both.
     """
     c = u.clip(0.0, 1.0)
+    linear = isinstance(smoothness, (int, float)) and not smoothness
+    if linear and isinstance(c, torch.Tensor):
+        return torch.addcmul(lower_bound(u - 1.0, 0.0), c, c, value=0.5)  # one pass fewer than numpy's
     area = c * c
-    if isinstance(smoothness, (int, float)) and not smoothness:
+    if linear:
         area = area * 0.5
     else:
         area = area * (0.5 + smoothness * (c - 0.5 * c * c - 0.5))
