@@ -40,7 +40,7 @@ import torch
 from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from .base import Generator
-from .hashing import hash_uniform, random_factor
+from ..hashing import hash_uniform, random_factor
 from .shapes import array_module, lower_bound
 from .torch_params import cached_by_counts
 
