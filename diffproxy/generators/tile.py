@@ -336,7 +336,7 @@ class TileGenerator(Generator):
         base_col = torch.floor(x * nx - offset.detach() + reach_x).long()  # (b, R, res)
         centre_y = rows[:, None] / ny
 
-        out = x.new_zeros(offset.shape[0], res, res)
+        out: torch.Tensor | None = None
         for dk in range(k_x):
             cols = base_col - dk
             tile = (wrapped_rows[:, None] * nx + cols % nx).flatten(1)  # (b, R·res) into the flat grid
@@ -350,8 +350,13 @@ class TileGenerator(Generator):
             for dj in range(k_y):
                 pick = base_row - dj - first
                 gx0, gx_y, gy0, gy_y, lum_at, *rest = (t.index_select(1, pick) for t in tables)
-                value = self.pattern.value(torch.addcmul(gx0, gx_y, y), torch.addcmul(gy0, gy_y, y), rest)
-                out = torch.maximum(out, value * lum_at)
+                value = self.pattern.value(torch.addcmul(gx0, gx_y, y), torch.addcmul(gy0, gy_y, y), rest) * lum_at
+                if out is None:  # values are ≥ 0: the first candidate is its max with the background
+                    out = value
+                elif out.requires_grad or value.requires_grad:
+                    out = torch.maximum(out, value)
+                else:  # nothing to differentiate: blend in place, one image less per candidate
+                    torch.maximum(out, value, out=out)
         return out
 
 
