@@ -7,6 +7,8 @@ import torch
 
 from diffproxy import generators
 from diffproxy.errors import ParamError
+from diffproxy.generators import base
+from diffproxy.generators.torch_params import CACHED_TABLE_RES, cached_by_counts
 
 TORCH_NAMES = sorted(n for n in generators.names() if generators.get(n).has_torch)
 EQUAL_ATOL = 1e-3
@@ -35,6 +37,46 @@ def test_batch_matches_single_and_mixes_counts(name):
     assert out.shape == (5, 64, 64)
     for b, p in enumerate(samples):
         torch.testing.assert_close(out[b], g.render_torch(p, 64, seed=2), atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize("name", ["brick", "tile_brick", "arc_pavement"])
+def test_a_group_rendered_in_chunks_equals_one_call(name, monkeypatch):
+    # Shared counts, one group of 3; chunks of one image each (RENDER_CHUNK_PIXELS below 48²) give
+    # the same images and the same gradients as the whole group in one `_render_torch` call.
+    g = generators.get(name)
+    samples = g.space.sample(3, seed=4)
+    counts = {s.name: samples[0][s.name] for s in g.space if s.kind != "float"}
+    floats = continuous(g)
+
+    def render() -> tuple[torch.Tensor, list[torch.Tensor]]:
+        leaves = {s.name: torch.tensor([float(p[s.name]) for p in samples], requires_grad=s.name in floats)
+                  if s.kind == "float" else counts[s.name] for s in g.space}
+        out = g.render_torch(leaves, 48, seed=1)
+        (out * torch.linspace(0.0, 1.0, 48)).sum().backward()
+        return out.detach(), [leaves[n].grad for n in floats]
+
+    whole, whole_grads = render()
+    monkeypatch.setattr(base, "RENDER_CHUNK_PIXELS", 1)
+    chunked, chunked_grads = render()
+    torch.testing.assert_close(chunked, whole, atol=1e-6, rtol=0)
+    for a, b in zip(chunked_grads, whole_grads):
+        torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-5)
+
+
+def test_count_tables_are_kept_up_to_the_cached_resolution():
+    builds = []
+
+    @cached_by_counts
+    def table(res: int, n: int, device: torch.device) -> torch.Tensor:
+        builds.append((res, n))
+        return torch.zeros(res, device=device)
+
+    cpu = torch.device("cpu")
+    assert table(64, 3, cpu) is table(64, 3, cpu) and builds == [(64, 3)]
+    assert table(64, 4, cpu) is not table(64, 3, cpu)  # other counts, another table
+    big = CACHED_TABLE_RES * 2
+    assert table(big, 3, cpu) is not table(big, 3, cpu)  # above the cap: built every time
+    assert builds == [(64, 3), (64, 4), (big, 3), (big, 3)]
 
 
 @pytest.mark.parametrize("name", TORCH_NAMES)

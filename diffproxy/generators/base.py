@@ -16,9 +16,8 @@ from .torch_params import ParamGroup, TorchValue, as_columns, batch_size, groups
 MIN_RES = 8
 MAX_RES = 8192
 
-#: Pixels per `_render_torch` call: a group is rendered in chunks of this many pixels' items
-#: (at least one): two 256² images, whose per-pixel temporaries (512 KiB each) stay in the CPU's cache.
-#: On this project's CPU a 16-image brick batch in one call ran at about half the speed of 8 calls.
+#: Pixels per `_render_torch` call: a group is rendered in chunks of this many pixels' items (at
+#: least one), two 256² images, so that a chunk's per-pixel temporaries (512 KiB each) stay in cache.
 RENDER_CHUNK_PIXELS = 1 << 17
 
 
