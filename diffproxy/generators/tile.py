@@ -10,8 +10,10 @@ and keeps the maximum (blending max over a background of 0).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -103,6 +105,14 @@ def tile_uniforms(seed: int, nx: int, ny: int) -> dict[int, np.ndarray]:
     j, i = np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij")
     return {salt: hash_uniform(seed, i, j, salt)
             for salt in (SALT_JITTER_X, SALT_JITTER_Y, SALT_SCALE, SALT_ROTATION, SALT_LUMINANCE, SALT_MASK)}
+
+
+@functools.lru_cache(maxsize=64)
+def tile_uniforms_torch(seed: int, nx: int, ny: int, device: torch.device) -> Mapping[int, torch.Tensor]:
+    """`tile_uniforms` as float32 tensors on `device`, kept per counts: hashing costs about a
+    quarter of a 256² render, and an optimiser that holds the counts asks for the same ones."""
+    return MappingProxyType({salt: torch.from_numpy(a).to(device, torch.float32)
+                             for salt, a in tile_uniforms(seed, nx, ny).items()})
 
 
 def tile_layout(p: Params, seed: int) -> TileLayout:
@@ -207,9 +217,11 @@ def on_support(fn: Callable[..., np.ndarray], on, *arrays):
     """fn(*arrays) where the boolean `on` holds and 0 elsewhere, evaluating `fn` on those elements
     only (found once): numpy arrays or torch tensors, with gradients through the values."""
     if isinstance(on, torch.Tensor):
-        index = on.flatten().nonzero().squeeze(1)
+        # On the CPU numpy finds the elements: this torch build's nonzero is ~7× slower than numpy's.
+        index = (torch.from_numpy(np.flatnonzero(on.numpy())) if on.device.type == "cpu"
+                 else on.flatten().nonzero().squeeze(1))
         values = fn(*(a.flatten().index_select(0, index) for a in arrays))
-        return values.new_zeros(on.numel()).index_put((index,), values).view(on.shape)
+        return values.new_zeros(on.numel()).index_put_((index,), values).view(on.shape)  # in place: one image less
     index = np.flatnonzero(on)
     out = np.zeros(on.shape, arrays[0].dtype)
     out.ravel()[index] = fn(*(a.ravel()[index] for a in arrays))
@@ -221,8 +233,10 @@ def _brick_value(gx, gy, extras: Arrays):
     more per pixel than selecting the few pixels one tile covers."""
     shift_x, shift_y, var = extras
     ax, ay = abs(gx) + shift_x, abs(gy) + shift_y
-    return on_support(lambda a, b, v: shapes.brick(lower_bound(a, 0.0), lower_bound(b, 0.0), v),
-                      shapes.inside(ax, ay), ax, ay, var)
+    # The shifts are ≥ −½ (ρ ≤ 1, grow ≤ ½), so a ≥ −½ and the support |a| ≤ 1 is a ≤ 1: two
+    # passes over the image fewer than `shapes.inside`.
+    on = array_module(ax).maximum(ax, ay) <= 1.0
+    return on_support(lambda a, b, v: shapes.brick(lower_bound(a, 0.0), lower_bound(b, 0.0), v), on, ax, ay, var)
 
 
 PARABOLOID = TilePattern(_paraboloid_frame, _paraboloid_value, _ellipse_extent)
@@ -295,7 +309,7 @@ class TileGenerator(Generator):
         nx, ny = discrete["x_amount"], discrete["y_amount"]
         p = {name: value[:, None, None] for name, value in continuous.items()}  # (b, 1, 1)
         device = p["scale"].device
-        u = {salt: torch.from_numpy(a).to(device, torch.float32) for salt, a in tile_uniforms(seed, nx, ny).items()}
+        u = tile_uniforms_torch(seed, nx, ny, device)
         layout = place_tiles(p, u, torch.arange(ny, dtype=torch.float32, device=device)[:, None])
         cos, sin = torch.cos(layout.angle), torch.sin(layout.angle)
         half_x, half_y = lower_bound(layout.half_x, 1e-9), lower_bound(layout.half_y, 1e-9)
@@ -322,7 +336,7 @@ class TileGenerator(Generator):
         base_col = torch.floor(x * nx - offset.detach() + reach_x).long()  # (b, R, res)
         centre_y = rows[:, None] / ny
 
-        out = x.new_zeros(offset.shape[0], res, res)
+        out: torch.Tensor | None = None
         for dk in range(k_x):
             cols = base_col - dk
             tile = (wrapped_rows[:, None] * nx + cols % nx).flatten(1)  # (b, R·res) into the flat grid
@@ -336,8 +350,13 @@ class TileGenerator(Generator):
             for dj in range(k_y):
                 pick = base_row - dj - first
                 gx0, gx_y, gy0, gy_y, lum_at, *rest = (t.index_select(1, pick) for t in tables)
-                value = self.pattern.value(torch.addcmul(gx0, gx_y, y), torch.addcmul(gy0, gy_y, y), rest)
-                out = torch.maximum(out, value * lum_at)
+                value = self.pattern.value(torch.addcmul(gx0, gx_y, y), torch.addcmul(gy0, gy_y, y), rest) * lum_at
+                if out is None:  # values are ≥ 0: the first candidate is its max with the background
+                    out = value
+                elif out.requires_grad or value.requires_grad:
+                    out = torch.maximum(out, value)
+                else:  # nothing to differentiate: blend in place, one image less per candidate
+                    torch.maximum(out, value, out=out)
         return out
 
 
