@@ -24,7 +24,7 @@ import torch
 from diffproxy.graph import load_graph
 from diffproxy.judge import ints_exact, optimised_ints
 from diffproxy.optimize import get_preset
-from diffproxy.optimize.methods import _coordinate_descent
+from diffproxy.optimize.scan import coordinate_scan
 from diffproxy.optimize.problem import Problem
 from diffproxy.perceptual import load_backbone
 
@@ -55,7 +55,7 @@ def main(argv=None) -> int:
             problem = Problem(graph, target.image, preset, backbone)
             theta = problem.evaluator.parameters()
             theta.project_()
-            out = _coordinate_descent(problem, theta, None, 0, sweeps=5, joint_limit=args.joint)
+            out = coordinate_scan(problem, theta, None, 0, sweeps=5, joint_limit=args.joint)
             found = {nid: dict(graph.params(nid)) for nid in truth}
             rec = {"graph": graph_name, "target": target.source, "ints_exact": ints_exact(graph, found, truth),
                    "loss": out.best_loss, "sweeps": out.sweeps, "seconds": out.seconds,

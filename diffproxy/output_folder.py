@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import socket
 import tempfile
 from pathlib import Path
@@ -256,6 +257,14 @@ def _own_temporary(name: str, ours: set[str]) -> bool:
     """A temporary or staging entry beside one of ours (`.name.*.tmp`, `.name.*.partial`)."""
     return name.startswith(".") and name.endswith((".tmp", ".partial")) and name[1:].split(".")[0] in {
         o.split(".")[0] for o in ours}
+
+
+def safe_name(name: str, fallback: str) -> str:
+    """`name` as one folder or file name on every platform: each run of characters other than ASCII
+    letters, digits, '.', '_' and '-' becomes '_'; `fallback` if nothing but dots is left (no '.'
+    or '..' that would name the parent folder)."""
+    cleaned = re.sub(r"[^A-Za-z0-9._-]+", "_", name)
+    return cleaned if cleaned.strip(".") else fallback
 
 
 def check_folder_path(path: str | os.PathLike) -> Path:

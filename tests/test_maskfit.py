@@ -16,7 +16,7 @@ from diffproxy.cli import main
 from diffproxy.errors import CheckpointError, DiffproxyError, ImageError, ParamError
 from diffproxy.maskfit import MaskLoss, ProxyOptions, coverage_error, fit_mask, load_mask, mask_target
 from diffproxy.search import time_to_reach
-from diffproxy.maskfit.methods import _adam
+from diffproxy.maskfit.methods import proxy_adam
 from diffproxy.maskfit.problem import MaskProblem, OutOfTime
 from diffproxy.proxy.evaluate import evaluate_proxy, mask_iou
 from mask_standins import MASK_STRIPES, AnalyticMaskProxy, StandInMaskStripes
@@ -156,7 +156,7 @@ def test_proxy_adam_reduces_the_proxy_loss_and_moves_free_parameters_only(target
     proxy = AnalyticMaskProxy(32)
     start = MASK_STRIPES.space.normalize(dict(TRUE, threshold=0.75))
     state = {"theta": [start.tolist()], "step": 0, "adam": None}
-    assert _adam(problem, proxy, MaskLoss(perceptual, m.mask), state, ProxyOptions(steps=40, lr=0.02,
+    assert proxy_adam(problem, proxy, MaskLoss(perceptual, m.mask), state, ProxyOptions(steps=40, lr=0.02,
                                                                                     real_every=20), "cpu") == "steps"
     losses = [r["loss"] for r in problem.history if r["kind"] == "proxy"]
     assert len(losses) == 40 and losses[-1] < 0.5 * losses[0]

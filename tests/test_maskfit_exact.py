@@ -8,7 +8,7 @@ import pytest
 from diffproxy import generators
 from diffproxy.errors import ParamError
 from diffproxy.maskfit import MaskLoss, fit_mask, mask_target
-from diffproxy.maskfit.methods import ExactOptions, _adam_exact
+from diffproxy.maskfit.methods import ExactOptions, exact_adam
 from diffproxy.maskfit.problem import MaskProblem
 from mask_standins import MASK_STRIPES
 from proxy_standins import StandInPerceptual
@@ -22,7 +22,7 @@ def test_adam_through_the_exact_pptbf_lowers_the_loss_and_scores_for_real():
     problem = MaskProblem(PPTBF, m, MaskLoss(StandInPerceptual(), m.mask), budget=60.0, progress=False)
     x = PPTBF.space.normalize({**GOAL, "threshold": 0.3})
     fx = float(problem.evaluate(x, "start")[0])
-    best_x, best_f = _adam_exact(problem, x, fx, ExactOptions(steps=6, lr=0.1, real_every=3))
+    best_x, best_f = exact_adam(problem, x, fx, ExactOptions(steps=6, lr=0.1, real_every=3))
     steps = [h["loss"] for h in problem.history if h["kind"] == "exact"]
     assert len(steps) == 6 and all(math.isfinite(v) for v in steps) and min(steps[1:]) < steps[0]
     assert sum(h["phase"] == "exact" and h["kind"] == "real" for h in problem.history) == 2
@@ -48,6 +48,6 @@ def test_a_non_finite_step_is_skipped_and_reported():
     m = mask_target(PPTBF.render(GOAL, 32), "goal")
     problem = MaskProblem(PPTBF, m, NonFiniteLoss(StandInPerceptual(), m.mask), budget=60.0, progress=False)
     x = PPTBF.space.normalize(GOAL)
-    best_x, best_f = _adam_exact(problem, x, 1.0, ExactOptions(steps=3, real_every=1))
+    best_x, best_f = exact_adam(problem, x, 1.0, ExactOptions(steps=3, real_every=1))
     assert np.array_equal(best_x, x) and best_f == 1.0 and not problem.history
     assert len(problem.notices) == 3 and all("skipped" in n for n in problem.notices)

@@ -12,6 +12,7 @@ from PIL import Image
 from diffproxy.errors import DiffproxyError, ImageError
 from diffproxy.graph import load_graph
 from diffproxy.optimize import get_preset, run
+from diffproxy.optimize.problem import Problem
 from diffproxy.optimize.summary import StageSummary
 from diffproxy.optimize.target import load_target
 from diffproxy.perceptual import load_backbone
@@ -27,7 +28,6 @@ TINY = dataclasses.replace(get_preset("fast"), res=32, scales=(32,), stage1_step
 def target_png(tmp_path_factory):
     g = load_graph("red_brick")
     g.set_params("bricks", {"bricks_x": 6, "bricks_y": 16})
-    from diffproxy.optimize.problem import Problem
     img = torch.zeros(1, 3, 32, 32)
     prob = Problem(g, img, TINY, load_backbone("auto"))
     with torch.no_grad():
@@ -43,9 +43,12 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
             proxy_loader=standin_loader(32), progress=False)
     assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "stage3"]
     assert r.stages["init_search"].samples == TINY.init_samples
-    assert r.stages["stage2"].best_loss <= r.stages["stage2"].initial_loss
-    polish = r.stages["polish"]
-    assert polish.best_loss <= polish.initial_loss and polish.best_loss == min(polish.start_losses)
+    stage2 = r.stages["stage2"]      # the best loss is the lowest step's, the first the start's
+    assert len(stage2.history) == TINY.stage2_steps + 1 and stage2.initial_loss == stage2.history[0]["total"]
+    assert stage2.best_loss == min(h["total"] for h in stage2.history)
+    polish = r.stages["polish"]      # best so far over every start, ending at the best start's loss
+    totals = [h["total"] for h in polish.history]
+    assert totals == sorted(totals, reverse=True) and totals[-1] == polish.best_loss == min(polish.start_losses)
     assert len(polish.start_losses) == 4    # from Stage II's result and Stage I's state, joint and single
     assert isinstance(r.final_params["bricks"]["bricks_x"], int)
     for f in ("graph.json", "report.html", "loss_history.csv", "result.json", "timings.json", "loss_curves.png",
@@ -88,16 +91,18 @@ def test_match_moves_only_filters(target_png, backbone):
 def test_cmaes_and_grid_baselines_run(target_png, backbone):
     r = run("red_brick", target_png, preset=TINY, method="cmaes", backbone=backbone,
             time_budget=2.0, progress=False)
-    assert r.stages["cmaes"].evaluations > 0
-    assert r.stages["cmaes"].best_loss <= r.stages["cmaes"].initial_loss
+    cmaes = r.stages["cmaes"]
+    assert cmaes.evaluations > 0
+    # the best point is the one written back: the final graph scores the stage's best loss
+    final = r.final_loss["feature"] + TINY.style_weight * r.final_loss["style"] + TINY.colour_weight * r.final_loss["colour"]
+    assert final == pytest.approx(cmaes.best_loss, rel=1e-4)
     g = run("red_brick", target_png, preset=TINY, method="grid", backbone=backbone, progress=False)
     assert list(g.stages) == ["stage1", "grid", "stage3"]
-    assert g.stages["grid"].best_loss <= g.stages["grid"].initial_loss
+    assert g.stages["grid"].best_loss < g.stages["grid"].initial_loss   # the defaults' 4×12 bricks are not the target's 6×16
 
 
 def test_integer_polish_corrects_counts_a_little_off(backbone):
-    from diffproxy.optimize.methods import _coordinate_descent
-    from diffproxy.optimize.problem import Problem
+    from diffproxy.optimize.scan import coordinate_scan
 
     truth = load_graph("red_brick")
     truth.set_params("bricks", {"bricks_x": 6, "bricks_y": 16})
@@ -107,16 +112,14 @@ def test_integer_polish_corrects_counts_a_little_off(backbone):
     start.set_params("bricks", {"bricks_x": 5, "bricks_y": 18})
     problem = Problem(start, target, preset, backbone)
     theta = problem.evaluator.parameters()
-    found = _coordinate_descent(problem, theta, radius=2, floats=0, sweeps=3)
+    found = coordinate_scan(problem, theta, radius=2, floats=0, sweeps=3)
     assert found.best_loss < found.initial_loss
     assert (start.params("bricks")["bricks_x"], start.params("bricks")["bricks_y"]) == (6, 16)
-    off = _coordinate_descent(problem, problem.evaluator.parameters(), radius=1, floats=0, sweeps=2)
+    off = coordinate_scan(problem, problem.evaluator.parameters(), radius=1, floats=0, sweeps=2)
     assert off.best_loss == off.initial_loss and off.sweeps == 1   # at the optimum: one sweep, no move
 
 
 def test_the_polish_can_score_at_a_coarser_resolution(backbone):
-    from diffproxy.optimize.methods import _objective
-    from diffproxy.optimize.problem import Problem
 
     truth = load_graph("red_brick")
     problem = Problem(truth, torch.zeros(1, 3, 32, 32), TINY, backbone)
@@ -127,13 +130,12 @@ def test_the_polish_can_score_at_a_coarser_resolution(backbone):
     assert res == 16 and coarse.target.shape == (1, 3, 16, 16) and problem.loss_at(16)[0] is coarse
     theta = problem.evaluator.parameters()
     wrong = theta.replace(theta_g=torch.stack([theta.theta_g, theta.theta_g.clone().fill_(0.9)]))
-    full, small = _objective(problem, wrong), _objective(problem, wrong, 16)
+    full, small = problem.objective(wrong), problem.objective(wrong, 16)
     assert full[0] < 1e-3 and full[1] > full[0] and small[1] > 2 * small[0]   # both rank the truth first
 
 
 def test_polish_restart_keeps_the_better_start(backbone):
-    from diffproxy.optimize.methods import _best_of
-    from diffproxy.optimize.problem import Problem
+    from diffproxy.optimize.scan import best_of_starts
 
     starts = [load_graph("red_brick") for _ in range(2)]
     starts[0].set_params("bricks", {"bricks_x": 5})
@@ -146,7 +148,7 @@ def test_polish_restart_keeps_the_better_start(backbone):
                             history=[{"step": 0, "seconds": 0.0, "total": loss + 1},
                                      {"step": 1, "seconds": 0.5, "total": loss}])
 
-    out = _best_of(problem, [(start, search) for start in starts])
+    out = best_of_starts(problem, [(start, search) for start in starts])
     assert problem.graph.params("bricks")["bricks_x"] == 6
     assert out.best_start == 1 and out.start_losses == [1.0, 0.0] and out.best_loss == 0.0
     assert [h["total"] for h in out.history] == [2.0, 1.0, 1.0, 0.0]     # best so far over both starts
@@ -315,7 +317,6 @@ class Killed(BaseException):
 
 def _count_renders(monkeypatch, stop_at=None, error=KeyboardInterrupt):
     """Count `Problem.render` calls; raise `error` at call `stop_at`."""
-    from diffproxy.optimize.problem import Problem
 
     real, calls = Problem.render, {"n": 0}
 
@@ -356,7 +357,7 @@ def test_interrupted_cmaes_resumes_its_strategy(tmp_path, target_png, backbone, 
     monkeypatch.setattr(methods, "CMA_SAVE_SECONDS", 0.0)
     kw = dict(preset=TINY, method="cmaes", backbone=backbone, progress=False, time_budget=5.0)
     out = tmp_path / "run"
-    real, calls = methods._objective, {"n": 0}
+    real, calls = Problem.objective, {"n": 0}
 
     def objective(*args, **kwargs):      # one call per generation: the third is interrupted
         calls["n"] += 1
@@ -365,7 +366,7 @@ def test_interrupted_cmaes_resumes_its_strategy(tmp_path, target_png, backbone, 
         return real(*args, **kwargs)
 
     with monkeypatch.context() as m:
-        m.setattr(methods, "_objective", objective)
+        m.setattr(Problem, "objective", objective)
         with pytest.raises(error):
             run("red_brick", target_png, out_dir=out, **kw)
     saved = json.loads((out / "run.json").read_text())["cmaes_progress"]

@@ -153,3 +153,12 @@ def test_an_edited_manifest_or_a_link_never_leads_outside_the_folder(tmp_path):
     (out / "link").symlink_to(outside)
     RunDir(out, KEY, resume=False, force=True).close()
     assert (outside / "keep.txt").read_text() == "keep" and not (out / "run.json").exists()
+
+
+def test_safe_name_keeps_portable_names_and_never_names_a_parent():
+    from diffproxy.output_folder import safe_name
+
+    assert safe_name("red_brick", "graph") == "red_brick" and safe_name("a.b-c_d", "x") == "a.b-c_d"
+    assert safe_name("brick photo (2)--red brick", "item") == "brick_photo_2_--red_brick"
+    assert safe_name("ü/..\\x", "item") == "_.._x"          # separators and non-ASCII become '_'
+    assert [safe_name(n, "graph") for n in ("", ".", "..")] == ["graph"] * 3

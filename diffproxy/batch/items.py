@@ -18,6 +18,7 @@ from typing import Sequence
 
 from ..errors import DiffproxyError
 from ..graph import resolve_graph_path
+from ..output_folder import safe_name
 
 PHOTO_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".webp", ".bmp")
 AUTO = "auto"   # as a graph: the best bundled example for each photo, chosen when its item runs
@@ -63,7 +64,7 @@ def batch_items(photos: Sequence[str | os.PathLike], graphs: Sequence[str], out:
     items, seen = [], {}
     for photo in expand_photos(photos):
         for graph in graphs:
-            name = _safe(f"{photo.stem}--{graph if graph == AUTO else resolve_graph_path(graph).stem}")
+            name = safe_name(f"{photo.stem}--{graph if graph == AUTO else resolve_graph_path(graph).stem}", "item")
             if name in seen:
                 raise DiffproxyError(f"photos '{seen[name]}' and '{photo}' would share the run folder '{name}' "
                                      f"(same file name): rename one or run them in separate batches")
@@ -98,7 +99,3 @@ def item_state(item: BatchItem, method: str, preset: str, seed: int) -> ItemStat
         return ItemState.PARTIAL
     same = (key.get("method"), key.get("preset"), key.get("seed")) == (method, preset, seed)
     return ItemState.DONE if same and status == "complete" else ItemState.PARTIAL
-
-
-def _safe(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._-]+", "_", name)

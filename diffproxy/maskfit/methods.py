@@ -84,7 +84,7 @@ def _init_search(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, seed: i
     return top
 
 
-def _adam(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, state: dict[str, Any], o: ProxyOptions,
+def proxy_adam(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, state: dict[str, Any], o: ProxyOptions,
           device: torch.device | str) -> str:
     """Adam on the relaxed θ of every restart at once; fixed parameters never move. Updates `state`.
 
@@ -136,7 +136,7 @@ def proxy_search(problem: MaskProblem, *, proxy: nn.Module, perceptual: nn.Modul
         state = {"phase": "adam", "theta": _init_search(problem, proxy, loss, seed, options, device).tolist(),
                  "step": 0, "adam": None}
         problem.checkpoint(state, force=True)
-    stopped = state.get("stopped") or _adam(problem, proxy, loss, state, options, device)
+    stopped = state.get("stopped") or proxy_adam(problem, proxy, loss, state, options, device)
     state.update(phase="final", stopped=stopped)
     problem.checkpoint(state, force=True)
     problem.evaluate(np.array(state.get("best", state["theta"])), "final", force=True)
@@ -223,7 +223,7 @@ def _stepwise_sweep(problem: MaskProblem, x: np.ndarray, fx: float) -> tuple[np.
     return x, fx
 
 
-def _adam_exact(problem: MaskProblem, x: np.ndarray, fx: float, o: ExactOptions) -> tuple[np.ndarray, float]:
+def exact_adam(problem: MaskProblem, x: np.ndarray, fx: float, o: ExactOptions) -> tuple[np.ndarray, float]:
     """Adam on the continuous θ through `render_torch` at the working resolution, discrete ones held.
 
     A step whose loss or gradient is not finite is skipped (and logged); the current θ is scored for
@@ -274,7 +274,7 @@ def exact_gradient(problem: MaskProblem, *, exact_options: ExactOptions = ExactO
     fx = state["fx"] if "fx" in state else float(problem.evaluate(x, "exact")[0])
     while True:
         before = fx
-        x, fx = _adam_exact(problem, x, fx, exact_options)
+        x, fx = exact_adam(problem, x, fx, exact_options)
         problem.checkpoint({"x": x.tolist(), "fx": fx})
         x, fx = _discrete_sweep(problem, x, fx)
         x, fx = _stepwise_sweep(problem, x, fx)

@@ -20,6 +20,7 @@ from typing import Sequence
 
 from ..errors import DiffproxyError
 from ..graph import Graph, ProxyLoader, load_graph
+from ..output_folder import safe_name
 from ..perceptual import Backbone
 from .presets import OptimizePreset
 from .target import Target
@@ -130,15 +131,11 @@ def optimize_auto(target: str | Path, out_dir: str | Path, graphs: Sequence[str 
     backbone = backbone or load_backbone("auto", device=device)
     ranking = ranked(out / RANKING_FILE, target, graphs, preset, backbone, seed, device, progress, proxy_loader,
                      reuse=resume)
-    results = [run(score.source, target, preset=preset, method=method, out_dir=out / _folder_name(score.name),
+    results = [run(score.source, target, preset=preset, method=method, out_dir=out / safe_name(score.name, "graph"),
                    seed=seed, device=device, resume=resume, force=force, progress=progress, backbone=backbone,
                    time_budget=time_budget, proxy_loader=proxy_loader, normal_convention=normal_convention)
                for score in ranking[:top]]
     return ranking, results
-
-
-def _folder_name(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_" else "_" for c in name) or "graph"
 
 
 def _stored_ranking(path: Path, target_sha256: str, candidates: list[str]) -> list[GraphScore] | None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from ..render import render_maps
@@ -64,6 +65,14 @@ class Problem:
         """Stage II's objective (also the discrete searches'): feature + α·style + γ·colour."""
         p = self.preset
         return terms["feature"] + p.style_weight * terms["style"] + p.colour_weight * terms["colour"]
+
+    def objective(self, theta: GraphParameters, res: int | None = None) -> np.ndarray:
+        """Stage II's loss for a batch of parameter sets (no gradients), one value per row, at `res`
+        (None: the preset's resolution and scales)."""
+        loss, res = self.loss_at(res)
+        with torch.no_grad():
+            t = loss.terms(self.render(theta, res), reduction="none")
+        return self.global_total(t).cpu().numpy()
 
     def style_loss(self, theta: GraphParameters) -> dict[str, torch.Tensor]:
         """Stages I and III: the multi-scale Gram loss + γ·colour."""

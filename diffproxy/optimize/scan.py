@@ -1,0 +1,114 @@
+"""The optimiser's discrete searches over θ_g with the real generators: the polish's and `grid`'s
+coordinate descents (the loop itself is `search.coordinate_descent`), their share of the progress
+bar, and the best of several starts."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Callable
+
+import numpy as np
+import torch
+
+from ..graph import Graph, GraphParameters
+from ..progress import SILENT, RunProgress
+from ..search import coordinate_descent, joint_blocks, spec_values
+from .problem import Problem
+from .summary import StageSummary
+
+
+def _scan_blocks(theta: GraphParameters, radius: int | None, floats: int, joint_limit: int,
+                 no_grid: frozenset[str] = frozenset()) -> tuple[list[list[int]], Callable[[int, float], np.ndarray]]:
+    """The blocks of θ_g a coordinate descent scans from θ's values, and each column's candidates
+    (no continuous values on the nodes in `no_grid`)."""
+    specs = [r.spec for r in theta.refs_g]
+    grids = [0 if r.node in no_grid else floats for r in theta.refs_g]
+
+    def candidates(j: int, value: float) -> np.ndarray:
+        return spec_values(specs[j], value, radius, grids[j])
+
+    x0 = theta.theta_g.detach().cpu().double().numpy()
+    sizes = [len(candidates(j, v)) for j, v in enumerate(x0)]
+    return joint_blocks(specs, [r.node for r in theta.refs_g], sizes, joint_limit), candidates
+
+
+def scan_renders(problem: Problem, radius: int | None, floats: int, sweeps: int, joint_limit: int,
+                  no_grid: frozenset[str] = frozenset()) -> int:
+    """The renders a coordinate descent from the graph's current θ_g scores if it runs every sweep: its
+    share of the progress bar (exact for whole-range scans; with a `radius`, counted at the current
+    values)."""
+    theta = problem.evaluator.parameters()
+    blocks, candidates = _scan_blocks(theta, radius, floats, joint_limit, no_grid)
+    x0 = theta.theta_g.detach().cpu().double().numpy()
+    return 1 + sweeps * sum(math.prod(len(candidates(j, float(x0[j]))) for j in b) for b in blocks)
+
+
+def coordinate_scan(problem: Problem, theta: GraphParameters, radius: int | None, floats: int, sweeps: int,
+                        joint_limit: int = 1, progress: RunProgress = SILENT,
+                        res: int | None = None, no_grid: frozenset[str] = frozenset()) -> StageSummary:
+    """Coordinate descent over θ_g with the real generators and the Stage II objective (at `res`), from
+    θ's values: counts within `radius` (None: whole artist range; a node's counts jointly up to
+    `joint_limit` combinations), `floats` values per continuous parameter (none on the nodes in
+    `no_grid`). Writes the best θ_g to the graph."""
+    problem.set_generator_mode("real")
+    like = theta.theta_g.detach()
+    blocks, candidates = _scan_blocks(theta, radius, floats, joint_limit, no_grid)
+
+    def score(trial: np.ndarray) -> np.ndarray:
+        t = torch.tensor(trial, dtype=like.dtype, device=like.device)
+        b = problem.preset.init_batch
+        losses = np.concatenate([problem.objective(theta.replace(theta_g=t[i:i + b]), res)
+                                 for i in range(0, len(t), b)])
+        progress.update(len(trial))
+        return losses
+
+    x0 = like.cpu().double().numpy()
+    t0 = time.perf_counter()
+    initial = float(score(x0[None])[0])
+    history = [{"step": 0, "seconds": 0.0, "total": initial}]
+
+    def log(best: float) -> None:
+        history.append({"step": len(history), "seconds": time.perf_counter() - t0, "total": best})
+        progress.update(0, best=best)
+
+    x, best, done = coordinate_descent(x0, blocks, candidates, score, initial, sweeps, log)
+    theta.replace(theta_g=torch.tensor(x, dtype=like.dtype, device=like.device)).write_to(problem.graph)
+    return StageSummary(best_loss=best, initial_loss=initial, steps=len(history) - 1,
+                        seconds=time.perf_counter() - t0, sweeps=done, history=history)
+
+
+def best_of_starts(problem: Problem, starts: list[tuple[Graph, Callable[[GraphParameters], StageSummary]]]
+             ) -> StageSummary:
+    """Run each search from its start graph's parameters and keep the lowest result in the graph.
+
+    Why: a count that Stage II leaves at a harmonic (28 rows of alternating height for 14) is a local
+    optimum that one-block moves cannot leave; Stage I's state (generators as the artist set them)
+    is a second start that often lies in the right basin, and the joint and one-at-a-time scans
+    take different paths from one start (each finds optima the other misses). History is
+    best-so-far over the starts; `start_losses` and `best_start` follow the order of `starts`
+    (in the polish: each start graph's joint scan, then its one-at-a-time scan).
+    """
+    best: tuple[StageSummary, dict] | None = None
+    history: list[dict[str, float]] = []
+    seconds, seen = 0.0, []
+    for start, search in starts:
+        for nid in problem.graph.order:
+            problem.graph.set_params(nid, start.params(nid))
+        theta = problem.evaluator.parameters()
+        theta.project_()
+        out = search(theta)
+        floor = best[0].best_loss if best else math.inf
+        history += [{**h, "step": len(history) + i, "seconds": seconds + h["seconds"], "total": min(h["total"], floor)}
+                    for i, h in enumerate(out.history)]
+        seconds += out.seconds
+        if best is None or out.best_loss < best[0].best_loss:
+            best = (dataclasses.replace(out, best_start=len(seen)),
+                    {nid: dict(problem.graph.params(nid)) for nid in problem.graph.order})
+        seen.append(out.best_loss)
+    out, params = best
+    for nid, values in params.items():
+        problem.graph.set_params(nid, values)
+    return dataclasses.replace(out, initial_loss=history[0]["total"], seconds=seconds, steps=len(history) - 1,
+                               start_losses=seen, history=history)
