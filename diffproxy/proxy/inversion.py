@@ -129,7 +129,7 @@ def integer_polish(proxy: nn.Module, theta: Tensor, target: Tensor, perceptual: 
                    sweeps: int = 3) -> Tensor:
     """θ [P] after coordinate descent over each discrete parameter's whole range, real generator.
 
-    The optimiser's polish step (`diffproxy.optimize.methods`) on a single generator: the proxy's
+    The optimiser's polish step (`diffproxy.optimize.scan`) on a single generator: the proxy's
     continuous estimates stay, each count is scanned in turn until a sweep changes nothing.
     """
     x = theta.double().numpy()
