@@ -3,6 +3,8 @@
     python benchmarks/noise_nodes.py out/photos/photo_brick/ours out/photos/photo_brick/ours_colour0.5 \
         [--also normal bricks]
 
+    python benchmarks/noise_nodes.py out/photos/photo_brick/ours --swap [--preset quick]
+
 For every run folder: the parameters of every node fed directly by a fixed noise source (perlin,
 clouds, white noise, …: filter nodes with no inputs), plus the `--also` nodes, in the initial graph
 and after each stage, and each generator's own output power (mean log10 of the radially averaged
@@ -10,6 +12,13 @@ power spectrum in the radius bands 1–8, 9–16, 17–32 cycles per image at 64
 generator and from its proxy at that stage's parameters: a proxy that draws its pattern fainter
 than the real generator leaves Stage II short of texture energy. Prints JSON:
 {folder: {stage: {"params": {node: params}, "power": {node: {"real": [...], "proxy": [...]}}}}}.
+
+With `--swap`, instead: Stage II's objective (the preset's feature + α·style + γ·colour against the
+run's `renders/target.png`) at Stage II's generator parameters and placement, with Stage II's own
+filter values and with Stage I's, each through the proxies and through the real generators:
+{folder: {"proxy" | "real": {"stage2_filters" | "stage1_filters": {"total", "feature", "style",
+"colour"}}}}. Filter moves that lower the objective through the proxies but raise it through the
+real generators compensate for the proxies, not for the target.
 """
 
 from __future__ import annotations
@@ -24,6 +33,10 @@ import torch
 from diffproxy.filters import REGISTRY
 from diffproxy.graph import Evaluator, Graph, load_graph
 from diffproxy.judge import radial_log_spectrum
+from diffproxy.optimize import get_preset
+from diffproxy.optimize.problem import Problem
+from diffproxy.optimize.target import load_target
+from diffproxy.perceptual import load_backbone
 
 BANDS = ((0, 8), (8, 16), (16, 32))    # spectrum bins (radius − 1) at 64²
 
@@ -62,12 +75,39 @@ def stage_params(folder: Path, also: list[str]) -> dict:
             for stage, g in graphs.items()}
 
 
+@torch.no_grad()
+def filter_swap(folder: Path, preset_name: str) -> dict:
+    """Stage II's objective with Stage II's and with Stage I's filter values, through proxies and real generators."""
+    preset = get_preset(preset_name)
+    target = load_target(folder / "renders" / "target.png", preset.res).image
+    stage1, stage2 = (load_graph(folder / "stages" / f"{s}.json") for s in ("stage1", "stage2"))
+    swapped = stage2.copy()
+    for ref in Evaluator(stage2).parameters().refs_f:
+        swapped.set_params(ref.node, {ref.name: stage1.params(ref.node)[ref.name]})
+    backbone = load_backbone("auto")
+    out: dict = {}
+    for mode in ("proxy", "real"):
+        for name, graph in (("stage2_filters", stage2.copy()), ("stage1_filters", swapped.copy())):
+            graph.set_all_modes(mode)
+            problem = Problem(graph, target, preset, backbone)
+            terms = problem.score()
+            total = problem.global_total({k: torch.tensor(v) for k, v in terms.items()})
+            out.setdefault(mode, {})[name] = {"total": round(float(total), 5),
+                                              **{k: round(v, 5) for k, v in terms.items()}}
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folders", nargs="+")
     ap.add_argument("--also", nargs="*", default=[], help="further nodes to list")
+    ap.add_argument("--swap", action="store_true", help="Stage II's objective with Stage II's / Stage I's filters")
+    ap.add_argument("--preset", default="quick", help="with --swap: the preset whose objective is scored")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
+    if args.swap:
+        print(json.dumps({f: filter_swap(Path(f), args.preset) for f in args.folders}, indent=2))
+        return 0
     print(json.dumps({f: stage_params(Path(f), args.also) for f in args.folders}, indent=2, default=str))
     return 0
 
