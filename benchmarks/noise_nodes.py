@@ -14,7 +14,7 @@ than the real generator leaves Stage II short of texture energy. Prints JSON:
 {folder: {stage: {"params": {node: params}, "power": {node: {"real": [...], "proxy": [...]}}}}}.
 
 With `--swap`, instead: Stage II's objective (the preset's feature + α·style + γ·colour against the
-run's `renders/target.png`) at Stage II's generator parameters and placement, with Stage II's own
+run's target) at Stage II's generator parameters and placement, with Stage II's own
 filter values and with Stage I's, each through the proxies and through the real generators:
 {folder: {"proxy" | "real": {"stage2_filters" | "stage1_filters": {"total", "feature", "style",
 "colour"}}}}. Filter moves that lower the objective through the proxies but raise it through the
@@ -29,13 +29,14 @@ import sys
 from pathlib import Path
 
 import torch
+import torch.nn.functional as F
 
 from diffproxy.filters import REGISTRY
 from diffproxy.graph import Evaluator, Graph, load_graph
+from diffproxy.images import load_image
 from diffproxy.judge import radial_log_spectrum
 from diffproxy.optimize import get_preset
 from diffproxy.optimize.problem import Problem
-from diffproxy.optimize.target import load_target
 from diffproxy.perceptual import load_backbone
 
 BANDS = ((0, 8), (8, 16), (16, 32))    # spectrum bins (radius − 1) at 64²
@@ -75,11 +76,20 @@ def stage_params(folder: Path, also: list[str]) -> dict:
             for stage, g in graphs.items()}
 
 
+def _run_target(folder: Path, res: int) -> torch.Tensor:
+    """The run's target [1, 3, res, res]: its own `renders/target.png`, or (a run still going) the photo
+    benchmark's `target.png` beside the run folder, area-averaged as photos.py does."""
+    path = folder / "renders" / "target.png"
+    path = path if path.exists() else folder.parent / "target.png"
+    image = torch.from_numpy(load_image(path, "RGB")).permute(2, 0, 1)[None].float()
+    return F.interpolate(image, size=(res, res), mode="area")
+
+
 @torch.no_grad()
 def filter_swap(folder: Path, preset_name: str) -> dict:
     """Stage II's objective with Stage II's and with Stage I's filter values, through proxies and real generators."""
     preset = get_preset(preset_name)
-    target = load_target(folder / "renders" / "target.png", preset.res).image
+    target = _run_target(folder, preset.res)
     stage1, stage2 = (load_graph(folder / "stages" / f"{s}.json") for s in ("stage1", "stage2"))
     swapped = stage2.copy()
     for ref in Evaluator(stage2).parameters().refs_f:

@@ -37,7 +37,6 @@ import sys
 import time
 import warnings
 from pathlib import Path
-from typing import get_args
 
 import numpy as np
 import torch
@@ -48,7 +47,7 @@ from diffproxy.graph import Evaluator, Graph, load_graph, resolve_graph_path
 from diffproxy.images import grid, load_image, save_png
 from diffproxy.judge import HeldOutJudge, colour_delta_e, ints_exact, spectrum_distance
 from diffproxy.optimize import get_preset, run
-from diffproxy.optimize.presets import OptimizePreset, Stage2Filters
+from diffproxy.optimize.presets import OptimizePreset
 from diffproxy.optimize.target import Target, load_target
 from diffproxy.perceptual import load_backbone
 from diffproxy.photolike import PhotoLook, photolike_render, sample_prior
@@ -60,11 +59,8 @@ PHOTO_GRAPHS = {"brick": "red_brick", "gravel": "paving_stones", "grass": "flags
 GRAPH_NAMES = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
                "flagstones")
 LOOKS = ("plain", "rot90", "scale")
-# Benchmark names for a method run with preset changes: `ours_paper` is the paper's three stages alone;
-# `ours_joint` / `ours_frozen` / `ours_reset` is ours with Stage II's filters moved with the generator
-# parameters / held at Stage I's values / put back to them after Stage II (`stage2_filters`).
-VARIANTS = {"ours_paper": ("ours", {"polish_radius": 0}),
-            **{f"ours_{mode}": ("ours", {"stage2_filters": mode}) for mode in get_args(Stage2Filters)}}
+# Benchmark names for a method run with preset changes: `ours_paper` is the paper's three stages alone.
+VARIANTS = {"ours_paper": ("ours", {"polish_radius": 0})}
 METRICS = ("colour_de", "colour_std_de", "spectrum", "judge")
 
 

@@ -110,27 +110,3 @@ def test_method_lists_agree():
         sub = parser._subparsers._group_actions[0].choices[command]
         method = next(a for a in sub._actions if a.dest == "method")
         assert tuple(method.choices) == tuple(METHODS)
-
-
-def _filters(graph, refs) -> dict:
-    return {(r.node, r.name): graph.params(r.node)[r.name] for r in refs}
-
-
-@pytest.mark.parametrize("mode", ["joint", "frozen", "reset"])
-def test_stage_ii_moves_or_keeps_the_filters_as_the_preset_says(tmp_path, wood_target, backbone, mode):
-    out = tmp_path / "run"
-    r = run(WOOD, wood_target, preset=dataclasses.replace(TINY, stage2_filters=mode), method="ours", out_dir=out,
-            backbone=backbone, proxy_loader=standin_loader(32), progress=False)
-    stage1, stage2 = (load_graph(out / "stages" / f"{s}.json") for s in ("stage1", "stage2"))
-    refs = Problem(stage1, torch.zeros(1, 3, 32, 32), TINY, backbone).evaluator.parameters()
-    same_filters = _filters(stage2, refs.refs_f) == _filters(stage1, refs.refs_f)
-    assert same_filters == (mode != "joint")
-    assert _filters(stage2, refs.refs_g) != _filters(stage1, refs.refs_g)     # θ_g moves in every mode
-    # "reset" moved the filters in Stage II (so it had something to put back); "frozen" never did
-    assert (r.stages["stage2"].get("filters_reset", 0) > 0) == (mode == "reset")
-    assert r.stages["stage3"]["best_loss"] < r.stages["stage3"]["initial_loss"]
-
-
-def test_an_unknown_stage2_filters_mode_is_one_clear_error():
-    with pytest.raises(DiffproxyError, match="stage2_filters is 'fozen'.*joint, frozen, reset"):
-        dataclasses.replace(TINY, stage2_filters="fozen")

@@ -72,21 +72,20 @@ def _summary(result, **extra: Any) -> dict[str, Any]:
 
 def _write_back(problem: Problem, theta: GraphParameters, which: str) -> None:
     """Store the optimised group(s) in the graph; untouched parameters keep their exact values."""
-    moved = {(r.node, r.name) for r in (theta.refs_g if "g" in which else ()) + (theta.refs_f if "f" in which else ())}
+    moved = {(r.node, r.name) for r in (theta.refs_f if which == "f" else theta.refs_f + theta.refs_g)}
     for node, values in theta.to_raw().items():
         problem.graph.set_params(node, {k: v for k, v in values.items() if (node, k) in moved})
 
 
-def _adam_stage(problem: Problem, run: RunDir, stage: str, mode: GeneratorMode, which: Literal["f", "g", "gf"],
+def _adam_stage(problem: Problem, run: RunDir, stage: str, mode: GeneratorMode, which: Literal["f", "gf"],
                 loss: Literal["style", "global"], steps: int, lr: float, halve: int | None, progress: RunProgress,
                 lr_g: float | None = None) -> dict[str, Any]:
-    """One Adam stage: `which` is "f" (θ_f only), "g" (θ_g only) or "gf" (both; θ_g at `lr_g` if
-    given); writes θ back to the graph."""
+    """One Adam stage: `which` is "f" (θ_f only) or "gf" (θ_g and θ_f, θ_g at `lr_g` if given);
+    writes θ back to the graph."""
     _set_generator_mode(problem, mode)
     theta = problem.evaluator.parameters()
     theta.project_()
-    pairs = (([(theta.theta_g, lr if lr_g is None else lr_g)] if "g" in which else [])
-             + ([(theta.theta_f, lr)] if "f" in which else []))
+    pairs = ([(theta.theta_g, lr if lr_g is None else lr_g)] if which == "gf" else []) + [(theta.theta_f, lr)]
     pairs = [(t, r) for t, r in pairs if t.shape[-1] > 0]
     if not pairs or steps <= 0:
         return {"best_loss": math.nan, "initial_loss": math.nan, "steps": 0, "seconds": 0.0,
@@ -154,36 +153,10 @@ def _stage1(problem: Problem, run: RunDir, progress: RunProgress) -> tuple[str, 
                                                               p.stage1_steps, p.lr_filters, None, progress))
 
 
-def _restore_filters(problem: Problem, source: Graph) -> int:
-    """Set every optimised filter parameter (θ_f) back to its value in `source`; returns how many differed."""
-    changed = 0
-    for ref in problem.evaluator.parameters().refs_f:
-        value = source.params(ref.node)[ref.name]
-        changed += problem.graph.params(ref.node)[ref.name] != value
-        problem.graph.set_params(ref.node, {ref.name: value})
-    return changed
-
-
 def _stage2(problem: Problem, run: RunDir, progress: RunProgress) -> tuple[str, float, Callable]:
-    """Stage II through the proxies; the filters as the preset's `stage2_filters` says.
-
-    Why not always the paper's joint move: a proxy that draws its pattern fainter than the real
-    generator makes Stage II turn the filters up (noise-source blends, normal intensity) to supply
-    the texture energy the pattern lacks, and the real generator then shows that as speckle
-    (issue 13, docs/RESULTS.md). "frozen" keeps θ_f at Stage I's values (fitted through the real
-    generators) while θ_g moves; "reset" moves both, then puts θ_f back to Stage I's values.
-    """
     p = problem.preset
-
-    def stage() -> dict[str, Any]:
-        which = "g" if p.stage2_filters == "frozen" else "gf"
-        out = _adam_stage(problem, run, "stage2", "proxy", which, "global", p.stage2_steps, p.lr_global,
-                          p.halve_every, progress)
-        if p.stage2_filters == "reset":
-            out["filters_reset"] = _restore_filters(problem, run.stage_graph("stage1"))
-        return out
-
-    return ("stage2", p.stage2_steps + 1, stage)
+    return ("stage2", p.stage2_steps + 1, lambda: _adam_stage(problem, run, "stage2", "proxy", "gf", "global",
+                                                              p.stage2_steps, p.lr_global, p.halve_every, progress))
 
 
 def _stage3_real(problem: Problem, run: RunDir, progress: RunProgress) -> tuple[str, float, Callable]:

@@ -3,12 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Literal, get_args
+from typing import Literal
 
 from ..errors import DiffproxyError
-
-# What Stage II does with the filter parameters θ_f (methods.py, `_stage2`).
-Stage2Filters = Literal["joint", "frozen", "reset"]
 
 
 @dataclass(frozen=True)
@@ -34,8 +31,6 @@ class OptimizePreset:
     halve_every: int = 200
     style_weight: float = 0.05      # Stage II: feature + α·style
     colour_weight: float = 0.0      # every stage: + γ·colour (Lab mean and std distance, losses.py)
-    stage2_filters: Stage2Filters = "joint"  # Stage II's θ_f: moved with θ_g (the
-                                    # paper), held at Stage I's values, or moved and then put back to them
     checkpoint_every: int = 25
     cmaes_seconds: float = 900.0    # the gradient-free baseline's default time budget
     grid_sweeps: int = 5            # coordinate-descent grid baseline: sweeps over θ_g …
@@ -49,12 +44,6 @@ class OptimizePreset:
     polish_res: int | None = None     # the polish scores at this resolution (None: the preset's)
     placement_repeats: tuple[int, ...] = (1, 2)  # the init search tries every generator pattern turned
                                       # by 0° and 90° at each of these repeats (() = as the graph has it)
-
-    def __post_init__(self) -> None:
-        choices = get_args(Stage2Filters)
-        if self.stage2_filters not in choices:
-            raise DiffproxyError(f"preset '{self.name}': stage2_filters is '{self.stage2_filters}' "
-                                 f"(known: {', '.join(choices)})")
 
     def to_json(self) -> dict:
         return asdict(self)
