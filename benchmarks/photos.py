@@ -59,8 +59,10 @@ PHOTO_GRAPHS = {"brick": "red_brick", "gravel": "paving_stones", "grass": "flags
 GRAPH_NAMES = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
                "flagstones")
 LOOKS = ("plain", "rot90", "scale")
-# Benchmark names for a method run with preset changes: `ours_paper` is the paper's three stages alone.
-VARIANTS = {"ours_paper": ("ours", {"polish_radius": 0})}
+# Benchmark names for a method run with preset changes: `ours_paper` is the paper's three stages alone;
+# `ours_supersample1` and `match_supersample1` render at the preset's resolution itself (no supersampling).
+VARIANTS = {"ours_paper": ("ours", {"polish_radius": 0}), "ours_supersample1": ("ours", {"supersample": 1}),
+            "match_supersample1": ("match", {"supersample": 1})}
 METRICS = ("colour_de", "colour_std_de", "spectrum", "judge")
 
 

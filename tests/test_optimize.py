@@ -130,6 +130,33 @@ def test_the_polish_can_score_at_a_coarser_resolution(backbone):
     assert full[0] < 1e-3 and full[1] > full[0] and small[1] > 2 * small[0]   # both rank the truth first
 
 
+def test_a_supersampled_render_is_the_area_average_of_the_finer_render(backbone):
+    from diffproxy.optimize.problem import Problem
+
+    g = load_graph("red_brick")
+    g.set_all_modes("real")
+    plain = Problem(g, torch.zeros(1, 3, 16, 16), dataclasses.replace(TINY, res=16, scales=(16,), supersample=1),
+                    backbone)
+    fine = Problem(g, torch.zeros(1, 3, 16, 16), dataclasses.replace(TINY, res=16, scales=(16,), supersample=2),
+                   backbone)
+    with torch.no_grad():
+        finer = plain.render(res=32)
+        assert fine.render().shape == (1, 3, 16, 16)
+        assert torch.allclose(fine.render(), torch.nn.functional.avg_pool2d(finer, 2), atol=1e-6)
+        assert not torch.allclose(fine.render(), plain.render(), atol=1e-3)   # the white-noise speckle averages
+        assert fine.render(res=8).shape == (1, 3, 8, 8)                       # scans at a coarser res too
+    theta = fine.evaluator.parameters()
+    theta.theta_f.requires_grad_(True)
+    fine.render(theta).mean().backward()
+    assert theta.theta_f.grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize("bad", [0, 1.5, True])
+def test_a_bad_supersample_is_one_clear_error(bad):
+    with pytest.raises(DiffproxyError, match=f"preset 'fast': supersample must be a whole number ≥ 1, not {bad!r}"):
+        dataclasses.replace(TINY, supersample=bad)
+
+
 def test_polish_restart_keeps_the_better_start(backbone):
     from diffproxy.optimize.methods import _best_of
     from diffproxy.optimize.problem import Problem

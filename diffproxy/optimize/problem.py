@@ -36,9 +36,18 @@ class Problem:
         return self._coarse[res], res
 
     def render(self, theta: GraphParameters | None = None, res: int | None = None) -> torch.Tensor:
-        """The flash-lit render [B, 3, R, R] at `res` (default: the preset's)."""
-        maps = self.evaluator.maps(theta, res or self.preset.res)
-        return render_maps(maps, self.graph.normal_convention)
+        """The flash-lit render [B, 3, R, R] at `res` (default: the preset's), made at the preset's
+        `supersample` × `res` and area-averaged down.
+
+        Why: a photo target is its pixels' average of finer detail. Rendered at `res` itself, a graph
+        cannot average anything away, and per-pixel noise (a white-noise node into the height or the
+        albedo) stands in for the photo's unresolved detail: on the brick photo at 64² the loss is
+        lowest with the speckle's opacity 2.5× the artist's, while rendered finer and averaged it
+        is lowest at none, as every held-out judge at 128² says (docs/RESULTS.md)."""
+        res = res or self.preset.res
+        s = self.preset.supersample
+        image = render_maps(self.evaluator.maps(theta, res * s), self.graph.normal_convention)
+        return image if s == 1 else torch.nn.functional.interpolate(image, size=(res, res), mode="area")
 
     def score(self, theta: GraphParameters | None = None) -> dict[str, float]:
         """The fixed report loss of the current graph (real or proxy, as its modes say): feature and style."""
