@@ -4,6 +4,8 @@
         [--also normal bricks]
 
     python benchmarks/noise_nodes.py out/photos/photo_brick/ours --swap [--preset quick]
+    python benchmarks/noise_nodes.py out/photos/photo_brick/ours --sweep height.opacity 0 0.064 0.16 0.25 \
+        [--stage stage2] [--preset quick]
 
 For every run folder: the parameters of every node fed directly by a fixed noise source (perlin,
 clouds, white noise, …: filter nodes with no inputs), plus the `--also` nodes, in the initial graph
@@ -19,11 +21,19 @@ filter values and with Stage I's, each through the proxies and through the real 
 {folder: {"proxy" | "real": {"stage2_filters" | "stage1_filters": {"total", "feature", "style",
 "colour"}}}}. Filter moves that lower the objective through the proxies but raise it through the
 real generators compensate for the proxies, not for the target.
+
+With `--sweep NODE.PARAM VALUES…`, instead: that parameter set to each value in the run's `--stage`
+graph, and for each the optimiser's Stage II objective (feature + α·style) and its terms against the
+run's target, rendered with the real generators at the preset's resolution itself (`at_res`) and
+supersampled 2× (`supersampled`), and through the proxies supersampled (`proxy_supersampled`), beside
+the held-out judges at the benchmark's 128² (real generators: `judge`, `colour_de`, `spectrum`): which
+loss rewards the speckle. {folder: [{"value", "at_res": {"objective", "feature", "style"}, …}]}.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -34,7 +44,7 @@ import torch.nn.functional as F
 from diffproxy.filters import REGISTRY
 from diffproxy.graph import Evaluator, Graph, load_graph
 from diffproxy.images import load_image
-from diffproxy.judge import radial_log_spectrum
+from diffproxy.judge import HeldOutJudge, colour_delta_e, radial_log_spectrum, spectrum_distance
 from diffproxy.optimize import get_preset
 from diffproxy.optimize.problem import Problem
 from diffproxy.perceptual import load_backbone
@@ -107,14 +117,52 @@ def filter_swap(folder: Path, preset_name: str) -> dict:
     return out
 
 
+@torch.no_grad()
+def loss_sweep(folder: Path, stage: str, node: str, param: str, values: list[float], preset_name: str) -> list[dict]:
+    """The optimiser's loss unsupersampled and supersampled, and the held-out judges, along one parameter."""
+    preset = get_preset(preset_name)
+    target = _run_target(folder, preset.res)
+    target_judged = torch.from_numpy(load_image(folder.parent / "target.png", "RGB")).permute(2, 0, 1)[None].float()
+    graph = load_graph(folder / "stages" / f"{stage}.json")
+    graph.set_all_modes("real")
+    backbone, judge = load_backbone("auto"), HeldOutJudge()
+    rows = []
+    for value in values:
+        trial = graph.copy()
+        trial.set_params(node, {param: value})
+        row: dict = {"value": value}
+        for name, factor, mode in (("at_res", 1, "real"), ("supersampled", 2, "real"), ("proxy_supersampled", 2, "proxy")):
+            trial.set_all_modes(mode)
+            problem = Problem(trial, target, dataclasses.replace(preset, supersample=factor), backbone)
+            terms = problem.score()
+            row[name] = {"objective": round(float(problem.global_total({k: torch.tensor(v) for k, v in terms.items()})), 5),
+                         **{k: round(terms[k], 5) for k in ("feature", "style")}}
+        trial.set_all_modes("real")
+        render = Problem(trial, target_judged, dataclasses.replace(preset, supersample=1), backbone).render(
+            res=target_judged.shape[-1]).clamp(0, 1)
+        row |= {"judge": round(float(judge(render, target_judged)[0]), 5),
+                "colour_de": round(float(colour_delta_e(render, target_judged)[0][0]), 3),
+                "spectrum": round(float(spectrum_distance(render, target_judged)[0]), 4)}
+        rows.append(row)
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folders", nargs="+")
     ap.add_argument("--also", nargs="*", default=[], help="further nodes to list")
     ap.add_argument("--swap", action="store_true", help="Stage II's objective with Stage II's / Stage I's filters")
-    ap.add_argument("--preset", default="quick", help="with --swap: the preset whose objective is scored")
+    ap.add_argument("--preset", default="quick", help="with --swap/--sweep: the preset whose loss is scored")
+    ap.add_argument("--sweep", nargs="+", metavar="NODE.PARAM VALUE", help="the loss along one parameter")
+    ap.add_argument("--stage", default="stage2", help="with --sweep: the stage graph to start from")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
+    if args.sweep:
+        node, _, param = args.sweep[0].partition(".")
+        values = [float(v) for v in args.sweep[1:]]
+        print(json.dumps({f: loss_sweep(Path(f), args.stage, node, param, values, args.preset)
+                          for f in args.folders}, indent=2))
+        return 0
     if args.swap:
         print(json.dumps({f: filter_swap(Path(f), args.preset) for f in args.folders}, indent=2))
         return 0
