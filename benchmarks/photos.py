@@ -60,9 +60,9 @@ GRAPH_NAMES = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "sc
                "flagstones")
 LOOKS = ("plain", "rot90", "scale")
 # Benchmark names for a method run with preset changes: `ours_paper` is the paper's three stages alone;
-# `ours_supersample1` and `match_supersample1` render at the preset's resolution itself (no supersampling).
-VARIANTS = {"ours_paper": ("ours", {"polish_radius": 0}), "ours_supersample1": ("ours", {"supersample": 1}),
-            "match_supersample1": ("match", {"supersample": 1})}
+# `ours_supersample2` and `match_supersample2` render 2× finer and area-average (preset field `supersample`).
+VARIANTS = {"ours_paper": ("ours", {"polish_radius": 0}), "ours_supersample2": ("ours", {"supersample": 2}),
+            "match_supersample2": ("match", {"supersample": 2})}
 METRICS = ("colour_de", "colour_std_de", "spectrum", "judge")
 
 

@@ -32,7 +32,8 @@ class OptimizePreset:
     style_weight: float = 0.05      # Stage II: feature + α·style
     colour_weight: float = 0.0      # every stage: + γ·colour (Lab mean and std distance, losses.py)
     supersample: int = 1            # renders are made this many times finer and area-averaged to `res`
-                                    # (as a photo target is): see Problem.render
+                                    # (as a photo target is; Problem.render). Off: on the photo benchmark,
+                                    # 2 won on 1 of 4 targets (docs/RESULTS.md)
     checkpoint_every: int = 25
     cmaes_seconds: float = 900.0    # the gradient-free baseline's default time budget
     grid_sweeps: int = 5            # coordinate-descent grid baseline: sweeps over θ_g …
@@ -62,19 +63,16 @@ PRESETS = {
                             stage3_steps=300, init_samples=500, init_batch=25, polish_res=128),
     # Fast: 128² and one fewer scale, 4–6× fewer steps and a 5× smaller init search, the polish
     # scored at 64². Trades the finest detail and some robustness against local minima for minutes
-    # on 2 CPU cores. Renders supersampled 2× like quick's (the graph at 256², a few % of a step).
+    # on 2 CPU cores.
     "fast": OptimizePreset("fast", res=128, scales=(128, 64), stage1_steps=40, stage2_steps=150,
                            stage3_steps=40, init_samples=100, init_batch=25, halve_every=50,
-                           checkpoint_every=10, cmaes_seconds=60.0, grid_sweeps=2, grid_values=11, polish_res=64,
-                           supersample=2),
+                           checkpoint_every=10, cmaes_seconds=60.0, grid_sweeps=2, grid_values=11, polish_res=64),
     # Quick: the CPU proxies' own resolution (64²) at one scale, for benchmarks over many targets;
     # about 5× cheaper per step than fast, at the price of everything finer than 64² pixels. Stage III
     # runs until its style loss has levelled off (about 130 steps at lr 0.002 on the recovery targets).
-    # Renders are supersampled 2× (the graph at 128²): at 64² itself, speckle from the noise nodes
-    # lowers the loss of a photo (issue 13, docs/RESULTS.md).
     "quick": OptimizePreset("quick", res=64, scales=(64,), stage1_steps=30, stage2_steps=100,
                             stage3_steps=130, init_samples=100, init_batch=25, halve_every=40,
-                            checkpoint_every=10, cmaes_seconds=30.0, grid_sweeps=2, grid_values=11, supersample=2),
+                            checkpoint_every=10, cmaes_seconds=30.0, grid_sweeps=2, grid_values=11),
 }
 
 
