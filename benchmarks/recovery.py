@@ -22,7 +22,7 @@ one-at-a-time scans and `ours_ints` its first polish (each count alone, from Sta
 `ours_single` and `exact_single` are ours and exact with that one count scan (each count alone, from
 one start) instead of the joint and one-at-a-time scans from two starts; `ours_res32`,
 `ours_polish_res32` and `exact_res32` score their polish at 32² (a quarter of the pixels, for a loaded machine), and
-`exact_res32_style` runs its Stage III on the style loss.
+`exact_res32_style` runs its Stage III on the style loss; `ours_colour0.1` is ours with the colour term at γ = 0.1.
 `--resume` continues each run from the stages its folder already holds (a stage's result does not
 depend on the later stages' settings); a resumed record's seconds are the sum of its stages'. `--photos` adds the CC0
 scikit-image brick, gravel and grass photos as targets (for red_brick, paving_stones and flagstones).
@@ -63,7 +63,8 @@ VARIANTS = {"ours_joint": ("ours_polish", {"polish_joint": (1024,)}),
             "ours_res32": ("ours", {"polish_res": 32}),
             "exact_res32": ("exact", {"polish_res": 32}),
             "ours_polish_res32": ("ours_polish", {"polish_res": 32}),
-            "exact_res32_style": ("exact", {"polish_res": 32, "exact_loss": "style"})}
+            "exact_res32_style": ("exact", {"polish_res": 32, "exact_loss": "style"}),
+            "ours_colour0.1": ("ours", {"colour_weight": 0.1})}
 GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
           "flagstones")
 
