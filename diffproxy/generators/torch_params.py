@@ -9,8 +9,9 @@ render with fixed tile counts.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
-from typing import Iterator, Mapping
+from typing import Callable, Iterator, Mapping, TypeVar
 
 import torch
 
@@ -21,6 +22,23 @@ TorchValue = float | int | bool | torch.Tensor
 
 # Continuous values may sit this far outside their range (float32 steps of an optimiser that clamps).
 RANGE_TOLERANCE = 1e-5
+
+#: Per-pixel tables that depend on the counts only are kept up to this resolution, 16 per function.
+CACHED_TABLE_RES = 1024
+
+T = TypeVar("T")
+
+
+def cached_by_counts(build: Callable[..., T]) -> Callable[..., T]:
+    """Keep the last 16 results of `build(res, *counts, device)`, a per-pixel table that depends
+    on the counts only, for res ≤ CACHED_TABLE_RES: an optimiser that holds the counts renders
+    the same tables every step, and building them costs as much as the render that uses them."""
+    cached = functools.lru_cache(maxsize=16)(build)
+
+    @functools.wraps(build)
+    def table(res: int, *counts_and_device):
+        return (cached if res <= CACHED_TABLE_RES else build)(res, *counts_and_device)
+    return table
 
 
 @dataclass(frozen=True)
@@ -91,16 +109,22 @@ def groups(space: ParamSpace, columns: Mapping[str, torch.Tensor]) -> Iterator[P
     for i, row in enumerate(rows):
         members.setdefault(row, []).append(i)
     device = next(iter(columns.values())).device
+    clamped = {n: columns[n].clamp(space[n].low, space[n].high) for n in continuous}
+    if len(members) == 1:  # one group, the optimiser's case: the columns as they are
+        yield ParamGroup(torch.arange(batch, device=device), dict(zip(discrete, next(iter(members)))), clamped)
+        return
     for row, items in members.items():
         index = torch.tensor(items, dtype=torch.int64, device=device)
-        yield ParamGroup(index, dict(zip(discrete, row)),
-                         {n: columns[n].clamp(space[n].low, space[n].high).index_select(0, index) for n in continuous})
+        yield ParamGroup(index, dict(zip(discrete, row)), {n: c.index_select(0, index) for n, c in clamped.items()})
 
 
 def merge(parts: list[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
     """Put (index, images) groups back in batch order as one (batch, res, res) tensor, keeping
-    gradients (one concatenation and one gather, whatever the number of groups)."""
+    gradients: one stack of the images in batch order, so one new tensor whatever the number of
+    groups (on a CPU a fresh tensor's first touch can cost more than the copy)."""
     if len(parts) == 1:
         return parts[0][1]
-    order = torch.cat([index for index, _ in parts])
-    return torch.cat([images for _, images in parts]).index_select(0, torch.argsort(order))
+    by_position = {}
+    for index, images in parts:
+        by_position.update(zip(index.tolist(), images.unbind(0)))
+    return torch.stack([by_position[i] for i in range(len(by_position))])
