@@ -57,7 +57,7 @@ class Problem:
         cannot average anything away, and per-pixel noise (a white-noise node into the height or the
         albedo) stands in for the photo's unresolved detail: on the brick photo at 64² the loss is
         lowest with the speckle's opacity 2.5× the artist's, while rendered finer and averaged it
-        is lowest at none, as every held-out judge at 128² says. Off by default (`supersample` 1): on
+        is lowest at none, as the held-out judge and ΔE at 128² say. Off by default (`supersample` 1): on
         whole runs Stage II still raised the speckle where the pattern it had found was wrong
         (docs/RESULTS.md)."""
         res = res or self.preset.res
