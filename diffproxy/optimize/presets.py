@@ -31,6 +31,9 @@ class OptimizePreset:
     halve_every: int = 200
     style_weight: float = 0.05      # Stage II: feature + α·style
     colour_weight: float = 0.0      # every stage: + γ·colour (Lab mean and std distance, losses.py)
+    supersample: int = 1            # renders are made this many times finer and area-averaged to `res`
+                                    # (as a photo target is; Problem.render). Off: on the photo benchmark,
+                                    # 2 won on 1 of 4 targets (docs/RESULTS.md)
     checkpoint_every: int = 25
     cmaes_seconds: float = 900.0    # the gradient-free baseline's default time budget
     grid_sweeps: int = 5            # coordinate-descent grid baseline: sweeps over θ_g …
@@ -44,6 +47,11 @@ class OptimizePreset:
     polish_res: int | None = None     # the polish scores at this resolution (None: the preset's)
     placement_repeats: tuple[int, ...] = (1, 2)  # the init search tries every generator pattern turned
                                       # by 0° and 90° at each of these repeats (() = as the graph has it)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.supersample, bool) or not isinstance(self.supersample, int) or self.supersample < 1:
+            raise DiffproxyError(f"preset '{self.name}': supersample must be a whole number ≥ 1, not "
+                                 f"{self.supersample!r}")
 
     def to_json(self) -> dict:
         return asdict(self)
