@@ -23,8 +23,9 @@ one-at-a-time scans and `ours_ints` its first polish (each count alone, from Sta
 one start) instead of the joint and one-at-a-time scans from two starts; `ours_polish_res32` scores
 its polish at 32² (a quarter of the pixels, for a loaded machine); `ours_global` is the hybrid with
 its Stage III on Stage II's objective, `ours_filters3` with its Stage III moving the filters only
-(θ_g's rate 0). (The hybrid's own polish scores its wide scans at `hybrid_scan_res`, 32² in every
-preset, so the earlier `*_res32` variants of ours and exact are its default now.)
+(θ_g's rate 0); `ours_colour0.1` is ours with the colour term at γ = 0.1. (The hybrid's own polish
+scores its wide scans at `hybrid_scan_res`, half the preset's resolution in every preset (32² in
+quick), so the earlier `*_res32` variants of ours and exact are in effect its default now.)
 `--resume` continues each run from the stages its folder already holds (a stage's result does not
 depend on the later stages' settings); a resumed record's seconds are the sum of its stages'. `--photos` adds the CC0
 scikit-image brick, gravel and grass photos as targets (for red_brick, paving_stones and flagstones).
@@ -64,7 +65,8 @@ VARIANTS = {"ours_joint": ("ours_polish", {"polish_joint": (1024,)}),
             "exact_single": ("exact", {"hybrid_joint": (1,), "polish_restart": False}),
             "ours_polish_res32": ("ours_polish", {"polish_res": 32}),
             "ours_global": ("ours", {"exact_loss": "global"}),
-            "ours_filters3": ("ours", {"lr_exact": 0.0})}
+            "ours_filters3": ("ours", {"lr_exact": 0.0}),
+            "ours_colour0.1": ("ours", {"colour_weight": 0.1})}
 GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
           "flagstones")
 

@@ -74,14 +74,14 @@ def test_hybrid_tunes_continuous_generator_parameters_through_the_exact_generato
 
 
 def test_the_polish_grid_is_set_per_node(backbone):
-    from diffproxy.optimize.methods import _scan_blocks
+    from diffproxy.optimize.scan import scan_blocks
 
     problem = Problem(load_graph(WOOD), torch.zeros(1, 3, 32, 32), TINY, backbone)
     theta = problem.evaluator.parameters()
     floats = [j for j, ref in enumerate(theta.refs_g) if ref.spec.kind == "float" and not ref.spec.is_fixed]
     assert floats
     for node_floats, points in ((None, 11), ({"planks": 3}, 3), ({"planks": 0}, 0), ({"elsewhere": 3}, 11)):
-        _, candidates = _scan_blocks(theta, None, 11, 1, node_floats)
+        _, candidates = scan_blocks(theta, None, 11, 1, node_floats)
         assert {len(candidates(j, 0.5)) for j in floats} == {points}
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from ..render import render_maps
@@ -52,7 +53,8 @@ class Problem:
     def render_scored_at(self, theta: GraphParameters | None, res: int | None, supersample: bool = False
                          ) -> torch.Tensor:
         """The render that `loss_at(res)` scores: drawn at that resolution or, with `supersample`, at
-        the preset's and area-averaged down as that loss's target was. Why supersample: a count finer
+        the preset's and area-averaged down as that loss's target was (either way through `render`,
+        so the preset's own `supersample` factor applies on top). Why supersample: a count finer
         than the coarse grid aliases when drawn there (the wide count scan at 32² ranked 16 × 17
         bricks first for a 5 × 14 target), while the render costs a thirtieth of its perceptual loss
         at 64², so the coarse loss keeps nearly all its saving (measured: 0.03 s render against
@@ -63,9 +65,20 @@ class Problem:
         return torch.nn.functional.interpolate(self.render(theta), size=(r, r), mode="area")
 
     def render(self, theta: GraphParameters | None = None, res: int | None = None) -> torch.Tensor:
-        """The flash-lit render [B, 3, R, R] at `res` (default: the preset's)."""
-        maps = self.evaluator.maps(theta, res or self.preset.res)
-        return render_maps(maps, self.graph.normal_convention)
+        """The flash-lit render [B, 3, R, R] at `res` (default: the preset's), made at the preset's
+        `supersample` × `res` and area-averaged down.
+
+        Why: a photo target is its pixels' average of finer detail. Rendered at `res` itself, a graph
+        cannot average anything away, and per-pixel noise (a white-noise node into the height or the
+        albedo) stands in for the photo's unresolved detail: on the brick photo at 64² the loss is
+        lowest with the speckle's opacity 2.5× the artist's, while rendered finer and averaged it
+        is lowest at none, as the held-out judge and ΔE at 128² say. Off by default (`supersample` 1): on
+        whole runs Stage II still raised the speckle where the pattern it had found was wrong
+        (docs/RESULTS.md)."""
+        res = res or self.preset.res
+        s = self.preset.supersample
+        image = render_maps(self.evaluator.maps(theta, res * s), self.graph.normal_convention)
+        return image if s == 1 else torch.nn.functional.interpolate(image, size=(res, res), mode="area")
 
     def score(self, theta: GraphParameters | None = None) -> dict[str, float]:
         """The fixed report loss of the current graph (real or proxy, as its modes say): feature and style."""
@@ -77,6 +90,15 @@ class Problem:
         """Stage II's objective (also the discrete searches'): feature + α·style + γ·colour."""
         p = self.preset
         return terms["feature"] + p.style_weight * terms["style"] + p.colour_weight * terms["colour"]
+
+    def objective(self, theta: GraphParameters, res: int | None = None, supersample: bool = False) -> np.ndarray:
+        """Stage II's loss for a batch of parameter sets (no gradients), one value per row, at `res`
+        (None: the preset's resolution and scales; `supersample`: drawn at the preset's resolution and
+        area-averaged down, see `render_scored_at`)."""
+        loss, _ = self.loss_at(res)
+        with torch.no_grad():
+            t = loss.terms(self.render_scored_at(theta, res, supersample), reduction="none")
+        return self.global_total(t).cpu().numpy()
 
     def style_loss(self, theta: GraphParameters) -> dict[str, torch.Tensor]:
         """Stages I and III: the multi-scale Gram loss + γ·colour."""
