@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..batch import AUTO, OUTCOMES, batch_items, parse_shard, run_batch, shard
 from ..optimize import PRESETS
-from ..optimize.methods import METHODS
+from ..optimize.methods import DEFAULT_METHOD, METHODS
 from .device_arg import add_device_argument
 from .optimize import METHOD_HELP
 from .output_options import add_output_options, emit
@@ -29,7 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="run only items I, I+N, I+2N, … of the batch, so N machines (an array job) can split "
                    "it; every machine lists the same items")
     p.add_argument("--preset", choices=tuple(PRESETS), default="fast", help="optimisation preset of every item")
-    p.add_argument("--method", choices=tuple(METHODS), default="ours", help=METHOD_HELP)
+    p.add_argument("--method", choices=tuple(METHODS), default=DEFAULT_METHOD, help=METHOD_HELP)
     p.add_argument("--seed", type=int, default=0, help="seed of every item's run")
     add_device_argument(p)
     add_output_options(p)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..optimize.methods import METHODS
+from ..optimize.methods import DEFAULT_METHOD, METHODS
 from .device_arg import add_device_argument
 from .optimize import METHOD_HELP, report_result
 from .output_options import add_output_options
@@ -20,7 +20,7 @@ DEMO_GRAPH = "red_brick"   # a bundled example (diffproxy.graph.examples)
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", default="out/demo", help="run folder (default out/demo)")
-    p.add_argument("--method", choices=tuple(METHODS), default="ours", help=METHOD_HELP)
+    p.add_argument("--method", choices=tuple(METHODS), default=DEFAULT_METHOD, help=METHOD_HELP)
     add_device_argument(p)
     add_output_options(p)
 

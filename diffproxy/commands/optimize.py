@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 from ..errors import DiffproxyError
 from ..optimize import PRESETS
-from ..optimize.methods import METHODS
+from ..optimize.methods import DEFAULT_METHOD, METHODS
 from .device_arg import add_device_argument
 from .output_options import add_output_options, emit, emit_run
 from .render import add_normal_convention
@@ -29,7 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", required=True, help="run folder (checkpoints, results, report.html)")
     p.add_argument("--preset", choices=tuple(PRESETS), default="fast",
                    help="fast: minutes on a CPU; quick: 64², for benchmarks; paper: the published schedule")
-    p.add_argument("--method", choices=tuple(METHODS), default="ours", help=METHOD_HELP)
+    p.add_argument("--method", choices=tuple(METHODS), default=DEFAULT_METHOD, help=METHOD_HELP)
     p.add_argument("--seed", type=int, default=0, help="seed of the init search and CMA-ES")
     add_device_argument(p)
     p.add_argument("--time-budget", type=float, default=None,

@@ -22,6 +22,7 @@ from ..errors import DiffproxyError
 from ..graph import Graph, ProxyLoader, load_graph
 from ..output_folder import safe_name
 from ..perceptual import Backbone
+from .methods import DEFAULT_METHOD
 from .presets import OptimizePreset
 from .target import Target
 
@@ -111,7 +112,7 @@ def ranked(path: Path, target: str | Path, candidates: Sequence[str | Path], pre
 
 
 def optimize_auto(target: str | Path, out_dir: str | Path, graphs: Sequence[str | Path], top: int = 1,
-                  preset: OptimizePreset | str = "fast", method: str = "ours", seed: int = 0, device: str = "cpu",
+                  preset: OptimizePreset | str = "fast", method: str = DEFAULT_METHOD, seed: int = 0, device: str = "cpu",
                   resume: bool = False, force: bool = False, progress: bool = True,
                   time_budget: float | None = None, proxy_loader: ProxyLoader | None = None,
                   backbone: Backbone | None = None, normal_convention: str = "opengl") -> tuple[list[GraphScore], list]:

@@ -47,6 +47,10 @@ from .scan import best_of_starts, coordinate_scan, scan_renders
 from .summary import StageSummary
 
 METHODS: dict[str, Method] = {}
+# What `optimize`, `demo` and `batch` run unless told otherwise: the method with the best measured
+# recovery (docs/RESULTS.md). The hybrid `ours` is the design, but on every target measured
+# so far it trails ours_polish in loss and integers, so it is not yet the default.
+DEFAULT_METHOD = "ours_polish"
 
 
 def method(name: str, *, needs_proxies: bool, description: str) -> Callable[[Callable[[RunContext], Plan]], Method]:

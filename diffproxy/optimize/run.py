@@ -23,7 +23,7 @@ from ..render import NormalConvention
 from ..search import RunDir
 from ..validation import check_device, check_seed, check_time_budget
 from .method import RunContext
-from .methods import METHODS
+from .methods import DEFAULT_METHOD, METHODS
 from .outputs import write_outputs
 from .presets import OptimizePreset, get_preset
 from .problem import Problem
@@ -72,7 +72,7 @@ def _params(graph: Graph) -> dict[str, dict[str, Any]]:
 
 
 def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | OptimizePreset = "fast",
-        method: str = "ours", out_dir: str | Path | None = None, seed: int = 0, device: str = "cpu",
+        method: str = DEFAULT_METHOD, out_dir: str | Path | None = None, seed: int = 0, device: str = "cpu",
         resume: bool = False, force: bool = False, progress: bool = True, backbone: Backbone | None = None,
         time_budget: float | None = None, proxy_loader: ProxyLoader | None = None,
         normal_convention: NormalConvention = DEFAULT_NORMAL_CONVENTION) -> OptimizeResult:
