@@ -7,6 +7,7 @@ periodic on the image torus (frequency 0 gives a constant, i.e. a shift).
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from ..hashing import hash_uniform
@@ -16,14 +17,16 @@ SALT_NOISE = 501
 OCTAVES = 4
 
 
-def value_noise(u: torch.Tensor, cells: int, seed: int, salt: int) -> torch.Tensor:
-    """Smooth periodic value noise in [−1, 1] at image positions u (P, 2), `cells` lattice cells per image."""
+def value_noise(u: torch.Tensor, cells: int, seed: int, salts: tuple[int, ...]) -> torch.Tensor:
+    """Smooth periodic value noise in [−1, 1] at image positions u (P, 2), `cells` lattice cells per
+    image, one field per salt (P, len(salts)): the fields share their cell lookup and weights."""
     if cells == 0:
-        value = 2.0 * float(hash_uniform(seed, SALT_NOISE, salt, 0, 0)) - 1.0
-        return torch.full(u.shape[:1], value, device=u.device)
+        value = [2.0 * float(hash_uniform(seed, SALT_NOISE, salt, 0, 0)) - 1.0 for salt in salts]
+        return torch.tensor(value, device=u.device).expand(len(u), -1)
     grid = torch.arange(cells)
-    lattice = hash_uniform(seed, SALT_NOISE, salt, grid[None, :].numpy(), grid[:, None].numpy())  # [iy, ix]
-    lattice = torch.as_tensor(2.0 * lattice - 1.0, dtype=torch.float32, device=u.device).flatten()
+    lattice = np.stack([hash_uniform(seed, SALT_NOISE, salt, grid[None, :].numpy(), grid[:, None].numpy())
+                        for salt in salts], -1)  # [iy, ix, salt]
+    lattice = torch.as_tensor(2.0 * lattice - 1.0, dtype=torch.float32, device=u.device).flatten(0, 1)
     t = u * cells
     i = torch.floor(t)
     f = t - i
@@ -33,9 +36,10 @@ def value_noise(u: torch.Tensor, cells: int, seed: int, salt: int) -> torch.Tens
     x1, y1 = torch.remainder(x0 + 1, cells), torch.remainder(y0 + 1, cells)
     v00, v10 = lattice[y0 * cells + x0], lattice[y0 * cells + x1]
     v01, v11 = lattice[y1 * cells + x0], lattice[y1 * cells + x1]
-    bottom = v00 + w[:, 0] * (v10 - v00)
-    top = v01 + w[:, 0] * (v11 - v01)
-    return bottom + w[:, 1] * (top - bottom)
+    wx, wy = w[:, :1], w[:, 1:]
+    bottom = v00 + wx * (v10 - v00)
+    top = v01 + wx * (v11 - v01)
+    return bottom + wy * (top - bottom)
 
 
 def distort(u: torch.Tensor, amplitude: Scalar, gain: Scalar, frequency: Scalar, zoom: Scalar, seed: int
@@ -50,6 +54,5 @@ def distort(u: torch.Tensor, amplitude: Scalar, gain: Scalar, frequency: Scalar,
         if shortcut(weight, 0.0):
             break
         cells = int(round(plain(frequency) * plain(zoom) * 2.0 ** (octave - 1)))
-        for axis in range(2):
-            shift[:, axis] += weight * value_noise(u, cells, seed, 2 * octave + axis)
+        shift = shift + weight * value_noise(u, cells, seed, (2 * octave, 2 * octave + 1))
     return torch.remainder(u + constant_in(frequency, shift), 1.0)

@@ -21,14 +21,15 @@ from .lattice import lattice_offset, snap_lattice
 from .scalars import constant_in, plain, shortcut
 from .space import Settings
 from .tilings import CANDIDATE_BLOCKS, TILINGS
-from .window import (blend_norm, border_radii, cell_distance, cellular_profile, cellular_window,
-                           radial_window, start_angles)
+from .window import (border_radii, border_room, cell_distance, cellular_profile, cellular_window,
+                     polygon_vertices, radial_window, start_angles)
 
 NEAREST_POINTS = 18
 WEIGHT_FLOOR = 1e-3  # window weights below this are dropped with their kernels
 TIE_BREAK = 1e-3  # orders plateaus of equal field by distance to the nearest point, so quantiles are exact
-# elements of the largest per-chunk tensor (pixels × points × kernels): cache-sized on CPU
-CHUNK_BUDGET = {"cpu": 1 << 17, "cuda": 1 << 23}
+# elements of the widest per-chunk tensor (pixels × candidate cells, or × points × kernels): on CPU
+# large enough that per-operation costs are small, small enough to stay in cache
+CHUNK_BUDGET = {"cpu": 1 << 18, "cuda": 1 << 23}
 
 
 @contextlib.contextmanager
@@ -76,18 +77,21 @@ class PPTBFPattern:
         self.offset = lattice_offset(self.seed)
         self.cells = build_cells(self.tiling, self.lattice, self.offset, self.seed, s.jitter, self.device)
         self.footprint = (1.5 if s.window_shape == 0 else 1.0) * (0.4 if self.tiling.base.small_cells else 1.0)
-        self.angle0 = self.radii = self.kernels = None
+        self.ahead, self.behind = border_room(self.cells.point, self.cells.centre, self.cells.half)
+        self.angle0 = self.vertices = self.kernels = None
         if s.windowed and not shortcut(s.window_blend, 0.0):
             self.angle0 = start_angles(self.cells)
-            self.radii = border_radii(self.cells, self.tiling, self.angle0, s.window_arity, s.window_larp,
-                                      s.window_norm)
+            radii = border_radii(self.cells, self.tiling, self.angle0, s.window_arity, s.window_larp, s.window_norm)
+            self.vertices = polygon_vertices(self.angle0, radii)
         if s.feature_mixture != 0:
             self.kernels = build_kernels(self.cells, s.jmin, s.jmax, s.winfeatcorrel, s.orientation, s.sigcos,
                                          s.sigcosvar, s.feature_aniso)
         self.shape = FeatureShape(s.feature_norm, s.frequency, s.thickness, s.curvature, self.footprint)
-        kernels = max(s.jmin, s.jmax, 1) if s.feature_mixture else 1
+        width = CANDIDATE_BLOCKS * self.cells.grid.slots  # the windowed modes' kernels are sparse (fewer)
+        if not s.windowed:
+            width = max(width, NEAREST_POINTS * max(s.jmin, s.jmax, 1))
         budget = CHUNK_BUDGET.get(self.device.type, CHUNK_BUDGET["cpu"])
-        self.chunk = max(256, budget // max(NEAREST_POINTS * kernels, CANDIDATE_BLOCKS * self.cells.grid.slots))
+        self.chunk = max(256, budget // width)
 
     def grid(self, res: int) -> torch.Tensor:
         """The field at the pixel centres of a res × res image (row 0 on top)."""
@@ -111,24 +115,36 @@ class PPTBFPattern:
         with one_cpu_thread(self.device):
             return torch.cat([self._chunk(x[start:start + self.chunk]) for start in range(0, len(x), self.chunk)])
 
-    def _window_weights(self, x: torch.Tensor, kept: torch.Tensor) -> torch.Tensor:
-        """W_k (P, K): the radial window of every kept point plus the cellular window of the nearest."""
-        s, cells = self.settings, self.cells
-        rel = x[:, None] - take(cells.point, kept)
-        radial = radial_window(blend_norm(rel[..., 0], rel[..., 1], s.window_norm), s.window_shape, self.footprint)
-        weight = (1.0 - s.window_blend) * radial
-        if self.radii is not None:
-            first = kept[:, 0]
-            cv = cellular_window(x, take(cells.point, first), take(self.angle0, first), take(self.radii, first),
-                                 s.window_smoothness)
+    def _window_weights(self, x: torch.Tensor, kept: torch.Tensor, radius: torch.Tensor) -> torch.Tensor:
+        """W_k (P, K): the radial window of every kept point (at distances `radius`, (P, K)) plus the
+        cellular window of the nearest."""
+        s = self.settings
+        weight = (1.0 - s.window_blend) * radial_window(radius, s.window_shape, self.footprint)
+        if self.vertices is not None:
+            cv = cellular_window(x, kept[:, 0], self.cells.point, self.angle0, self.vertices, s.window_smoothness)
             weight[:, 0] += s.window_blend * cellular_profile(cv, s.window_sigwcell)
         return weight
+
+    def _weighted_features(self, x: torch.Tensor, kept: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+        """Σ_k W_k·F_k (P,) over the (pixel, point) pairs with a weight (those under `WEIGHT_FLOOR` are 0).
+
+        Kernels are evaluated for those pairs only (a pixel weights 1–10 of its 18 points), not for
+        every point of every pixel.
+        """
+        s = self.settings
+        pixel, column = torch.nonzero(weight > 0, as_tuple=True)
+        rows = kept[pixel, column][:, None]
+        ff, envelope, _, _ = kernel_terms(x[pixel], rows, self.kernels, self.shape)
+        amplitude = self.kernels.gather("amplitude", rows) if s.feature_mixture == 1 else None
+        f = cell_features(s.feature_mixture, ff, envelope, amplitude, s.jmax, s.phase)[:, 0]
+        return torch.zeros(len(x), dtype=f.dtype, device=x.device).index_add(0, pixel, weight[pixel, column] * f)
 
     def _chunk(self, x: torch.Tensor) -> torch.Tensor:
         s, cells = self.settings, self.cells
         rows = cells.neighbours(x, self.tiling)
-        dist = cell_distance(x[:, None], take(cells.point, rows), take(cells.centre, rows), take(cells.half, rows),
-                             s.window_larp, s.window_norm)
+        diff = x[:, None] - take(cells.point, rows)
+        dist, radius = cell_distance(diff, take(self.ahead, rows), take(self.behind, rows), s.window_larp,
+                                     s.window_norm)
         near, order = dist.topk(min(NEAREST_POINTS, dist.shape[1]), dim=1, largest=False)
         kept = rows.gather(1, order)  # nearest first; empty slots are FAR, so they carry no weight
         if not s.windowed:
@@ -136,17 +152,12 @@ class PPTBFPattern:
             value = unwindowed_feature(s.feature_mixture, ff, envelope, r, sigma, self.kernels.gather("prior", kept),
                                        self.footprint, s.phase)
         else:
-            weight = self._window_weights(x, kept)
+            weight = self._window_weights(x, kept, radius.gather(1, order))
             if s.feature_mixture == 0:
                 value = weight.sum(1)
             else:
                 weight = torch.where(weight < WEIGHT_FLOOR, torch.zeros_like(weight), weight)
-                used = torch.nonzero((weight > 0).any(0))  # only points with weight here need kernels
-                kept_w = kept[:, :int(used.max()) + 1 if len(used) else 1]
-                ff, envelope, _, _ = kernel_terms(x, kept_w, self.kernels, self.shape)
-                amplitude = self.kernels.gather("amplitude", kept_w) if s.feature_mixture == 1 else None
-                f = cell_features(s.feature_mixture, ff, envelope, amplitude, s.jmax, s.phase)
-                value = (weight[:, :kept_w.shape[1]] * f).sum(1)
+                value = self._weighted_features(x, kept, weight)
             if s.window_shape == 0:
                 value = value / weight.sum(1).clamp(min=1e-12)
         return value.clamp(min=0.0) - TIE_BREAK * near[:, 0]

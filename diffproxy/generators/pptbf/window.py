@@ -56,19 +56,28 @@ def blend_norm(vx: torch.Tensor, vy: torch.Tensor, n: Scalar) -> torch.Tensor:
     return (n - 2.0) * torch.maximum(ax, ay) + (3.0 - n) * ln
 
 
-def cell_distance(x: torch.Tensor, p: torch.Tensor, centre: torch.Tensor, half: torch.Tensor,
-                  larp: Scalar, norm: Scalar) -> torch.Tensor:
-    """D(x, p) = (1 − λ)·‖x − p‖_n + λ·max(e_x, e_y) (broadcast over leading axes).
+def border_room(point: torch.Tensor, centre: torch.Tensor, half: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+    """How far each point is from its cell's border ahead (+) and behind (−) along each axis, ≥ EPS.
 
-    e is |x − p| over the distance from p to its cell's border on x's side, so λ = 1 gives the
-    rectangles of the tiling and λ = 0 the (L_n) Voronoi cells of the points.
+    A property of the cell, so the table computes it once and pixels gather it.
     """
-    diff = x - p
+    return (centre + half - point).clamp(min=EPS), (point - centre + half).clamp(min=EPS)
+
+
+def cell_distance(diff: torch.Tensor, ahead: torch.Tensor, behind: torch.Tensor, larp: Scalar, norm: Scalar
+                  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """D(x, p) = (1 − λ)·‖x − p‖_n + λ·max(e_x, e_y) for offsets diff = x − p, and ‖x − p‖_n itself
+    (the radial windows' distance, so they need not compute it again).
+
+    e is |x − p| over the room from p to its cell's border on x's side (`border_room`), so λ = 1
+    gives the rectangles of the tiling and λ = 0 the (L_n) Voronoi cells of the points.
+    """
     dist = blend_norm(diff[..., 0], diff[..., 1], norm)
     if shortcut(larp, 0.0):
-        return dist
-    room = torch.where(diff >= 0, centre + half - p, p - centre + half).clamp(min=EPS)
-    return (1.0 - larp) * dist + larp * (diff.abs() / room).amax(-1)
+        return dist, dist
+    room = torch.where(diff >= 0, ahead, behind)
+    return (1.0 - larp) * dist + larp * (diff.abs() / room).amax(-1), dist
 
 
 def vertex_count(arity: float) -> int:
@@ -101,6 +110,8 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
     gap2 = ((take(cells.point, near) - p0[:, None]) ** 2).sum(-1)  # squared: no root to differentiate at 0
     ok = (score < FAR / 2)[:, None, :]  # (C, 1, K): empty slots and the cell itself do not bound it
     pj, cj, hj = (take(t, near)[:, None] for t in (cells.point, cells.centre, cells.half))
+    room0 = tuple(r[:, None, None] for r in border_room(p0, c0, h0))
+    room_j = tuple(r[:, :, None] for r in border_room(pj, cj, hj))
 
     angle = angle0[rows][:, None] + 2 * math.pi / count * torch.arange(count, device=p0.device)
     ray = torch.stack([torch.cos(angle), torch.sin(angle)], -1)  # (C, V, 2)
@@ -116,8 +127,8 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
     def margin(t: torch.Tensor) -> torch.Tensor:
         """Own cell distance minus the nearest neighbour's at p0 + t·ray (t: (C, V, …)); ≤ 0 inside."""
         y = p0[:, None, None, :] + t[..., None] * ray[:, :, None, :]  # (C, V, M, 2)
-        own = cell_distance(y, p0[:, None, None], c0[:, None, None], h0[:, None, None], larp, norm)
-        other = cell_distance(y[..., None, :], pj[:, :, None], cj[:, :, None], hj[:, :, None], larp, norm)
+        own = cell_distance(y - p0[:, None, None], *room0, larp, norm)[0]
+        other = cell_distance(y[..., None, :] - pj[:, :, None], *room_j, larp, norm)[0]
         other = torch.where(ok[:, :, None], other, torch.full_like(other, float("inf")))
         return own - other.amin(-1)
 
@@ -190,19 +201,26 @@ def _ray_bezier(ray: torch.Tensor, a: torch.Tensor, ctrl: torch.Tensor, b: torch
     return (point * ray).sum(-1)
 
 
-def cellular_window(x: torch.Tensor, p0: torch.Tensor, angle0: torch.Tensor, radii: torch.Tensor,
-                    smoothness: Scalar) -> torch.Tensor:
-    """cv ∈ [0, 1] for points x (P, 2) of cells with points p0, start angles (P,) and radii (P, V)."""
+def polygon_vertices(angle0: torch.Tensor, radii: torch.Tensor) -> torch.Tensor:
+    """Every cell's polygon vertices relative to its point, (N, V, 2): once per cell, not per pixel."""
     count = radii.shape[1]
+    angle = angle0[:, None] + 2 * math.pi / count * torch.arange(count, device=radii.device)
+    return radii[..., None] * torch.stack([torch.cos(angle), torch.sin(angle)], -1)
+
+
+def cellular_window(x: torch.Tensor, rows: torch.Tensor, point: torch.Tensor, angle0: torch.Tensor,
+                    vertices: torch.Tensor, smoothness: Scalar) -> torch.Tensor:
+    """cv ∈ [0, 1] for points x (P, 2) in the cells of table rows (P,), from the cells' points (N, 2),
+    polygon start angles (N,) and vertices (N, V, 2) (`polygon_vertices`)."""
+    count = vertices.shape[1]
     step = 2 * math.pi / count
-    rel = x - p0
+    rel = x - take(point, rows)
     dist = rel.norm(dim=-1)
     ray = rel / dist.clamp(min=EPS)[:, None]
-    turn = torch.remainder(torch.atan2(rel[:, 1], rel[:, 0]) - angle0, 2 * math.pi)
+    turn = torch.remainder(torch.atan2(rel[:, 1], rel[:, 0]) - take(angle0, rows), 2 * math.pi)
     sector = torch.floor(turn / step).to(torch.int64).clamp(0, count - 1)
     idx = torch.remainder(sector[:, None] + torch.arange(-1, 3, device=x.device), count)  # (P, 4)
-    ang = angle0[:, None] + step * idx
-    vert = radii.gather(1, idx)[..., None] * torch.stack([torch.cos(ang), torch.sin(ang)], -1)
+    vert = take(vertices.flatten(0, 1), rows[:, None] * count + idx)
     a, b, c, e = vert.unbind(1)
     border = _ray_line(ray, b, c)
     if not shortcut(smoothness, 0.0):
