@@ -78,11 +78,9 @@ class PPTBFPattern:
         self.cells = build_cells(self.tiling, self.lattice, self.offset, self.seed, s.jitter, self.device)
         self.footprint = (1.5 if s.window_shape == 0 else 1.0) * (0.4 if self.tiling.base.small_cells else 1.0)
         self.ahead, self.behind = border_room(self.cells.point, self.cells.centre, self.cells.half)
-        self.angle0 = self.vertices = self.kernels = None
+        self.angle0 = self.kernels = None
         if s.windowed and not shortcut(s.window_blend, 0.0):
             self.angle0 = start_angles(self.cells)
-            radii = border_radii(self.cells, self.tiling, self.angle0, s.window_arity, s.window_larp, s.window_norm)
-            self.vertices = polygon_vertices(self.angle0, radii)
         if s.feature_mixture != 0:
             self.kernels = build_kernels(self.cells, s.jmin, s.jmax, s.winfeatcorrel, s.orientation, s.sigcos,
                                          s.sigcosvar, s.feature_aniso)
@@ -111,17 +109,47 @@ class PPTBFPattern:
             return self.at_lattice(u @ lattice + torch.as_tensor(self.offset, **f32))
 
     def at_lattice(self, x: torch.Tensor) -> torch.Tensor:
-        """The field (P,) at lattice points x (P, 2) inside the image's parallelogram (± a block)."""
-        with one_cpu_thread(self.device):
-            return torch.cat([self._chunk(x[start:start + self.chunk]) for start in range(0, len(x), self.chunk)])
+        """The field (P,) at lattice points x (P, 2) inside the image's parallelogram (± a block).
 
-    def _window_weights(self, x: torch.Tensor, kept: torch.Tensor, radius: torch.Tensor) -> torch.Tensor:
+        Two passes over the chunks: the nearest points of every point first, then the cell polygons
+        of the cells that are some point's nearest (a fraction of the table), then the values.
+        """
+        with one_cpu_thread(self.device):
+            chunks = [x[start:start + self.chunk] for start in range(0, len(x), self.chunk)]
+            nearest = [self._nearest(chunk) for chunk in chunks]
+            vertices = None
+            if self.angle0 is not None:
+                vertices = self._polygons(torch.cat([kept[:, 0] for kept, _, _ in nearest]))
+            return torch.cat([self._value(chunk, *found, vertices) for chunk, found in zip(chunks, nearest)])
+
+    def _polygons(self, rows: torch.Tensor) -> torch.Tensor:
+        """Polygon vertices (N, V, 2) of the cells at table `rows`; the other rows' are 0."""
+        s = self.settings
+        radii = border_radii(self.cells, self.tiling, self.angle0, s.window_arity, s.window_larp, s.window_norm,
+                             torch.unique(rows))
+        return polygon_vertices(self.angle0, radii)
+
+    def _nearest(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The `NEAREST_POINTS` table rows nearest to x (P, 2) under the cell distance, nearest first
+        (P, K; int32, as they wait for the second pass), the cell distance to the nearest (P,) and
+        the distances in the window norm (P, K)."""
+        s, cells = self.settings, self.cells
+        rows = cells.neighbours(x, self.tiling)
+        diff = x[:, None] - take(cells.point, rows)
+        dist, radius = cell_distance(diff, take(self.ahead, rows), take(self.behind, rows), s.window_larp,
+                                     s.window_norm)
+        near, order = dist.topk(min(NEAREST_POINTS, dist.shape[1]), dim=1, largest=False)
+        # empty slots are FAR, so they carry no weight
+        return rows.gather(1, order).to(torch.int32), near[:, 0], radius.gather(1, order)
+
+    def _window_weights(self, x: torch.Tensor, kept: torch.Tensor, radius: torch.Tensor,
+                        vertices: torch.Tensor | None) -> torch.Tensor:
         """W_k (P, K): the radial window of every kept point (at distances `radius`, (P, K)) plus the
-        cellular window of the nearest."""
+        cellular window of the nearest (with the cell polygons' `vertices`)."""
         s = self.settings
         weight = (1.0 - s.window_blend) * radial_window(radius, s.window_shape, self.footprint)
-        if self.vertices is not None:
-            cv = cellular_window(x, kept[:, 0], self.cells.point, self.angle0, self.vertices, s.window_smoothness)
+        if vertices is not None:
+            cv = cellular_window(x, kept[:, 0], self.cells.point, self.angle0, vertices, s.window_smoothness)
             weight[:, 0] += s.window_blend * cellular_profile(cv, s.window_sigwcell)
         return weight
 
@@ -139,20 +167,16 @@ class PPTBFPattern:
         f = cell_features(s.feature_mixture, ff, envelope, amplitude, s.jmax, s.phase)[:, 0]
         return torch.zeros(len(x), dtype=f.dtype, device=x.device).index_add(0, pixel, weight[pixel, column] * f)
 
-    def _chunk(self, x: torch.Tensor) -> torch.Tensor:
-        s, cells = self.settings, self.cells
-        rows = cells.neighbours(x, self.tiling)
-        diff = x[:, None] - take(cells.point, rows)
-        dist, radius = cell_distance(diff, take(self.ahead, rows), take(self.behind, rows), s.window_larp,
-                                     s.window_norm)
-        near, order = dist.topk(min(NEAREST_POINTS, dist.shape[1]), dim=1, largest=False)
-        kept = rows.gather(1, order)  # nearest first; empty slots are FAR, so they carry no weight
+    def _value(self, x: torch.Tensor, kept: torch.Tensor, near: torch.Tensor, radius: torch.Tensor,
+               vertices: torch.Tensor | None) -> torch.Tensor:
+        """The field (P,) at x from its nearest points and distances (`_nearest`)."""
+        s = self.settings
         if not s.windowed:
             ff, envelope, r, sigma = kernel_terms(x, kept, self.kernels, self.shape)
             value = unwindowed_feature(s.feature_mixture, ff, envelope, r, sigma, self.kernels.gather("prior", kept),
                                        self.footprint, s.phase)
         else:
-            weight = self._window_weights(x, kept, radius.gather(1, order))
+            weight = self._window_weights(x, kept, radius, vertices)
             if s.feature_mixture == 0:
                 value = weight.sum(1)
             else:
@@ -160,4 +184,4 @@ class PPTBFPattern:
                 value = self._weighted_features(x, kept, weight)
             if s.window_shape == 0:
                 value = value / weight.sum(1).clamp(min=1e-12)
-        return value.clamp(min=0.0) - TIE_BREAK * near[:, 0]
+        return value.clamp(min=0.0) - TIE_BREAK * near

@@ -86,17 +86,18 @@ def vertex_count(arity: float) -> int:
 
 
 def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, arity: Scalar, larp: Scalar,
-                 norm: Scalar) -> torch.Tensor:
-    """Distance from each inner cell's point to its border at the polygon's vertex angles, (N, V).
+                 norm: Scalar, rows: torch.Tensor | None = None) -> torch.Tensor:
+    """Distance from each cell's point to its border at the polygon's vertex angles, (N, V), for the
+    inner cells among table `rows` (default: every inner cell).
 
-    Rows that are not inner cells stay 0 (no pixel has them as its nearest cell). The marched
+    Other rows stay 0 (no pixel has them as its nearest cell, or none asked for them). The marched
     radii carry the implicit derivative of the border (see `implicit_root`); the closed form of
     Voronoi cells, taken whenever larp is 0 and the norm 2, passes no derivative in those two.
     """
     count = vertex_count(plain(arity))
     n_cells = len(cells.point)
     radii = constant_in(arity, torch.zeros(n_cells, count, device=cells.point.device))
-    rows = torch.nonzero(cells.inner)[:, 0]
+    rows = torch.nonzero(cells.inner)[:, 0] if rows is None else rows[cells.inner[rows]]
     if not len(rows):
         return radii
     p0, c0, h0 = cells.point[rows], cells.centre[rows], cells.half[rows]
