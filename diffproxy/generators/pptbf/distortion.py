@@ -11,6 +11,7 @@ import numpy as np
 import torch
 
 from ..hashing import hash_uniform
+from .cells import take
 from .scalars import Scalar, constant_in, plain, shortcut
 
 SALT_NOISE = 501
@@ -34,8 +35,8 @@ def value_noise(u: torch.Tensor, cells: int, seed: int, salts: tuple[int, ...]) 
     i = i.to(torch.int64)
     x0, y0 = torch.remainder(i[:, 0], cells), torch.remainder(i[:, 1], cells)
     x1, y1 = torch.remainder(x0 + 1, cells), torch.remainder(y0 + 1, cells)
-    v00, v10 = lattice[y0 * cells + x0], lattice[y0 * cells + x1]
-    v01, v11 = lattice[y1 * cells + x0], lattice[y1 * cells + x1]
+    v00, v10 = take(lattice, y0 * cells + x0), take(lattice, y0 * cells + x1)
+    v01, v11 = take(lattice, y1 * cells + x0), take(lattice, y1 * cells + x1)
     wx, wy = w[:, :1], w[:, 1:]
     bottom = v00 + wx * (v10 - v00)
     top = v01 + wx * (v11 - v01)

@@ -25,11 +25,17 @@ from .window import (border_radii, border_room, cell_distance, cellular_profile,
                      polygon_vertices, radial_window, start_angles)
 
 NEAREST_POINTS = 18
-WEIGHT_FLOOR = 1e-3  # window weights below this are dropped with their kernels
+WEIGHT_FLOOR = 1e-3  # window weights below this are dropped with their kernels (see `floored`)
 TIE_BREAK = 1e-3  # orders plateaus of equal field by distance to the nearest point, so quantiles are exact
 # elements of the widest per-chunk tensor (pixels × candidate cells, or × points × kernels): on CPU
 # large enough that per-operation costs are small, small enough to stay in cache
 CHUNK_BUDGET = {"cpu": 1 << 18, "cuda": 1 << 23}
+
+
+def floored(weight: torch.Tensor) -> torch.Tensor:
+    """Window weights under `WEIGHT_FLOOR` set to 0 (their kernels are skipped), ramping up to the
+    weight itself at twice the floor: no jump in the field where a weight crosses the floor."""
+    return weight * (weight / WEIGHT_FLOOR - 1.0).clamp(0.0, 1.0)
 
 
 @contextlib.contextmanager
@@ -180,7 +186,7 @@ class PPTBFPattern:
             if s.feature_mixture == 0:
                 value = weight.sum(1)
             else:
-                weight = torch.where(weight < WEIGHT_FLOOR, torch.zeros_like(weight), weight)
+                weight = floored(weight)
                 value = self._weighted_features(x, kept, weight)
             if s.window_shape == 0:
                 value = value / weight.sum(1).clamp(min=1e-12)

@@ -76,8 +76,8 @@ def cell_distance(diff: torch.Tensor, ahead: torch.Tensor, behind: torch.Tensor,
     dist = blend_norm(diff[..., 0], diff[..., 1], norm)
     if shortcut(larp, 0.0):
         return dist, dist
-    room = torch.where(diff >= 0, ahead, behind)
-    return (1.0 - larp) * dist + larp * (diff.abs() / room).amax(-1), dist
+    e = diff.abs() / torch.where(diff >= 0, ahead, behind)
+    return (1.0 - larp) * dist + larp * torch.maximum(e[..., 0], e[..., 1]), dist
 
 
 def vertex_count(arity: float) -> int:
@@ -153,21 +153,21 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
 
 
 def implicit_root(g, root: torch.Tensor, found: torch.Tensor, step: torch.Tensor) -> torch.Tensor:
-    """`root` (a bisected zero of t ↦ g(t), found where `found`) with the implicit derivative
-    dt/dθ = −(∂g/∂θ)/(∂g/∂t) of the zero as its gradient; its value is unchanged.
+    """The zero of t ↦ g(t) near `root` (bisected to within `step`, found where `found`): one Newton
+    step from it, whose derivative is the implicit one, dt/dθ = −(∂g/∂θ)/(∂g/∂t).
 
-    Bisection gives the border to a thousandth of the cell but no gradient; where g depends on
-    tensors that need one (feature points, larp, norm), the first-order term is added with value 0.
+    Bisection alone gives the border as a staircase in the parameters (steps of `step`, a
+    thousandth of the cell), so the image would jump under a change of jitter, larp or norm
+    smaller than that; the Newton step makes the border a smooth function of them. It is kept
+    within ± `step` of the bisected root, so a kink of g (a change of the nearest neighbour)
+    cannot throw it away.
     """
-    if not torch.is_grad_enabled():
-        return root
     value = g(root)
-    if not value.requires_grad:
-        return root
     with torch.no_grad():
         slope = (g(root + step) - g(root - step)) / (2 * step)
     usable = found & torch.isfinite(value.detach()) & (slope.abs() > EPS)
-    shift = (value - value.detach()) / torch.where(usable, slope, torch.ones_like(slope))
+    shift = value / torch.where(usable, slope, torch.ones_like(slope))
+    shift = torch.maximum(torch.minimum(shift, step), -step)
     return root - torch.where(usable, shift, torch.zeros_like(shift))
 
 
