@@ -3,7 +3,9 @@
     .venv/bin/python benchmarks/pptbf_gradients.py [--n 4] [--res 48]
 
 For `--n` artist-prior samples and every continuous parameter: the autograd derivative of a fixed
-random weighting of the mask, and central differences at steps of 1e-3 and 2.5e-4 of the range.
+random weighting of the mask (weights centred on 0 and summed over rows: the mask's mean is the
+threshold whatever the other parameters, so an uncentred mean would measure little else), and
+central differences at steps of 1e-3 and 2.5e-4 of the range.
 Where the two differences disagree the image jumps inside the step (weights dropped under 1e-3,
 cells switching under a polygon border, the lattice snapping), which no derivative can follow.
 Prints JSON: per parameter, the samples whose gradient is within 5 % + 2e-3 of the 1e-3 difference
@@ -34,7 +36,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     g = generators.get("pptbf")
-    weights = torch.rand(args.res, args.res, generator=torch.Generator().manual_seed(0))
+    weights = torch.rand(args.res, args.res, generator=torch.Generator().manual_seed(0), dtype=torch.float64) - 0.5
     rows: dict[str, dict] = {}
     for p in g.space.sample(args.n, seed=4):
         for spec in (s for s in g.space if s.kind == "float"):
@@ -43,7 +45,7 @@ def main() -> None:
                              requires_grad=True)
 
             def loss(v, p=p, spec=spec):
-                return (g.render_torch({**p, spec.name: v}, args.res, seed=1).double() * weights).mean()
+                return (g.render_torch({**p, spec.name: v}, args.res, seed=1).double() * weights).sum() / args.res
 
             loss(x).backward()
             with torch.no_grad():

@@ -19,7 +19,7 @@ import torch
 
 from diffproxy import generators
 from diffproxy.generators.pptbf import raw_field
-from diffproxy.generators.pptbf.threshold import coverage_mask, quantile_cut
+from diffproxy.generators.pptbf.threshold import coverage_mask, coverage_cut
 
 
 def box_down(img: np.ndarray, k: int) -> np.ndarray:
@@ -38,8 +38,8 @@ def sample_quality(p: dict) -> dict:
     hi_field, lo_field = raw_field(p, 512), raw_field(p, 128)
     out = {}
     for name, antialias in (("antialiased", True), ("binary", False)):
-        hi = coverage_mask(hi_field, quantile_cut(hi_field, p["threshold"]), antialias).numpy().astype(np.float64)
-        lo = coverage_mask(lo_field, quantile_cut(lo_field, p["threshold"]), antialias).numpy().astype(np.float64)
+        hi = coverage_mask(hi_field, coverage_cut(hi_field, p["threshold"]), antialias).numpy().astype(np.float64)
+        lo = coverage_mask(lo_field, coverage_cut(lo_field, p["threshold"]), antialias).numpy().astype(np.float64)
         out[f"res_delta_{name}"] = float(np.abs(box_down(hi, 4) - lo).mean())
         if antialias:
             out["seam_ratio"] = seam_ratio(lo)

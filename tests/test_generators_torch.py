@@ -53,14 +53,13 @@ def interior(spec, value: float, step: float) -> float:
     return min(max(value, spec.low + 2 * step), spec.high - 2 * step)
 
 
-# PPTBF's mask jumps where the numpy version drops window weights under 1e-3 and where the nearest
-# cell changes under a polygon border, and its lattice is snapped: central differences see the jumps
-# (measured per parameter in docs/pptbf.md; tests/test_pptbf_torch.py checks the smooth ones)
-JUMPY = {"pptbf"}
+# PPTBF is checked per parameter in tests/test_pptbf_torch.py: its lattice is snapped (zoom, aspect,
+# rotation: gradient 0 by design) and its image jumps under larp (docs/pptbf.md), so a sweep over
+# every continuous parameter of prior samples does not apply to it
+SWEPT = [n for n in TORCH_NAMES if n != "pptbf"]
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason="jumps in the image"))
-                                  if n in JUMPY else n for n in TORCH_NAMES])
+@pytest.mark.parametrize("name", SWEPT)
 def test_gradients_match_central_differences(name):
     g = generators.get(name)
     names = continuous(g)

@@ -9,6 +9,7 @@ from diffproxy import generators
 from diffproxy.errors import ParamError
 from diffproxy.generators import pptbf
 from diffproxy.generators.pptbf.cells import build_cells
+from diffproxy.generators.pptbf.threshold import coverage_cut, coverage_mask
 from diffproxy.generators.pptbf.tilings import PAVEMENT_CASES, TILINGS, pavement_tiles
 from diffproxy.generators.pptbf.window import border_radii, start_angles
 
@@ -62,12 +63,30 @@ def test_antialiased_mask_is_the_binary_mask_plus_contour_coverage():
     assert 0.0 < fractional < 0.3
 
 
-def test_field_is_a_soft_target_whose_quantile_is_the_mask():
+def test_field_is_a_soft_target_whose_coverage_cut_is_the_mask():
     p = GEN.space.sample(1, seed=8)[0]
     field = pptbf.pptbf_field(p, 64)
     assert field.shape == (64, 64) and 0.0 <= field.min() and field.max() <= 1.0 and field.std() > 0.05
-    cut = field.flatten().kthvalue(round((1 - p["threshold"]) * 64 * 64)).values
-    assert torch.equal(field > cut, pptbf.pptbf_mask(p, 64, antialias=False) > 0.5)
+    raw, mask = pptbf.raw_field(p, 64), pptbf.pptbf_mask(p, 64)
+    assert torch.equal(raw > coverage_cut(raw, p["threshold"]), mask > 0.5)
+    assert abs(mask.mean().item() - p["threshold"]) < 1e-4  # the anti-aliased mask covers exactly that
+    quantile = field.flatten().kthvalue(round((1 - p["threshold"]) * 64 * 64)).values
+    contour = ((mask > 0) & (mask < 1)).float().mean()
+    assert 0 < ((field > quantile) != (mask > 0.5)).float().mean() <= contour / 2
+
+
+def test_coverage_cut_gradient_keeps_the_coverage():
+    """The cut moves with the contour (a uniform shift of the field moves it as much), a higher
+    threshold lowers it, and the ends of the range cover nothing and everything."""
+    field = pptbf.raw_field(GEN.space.sample(1, seed=2)[0], 48).requires_grad_(True)
+    threshold = torch.tensor(0.4, requires_grad=True)
+    cut = coverage_cut(field, threshold)
+    cut.backward()
+    assert field.grad.sum().item() == pytest.approx(1.0, abs=1e-4)  # a uniform shift moves it as much
+    assert threshold.grad.item() < 0
+    for t, covered in ((0.0, 0.0), (1.0, 1.0)):
+        f = field.detach()
+        assert coverage_mask(f, coverage_cut(f, t)).mean().item() == pytest.approx(covered, abs=1e-6)
 
 
 @pytest.mark.parametrize("index", range(len(TILINGS)))

@@ -1,6 +1,7 @@
 """The exact torch PPTBF (`render_torch`): equal to `render` at the ends of the ranges, finite
-gradients there, central-difference gradients where the pattern is smooth, and zero gradients for
-the parameters that act through a rounding."""
+gradients there, central-difference gradients on every continuous parameter whose image is
+continuous, and zero gradients for the parameters that act through a rounding (docs/pptbf.md,
+"Exact torch version", says which parameter has which and why)."""
 
 import numpy as np
 import pytest
@@ -11,10 +12,12 @@ from diffproxy.generators.pptbf import STEPWISE
 
 GEN = generators.get("pptbf")
 CONTINUOUS = [s.name for s in GEN.space if s.kind == "float"]
-# parameters whose gradient agrees with central differences at TURBULENT (measured; the others cross
-# the pattern's jumps there: dropped weights, cell switches, see docs/pptbf.md)
-SMOOTH = ("threshold", "window_smoothness", "feature_aniso", "sigcosvar", "curvature", "orientation",
-          "winfeatcorrel")
+# where the image jumps under the parameter (docs/pptbf.md): larp makes cells non-convex, so the
+# border polygon's chords leave the true border and the cellular window jumps where the nearest
+# cell changes; under turbulence, central differences at 10⁻³, 2.5·10⁻⁴ and 5·10⁻⁵ of the range
+# disagree with each other (jumps measured, their source not isolated)
+JUMPS = ("window_larp", "distortion_amplitude", "distortion_gain")
+SMOOTH = tuple(s.name for s in GEN.space if s.kind == "float" and s.name not in STEPWISE + JUMPS)
 TURBULENT = {"distortion_amplitude": 0.05}
 EXTREMES = [
     dict(jmin=1, jmax=1, frequency=0, thickness=0.001, window_sigwcell=0.01, threshold=0.0),
@@ -46,21 +49,28 @@ def test_ends_of_the_ranges_match_numpy_with_finite_gradients(params):
         assert torch.isfinite(grad), name
 
 
-def test_smooth_parameters_match_central_differences():
-    weights = torch.rand(48, 48, generator=torch.Generator().manual_seed(0))
-    for name in SMOOTH:
+def assert_central_differences(base: dict, names: tuple[str, ...]) -> None:
+    """Autograd against a central difference at 2.5·10⁻⁴ of each range, at 0.37 of it (off the kinks
+    at norm 2 and smoothness 1), on a centred random weighting of a 48² mask (its mean is the
+    threshold whatever the rest)."""
+    weights = torch.rand(48, 48, generator=torch.Generator().manual_seed(0), dtype=torch.float64) - 0.5
+    for name in names:
         spec = GEN.space[name]
-        step = 1e-3 * (spec.high - spec.low)
-        start = spec.low + 0.37 * (spec.high - spec.low)  # off the kinks (smoothness 1) and the ends
-        x = torch.tensor(start, requires_grad=True)
+        step = 2.5e-4 * (spec.high - spec.low)
+        x = torch.tensor(spec.low + 0.37 * (spec.high - spec.low), requires_grad=True)
 
         def loss(v, name=name):
-            return (GEN.render_torch({**TURBULENT, name: v}, 48, seed=1).double() * weights).mean()
+            return (GEN.render_torch({**base, name: v}, 48, seed=1).double() * weights).sum() / 48
 
         loss(x).backward()
         with torch.no_grad():
             fd = (loss(x + step) - loss(x - step)) / (2 * step)
         assert abs(x.grad.item() - fd.item()) <= 0.05 * abs(fd.item()) + 2e-3, (name, x.grad.item(), fd.item())
+
+
+def test_continuous_parameters_match_central_differences():
+    assert len(SMOOTH) == 15
+    assert_central_differences(TURBULENT, SMOOTH)
 
 
 def test_stepwise_parameters_have_a_zero_gradient():

@@ -2,8 +2,9 @@
 
 PPTBF(x) = Σ_k W_k(x)·F_k(x) over the feature points nearest to x: a window W blending the
 cellular window of the cell holding x with radial windows of the nearby points, times a feature F,
-a per-cell mixture of stringed Gabor kernels. The field is cut at its (1 − threshold) quantile, so
-`threshold` is the foreground fraction of the mask (§6 of the generator notes).
+a per-cell mixture of stringed Gabor kernels. The field is cut where its anti-aliased mask covers
+a fraction `threshold` (its quantile under the pixel coverage model), so `threshold` is the
+foreground fraction of the mask (§6 of the generator notes; `threshold`).
 
 Evaluation is in torch, per pixel, on CPU or CUDA (`pattern`): the 18 point-process tilings
 (`tilings`) build a small table of cells per image (`cells`), each pixel gathers the
@@ -36,7 +37,7 @@ from .. import register
 from ..base import Generator, check_resolution
 from .pattern import PPTBFPattern, one_cpu_thread, snapped_lattice
 from .space import SEMIPROCTEX_EXAMPLES, SPACE, STEPWISE, Settings, from_semiproctex
-from .threshold import coverage_mask, display_remap, quantile_cut
+from .threshold import coverage_cut, coverage_mask, display_remap
 
 __all__ = ["SEMIPROCTEX_EXAMPLES", "SPACE", "STEPWISE", "PPTBFGenerator", "PPTBFPattern", "Settings",
            "from_semiproctex", "image_lattice", "pptbf_field", "pptbf_mask", "pptbf_masks", "raw_field"]
@@ -49,7 +50,7 @@ def image_lattice(params: Mapping[str, Any] | None) -> np.ndarray:
 
 def raw_field(params: Mapping[str, Any] | None, res: int, seed: int = 0, device: str | torch.device = "cpu"
               ) -> torch.Tensor:
-    """The PPTBF field (res, res) before any normalisation; its (1 − threshold) quantile is the cut."""
+    """The PPTBF field (res, res) before any normalisation; `threshold.coverage_cut` of it is the cut."""
     return PPTBFPattern(Settings.of(params), seed, device).grid(check_resolution(res))
 
 
@@ -57,7 +58,8 @@ def pptbf_field(params: Mapping[str, Any] | None, res: int, seed: int = 0, devic
                 ) -> torch.Tensor:
     """The continuous PPTBF (res, res) in [0, 1], remapped for display (min 0, mean ½, max 1).
 
-    A soft target: the remap is monotonic, so cutting it at its quantile gives the same mask.
+    A soft target: the remap is monotonic, so its (1 − threshold) quantile gives the binary mask
+    up to contour pixels.
     """
     return display_remap(raw_field(params, res, seed, device))
 
@@ -67,7 +69,7 @@ def settings_mask(settings: Settings, res: int, seed: int, device: torch.device,
     """The structure mask (res, res) of typed settings (floats, or 0-d tensors for gradients)."""
     with one_cpu_thread(device):
         field = PPTBFPattern(settings, seed, device).grid(res)
-        return coverage_mask(field, quantile_cut(field, settings.threshold), antialias)
+        return coverage_mask(field, coverage_cut(field, settings.threshold), antialias)
 
 
 def pptbf_mask(params: Mapping[str, Any] | None, res: int, seed: int = 0, device: str | torch.device = "cpu",
