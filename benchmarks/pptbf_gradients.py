@@ -6,8 +6,8 @@ For `--n` artist-prior samples and every continuous parameter: the autograd deri
 random weighting of the mask (weights centred on 0 and summed over rows: the mask's mean is the
 threshold whatever the other parameters, so an uncentred mean would measure little else), and
 central differences at steps of 1e-3 and 2.5e-4 of the range.
-Where the two differences disagree the image jumps inside the step (weights dropped under 1e-3,
-cells switching under a polygon border, the lattice snapping), which no derivative can follow.
+Where the two differences disagree the image jumps inside the step (cells switching where the
+border polygon is not the true border, the lattice snapping), which no derivative can follow.
 Prints JSON: per parameter, the samples whose gradient is within 5 % + 2e-3 of the 1e-3 difference
 (`agree`) and of either difference (`agree_either`: a jump inside the larger step only), and the
 totals over all parameters.
