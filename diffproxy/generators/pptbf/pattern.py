@@ -3,7 +3,8 @@
 PPTBF(x) = Σ_k W_k(x)·F_k(x) over the `NEAREST_POINTS` feature points nearest to x under the cell
 distance. The cell table (`cells`) holds every cell the image can reach; a point gathers the
 cells of its 3×3 neighbouring blocks, sorts them, and evaluates the windows (`window`) and
-kernels (`feature`) of the nearest. Points are processed in chunks sized to the device.
+kernels (`feature`) of the nearest, the kernels only where a window weights them. Points are
+processed in chunks sized to the device, in two passes (`PPTBFPattern.at_lattice`).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from .window import (border_radii, border_room, cell_distance, cellular_profile,
 
 NEAREST_POINTS = 18
 WEIGHT_FLOOR = 1e-3  # window weights below this are dropped with their kernels (see `floored`)
-TIE_BREAK = 1e-3  # orders plateaus of equal field by distance to the nearest point, so quantiles are exact
+TIE_BREAK = 1e-3  # orders plateaus of equal field by distance to the nearest point, so the cut falls between pixels
 # elements of the widest per-chunk tensor (pixels × candidate cells, or × points × kernels): on CPU
 # large enough that per-operation costs are small, small enough to stay in cache
 CHUNK_BUDGET = {"cpu": 1 << 18, "cuda": 1 << 23}
@@ -162,8 +163,8 @@ class PPTBFPattern:
     def _weighted_features(self, x: torch.Tensor, kept: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
         """Σ_k W_k·F_k (P,) over the (pixel, point) pairs with a weight (those under `WEIGHT_FLOOR` are 0).
 
-        Kernels are evaluated for those pairs only (a pixel weights 1–10 of its 18 points), not for
-        every point of every pixel.
+        Kernels are evaluated for those pairs only (4.65 of a pixel's 18 points on average over the
+        artist prior at 256²), not for every point of every pixel.
         """
         s = self.settings
         pixel, column = torch.nonzero(weight > 0, as_tuple=True)

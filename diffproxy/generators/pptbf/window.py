@@ -6,9 +6,10 @@ polygon with 2^round(arity) vertices at a random start angle (capped at `MAX_VER
 within 0.5 % of the true border). The vertex radii depend only on the cell, so they are computed
 once per cell: in closed form for Voronoi cells (larp 0, norm 2), otherwise by marching along each
 vertex ray to the first step where p₀ is no longer the nearest point under the cell distance and
-bisecting that step (the shader's search, vectorised). Per pixel, the ray is
-intersected with the polygon edge (linear cell), the chord between edge midpoints (chamfered) or
-the quadratic Bézier through the midpoints around the vertex (rounded), lerped by smoothness.
+bisecting that step (the shader's search, vectorised), then one Newton step (`implicit_root`).
+Per pixel, the ray is intersected with the polygon edge (linear cell), the chord between edge
+midpoints (chamfered) or the quadratic Bézier through the midpoints around the vertex (rounded),
+lerped by smoothness.
 """
 
 from __future__ import annotations
@@ -91,8 +92,9 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
     inner cells among table `rows` (default: every inner cell).
 
     Other rows stay 0 (no pixel has them as its nearest cell, or none asked for them). The marched
-    radii carry the implicit derivative of the border (see `implicit_root`); the closed form of
-    Voronoi cells, taken whenever larp is 0 and the norm 2, passes no derivative in those two.
+    radii are smooth in the parameters, with the implicit derivative of the border (`implicit_root`);
+    the closed form of Voronoi cells, taken whenever larp is 0 and the norm 2, passes no derivative
+    in those two.
     """
     count = vertex_count(plain(arity))
     n_cells = len(cells.point)
