@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..hashing import hash_uniform
+from ...hashing import hash_uniform
 from .cells import take
 from .scalars import Scalar, constant_in, plain, shortcut
 
