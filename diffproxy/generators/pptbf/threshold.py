@@ -22,7 +22,7 @@ import torch
 
 from .scalars import Scalar, plain
 
-BISECTION_STEPS = 32  # from the field's whole range to below float32 resolution
+BISECTION_STEPS = 34  # from the field's whole range (plus 2) to below float32 resolution
 FLAT = 1e-12  # pixel ranges under this are a plateau: the pixel is 0 or 1, as in the binary mask
 
 
@@ -50,7 +50,8 @@ def coverage_cut(field: torch.Tensor, threshold: Scalar) -> torch.Tensor:
     pixels = field.numel()
     with torch.no_grad():
         f, w = field.detach(), width.detach()
-        lo, hi = (f - w / 2).min(), (f + w / 2).max()  # everything covered, nothing covered
+        # everything covered, nothing covered (a margin, so a plateau pixel at either end is too)
+        lo, hi = (f - w / 2).min() - 1.0, (f + w / 2).max() + 1.0
         target = plain(threshold) * pixels
         for _ in range(BISECTION_STEPS):
             mid = 0.5 * (lo + hi)
