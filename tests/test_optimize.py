@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -382,6 +383,13 @@ def test_interrupted_cmaes_resumes_its_strategy(tmp_path, target_png, backbone, 
     from diffproxy.optimize import methods
 
     monkeypatch.setattr(methods, "CMA_SAVE_SECONDS", 0.0)
+    now = [0.0]
+
+    def ticking() -> float:              # the stage's clock: 0.1 s per reading, whatever the load
+        now[0] += 0.1
+        return now[0]
+
+    monkeypatch.setattr(methods, "time", SimpleNamespace(perf_counter=ticking))
     kw = dict(preset=TINY, method="cmaes", backbone=backbone, progress=False, time_budget=5.0)
     out = tmp_path / "run"
     real, calls = Problem.objective, {"n": 0}
