@@ -1,12 +1,16 @@
 """Mask fitting with a PPTBF: the proxy and the exact PPTBF against CMA-ES and Powell on the real one.
 
-    .venv/bin/python benchmarks/mask_fitting.py [--n 10] [--res 128] [--budget 120]
-        [--methods proxy,cmaes,powell,exact] [--masks a.png b.png] [--no-photo] [--out out/mask_fitting]
+    .venv/bin/python benchmarks/mask_fitting.py [--n 10] [--only 0,3] [--res 128] [--budget 120]
+        [--clock cpu] [--methods proxy,cmaes,powell,exact] [--masks a.png b.png] [--no-photo]
+        [--out out/mask_fitting]
 
 Targets: `--n` masks rendered by the real PPTBF at `--res`² from held-out artist-prior parameters
-(fixed sampling seed, generator seed 0), the bundled brick photo segmented by Otsu's threshold
+(fixed sampling seed, generator seed 0; `--only` keeps those of the given indices, so that a run
+can be split over processes), the bundled brick photo segmented by Otsu's threshold
 (bricks = foreground) unless `--no-photo`, and any `--masks` files. Every method gets the same
-time budget, seed, backbone and loss. Prints JSON: per target and averaged, each method's final
+time budget, seed, backbone and loss; `--clock cpu` (the default) counts the budget and every
+time in the process's CPU seconds (one thread), so that the load of a shared machine does not
+decide the comparison, `--clock wall` in wall seconds. Prints JSON: per target and averaged, each method's final
 real loss, IoU, coverage error, seconds and real evaluations, and for `proxy` and `exact` the
 speed-up "CMA-ES seconds / seconds the method needed to reach CMA-ES's final loss" (null where it
 never did; Hu et al. report 40×). The proxy and exact methods' real losses are known only where
@@ -22,6 +26,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import get_args
 
 import numpy as np
 import torch
@@ -29,6 +34,7 @@ import torch
 from diffproxy import generators
 from diffproxy.images import grid, load_image, save_png
 from diffproxy.maskfit import METHODS, fit_mask, load_mask, mask_target, time_to_reach
+from diffproxy.maskfit.problem import Clock
 from diffproxy.perceptual import PerceptualLoss, load_backbone
 from diffproxy.proxy.evaluate import HELD_OUT_SEED
 
@@ -52,6 +58,8 @@ def targets(args: argparse.Namespace) -> list[tuple[str, dict, object]]:
     gen = generators.get("pptbf")
     out = []
     for i, params in enumerate(gen.space.sample(args.n, seed=HELD_OUT_SEED)):
+        if args.only is not None and i not in args.only:
+            continue
         mask = gen.render(params, args.res, seed=0)
         out.append((f"pptbf_{i:02d}", {"kind": "pptbf held-out", "params": params},
                     mask_target(mask, f"pptbf_{i:02d}", args.res)))
@@ -97,8 +105,12 @@ def warm_up(proxy: torch.nn.Module | None, perceptual: PerceptualLoss, res: int)
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=10, help="held-out PPTBF targets (default 10)")
+    ap.add_argument("--only", type=lambda v: {int(i) for i in v.split(",")},
+                    help="comma-separated indices of the held-out targets to fit (default all)")
     ap.add_argument("--res", type=int, default=128, help="target and working resolution (default 128)")
     ap.add_argument("--budget", type=float, default=120.0, help="seconds per method and target (default 120)")
+    ap.add_argument("--clock", choices=get_args(Clock), default="cpu",
+                    help="what budgets and times count (default cpu: this process's CPU seconds)")
     ap.add_argument("--methods", default="proxy,cmaes,powell", help="comma-separated, from " + ",".join(METHODS))
     ap.add_argument("--masks", nargs="*", default=[], help="real mask files to fit as well")
     ap.add_argument("--no-photo", action="store_true", help="skip the segmented bundled brick photo")
@@ -121,7 +133,8 @@ def main() -> None:
     for name, info, target in targets(args):
         fits = {m: fit_mask(target, out_dir=Path(args.out) / name / m if args.out else None, method=m,
                             time_budget=args.budget, seed=args.seed, proxy=proxy, perceptual=perceptual,
-                            progress=False, max_res=args.res, force=True) for m in methods}
+                            progress=False, max_res=args.res, force=True,
+                            clock=args.clock) for m in methods}
         rows.append({"name": name, **info, "coverage": target.coverage,
                      "methods": {m: {**{k: getattr(f, k) for k in FIGURES}, "stopped": f.stopped,
                                      "params": f.params} for m, f in fits.items()},
@@ -131,7 +144,7 @@ def main() -> None:
               file=sys.stderr)
 
     result = {
-        "res": args.res, "budget_seconds": args.budget, "methods": methods, "seed": args.seed,
+        "res": args.res, "budget_seconds": args.budget, "clock": args.clock, "methods": methods, "seed": args.seed,
         "target_sample_seed": HELD_OUT_SEED, "render_seed": 0, "backbone": perceptual.backbone_name,
         "proxy": None if proxy is None else {k: proxy.card.get(k) for k in PROXY_CARD_FIELDS},
         "mean": {m: {k: float(np.mean([r["methods"][m][k] for r in rows])) for k in FIGURES} for m in methods},

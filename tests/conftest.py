@@ -2,6 +2,7 @@
 
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -25,3 +26,19 @@ def backbone():
     from diffproxy.perceptual import load_backbone
 
     return load_backbone("auto")
+
+
+TICK = 0.002   # seconds the fake clock advances per reading
+
+
+@pytest.fixture
+def ticking_clock(monkeypatch):
+    """The mask problem's clock, advanced by `TICK` per reading: budgets end after a fixed amount
+    of work, whatever the machine's load, so budget tests assert no wall-clock times."""
+    now = [0.0]
+
+    def perf_counter() -> float:
+        now[0] += TICK
+        return now[0]
+
+    monkeypatch.setattr("diffproxy.maskfit.problem.time", SimpleNamespace(perf_counter=perf_counter))

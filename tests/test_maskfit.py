@@ -5,7 +5,6 @@ with the cheap stand-in perceptual loss, at 32² or 48², so no test builds VGG1
 """
 
 import json
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -18,6 +17,7 @@ from diffproxy.maskfit import MaskLoss, ProxyOptions, coverage_error, fit_mask, 
 from diffproxy.maskfit.methods import _adam
 from diffproxy.maskfit.problem import MaskProblem, OutOfTime
 from diffproxy.proxy.evaluate import evaluate_proxy, mask_iou
+from conftest import TICK
 from mask_standins import MASK_STRIPES, AnalyticMaskProxy, StandInMaskStripes
 from proxy_standins import AnalyticStripesProxy, StandInPerceptual
 
@@ -35,22 +35,6 @@ def perceptual():
 @pytest.fixture(scope="module")
 def target():
     return MASK_STRIPES.render(TRUE, 32)
-
-
-TICK = 0.002   # seconds the fake clock advances per reading
-
-
-@pytest.fixture
-def ticking_clock(monkeypatch):
-    """The mask problem's clock, advanced by `TICK` per reading: budgets end after a fixed amount
-    of work, whatever the machine's load, so budget tests assert no wall-clock times."""
-    now = [0.0]
-
-    def perf_counter() -> float:
-        now[0] += TICK
-        return now[0]
-
-    monkeypatch.setattr("diffproxy.maskfit.problem.time", SimpleNamespace(perf_counter=perf_counter))
 
 
 def _fit(target, perceptual, **kw):

@@ -6,10 +6,9 @@ rendered), and keep the best real render among the candidates, periodic checks a
 `cmaes`: CMA-ES (`cma`) over every free parameter in normalised units, rounding at render time,
 restarted from a prior sample when it converges. `powell`: an exhaustive sweep over each discrete
 parameter in turn alternating with Powell's method (`scipy.optimize`) on the continuous ones, as
-Hu et al. run their gradient-free baseline, until a round no longer improves. `exact`: Adam on the
-continuous parameters through the generator's exact torch version (`render_torch`, whose
-anti-aliased mask is the soft threshold at the quantile cut) alternating with the same discrete
-sweep plus a grid over the parameters the image is piecewise constant in (PPTBF's snapped zoom …).
+Hu et al. run their gradient-free baseline, until a round no longer improves. `exact` (`exact.py`):
+a prior screen and discrete sweeps scored cheaply at a low resolution, then Adam on the continuous
+parameters of the best starts through the generator's exact torch version (`render_torch`).
 
 Both gradient-free methods search the real generator directly and run until the budget is spent
 (`OutOfTime` from the problem); all methods start the coverage parameter at the target's value.
@@ -28,15 +27,13 @@ from torch import nn
 
 from ..cma_search import ResumableCMA
 from ..coordinate_descent import coordinate_descent
-from ..generators.pptbf import STEPWISE
+from .exact import exact_search
 from .loss import MaskLoss
-from .problem import MaskProblem, OutOfTime
+from .problem import CONVERGED, MaskProblem, OutOfTime
 
 POWELL_XTOL = 1e-2         # normalised units: finer steps barely move a PPTBF mask
 POWELL_FTOL = 1e-3
 POWELL_SWEEPS = 2          # Powell direction-set sweeps per round before the discrete search again
-STEPWISE_GRID = 9          # values tried for each piecewise-constant continuous parameter by `exact`
-CONVERGED = 1e-4           # a Powell round improving the loss by less than this (relative) ends the fit
 
 
 @dataclass(frozen=True)
@@ -206,83 +203,5 @@ def powell(problem: MaskProblem, **_: Any) -> str:
             return "converged"
 
 
-@dataclass(frozen=True)
-class ExactOptions:
-    """How `exact` spends a round of Adam through the exact generator."""
-
-    steps: int = 30          # Adam steps per round, between discrete sweeps
-    lr: float = 0.02         # normalised units
-    real_every: int = 10     # Adam steps between real evaluations of the current θ
-
-
-def _stepwise_sweep(problem: MaskProblem, x: np.ndarray, fx: float) -> tuple[np.ndarray, float]:
-    """A grid over each free continuous parameter the image is piecewise constant in (no gradient)."""
-    steps = [i for i in problem.continuous if problem.space.specs[i].name in STEPWISE]
-    grid = np.linspace(0.0, 1.0, STEPWISE_GRID)
-    x, fx, _ = coordinate_descent(x, [[i] for i in steps], lambda i, value: grid[np.abs(grid - value) > 1e-9],
-                                  lambda candidates: problem.evaluate(candidates, "stepwise"), fx, sweeps=1)
-    return x, fx
-
-
-def _adam_exact(problem: MaskProblem, x: np.ndarray, fx: float, o: ExactOptions) -> tuple[np.ndarray, float]:
-    """Adam on the continuous θ through `render_torch` at the working resolution, discrete ones held.
-
-    A step whose loss or gradient is not finite is skipped (and logged); the current θ is scored for
-    real every `real_every` steps, and the best real θ is returned (the problem keeps it when the
-    budget ends the round with `OutOfTime`).
-    """
-    free = [i for i in problem.continuous if problem.space.specs[i].name not in STEPWISE]
-    if not free:
-        return x, fx
-    specs = [problem.space.specs[i] for i in free]
-    lows = torch.tensor([s.artist_low for s in specs], dtype=torch.float32)
-    spans = torch.tensor([s.span for s in specs], dtype=torch.float32)
-    theta = torch.tensor(x[free], dtype=torch.float32, requires_grad=True)
-    opt = torch.optim.Adam([theta], lr=o.lr)
-    fixed = problem.params(x)
-    best_x, best_f = x, fx
-    for step in range(1, o.steps + 1):
-        if problem.out_of_time():
-            raise OutOfTime
-        raw = lows + theta * spans
-        params = {**fixed, **{s.name: raw[k] for k, s in enumerate(specs)}}
-        image = problem.generator.render_torch(params, problem.target.res, seed=problem.render_seed)
-        loss = problem.loss(image[None, None].to(problem.device))[0]
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        if not (torch.isfinite(loss) and torch.isfinite(theta.grad).all()):
-            problem.notices.append(f"exact: Adam step {step} was skipped (non-finite loss or gradient)")
-            continue
-        opt.step()
-        with torch.no_grad():
-            theta.clamp_(0.0, 1.0)
-        problem.log_proxy("adam", float(loss.detach()), kind="exact")
-        if step % o.real_every == 0 or step == o.steps:
-            trial = x.copy()
-            trial[free] = theta.detach().double().numpy()
-            f = float(problem.evaluate(trial, "exact")[0])
-            if f < best_f:
-                best_x, best_f = trial, f
-    return best_x, best_f
-
-
-def exact_gradient(problem: MaskProblem, *, exact_options: ExactOptions = ExactOptions(), **_: Any) -> str:
-    """Adam through the exact generator alternating with discrete and stepwise sweeps, until a round
-    stalls (or the budget, `OutOfTime`, ends it). Adam runs first: a sweep costs as much as a round
-    of Adam, and the gradient steps are what this method adds to Powell's search."""
-    state = problem.state or {}
-    x = np.array(state.get("x", problem.start), dtype=np.float64)
-    fx = state["fx"] if "fx" in state else float(problem.evaluate(x, "exact")[0])
-    while True:
-        before = fx
-        x, fx = _adam_exact(problem, x, fx, exact_options)
-        problem.checkpoint({"x": x.tolist(), "fx": fx})
-        x, fx = _discrete_sweep(problem, x, fx)
-        x, fx = _stepwise_sweep(problem, x, fx)
-        problem.checkpoint({"x": x.tolist(), "fx": fx})
-        if before - fx <= CONVERGED * abs(before):
-            return "converged"
-
-
 Method = Callable[..., str]
-METHODS: dict[str, Method] = {"proxy": proxy_search, "cmaes": cmaes, "powell": powell, "exact": exact_gradient}
+METHODS: dict[str, Method] = {"proxy": proxy_search, "cmaes": cmaes, "powell": powell, "exact": exact_search}

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -28,6 +28,16 @@ from .target import MaskTarget
 COVERAGE_PARAM = "threshold"   # the PPTBF foreground fraction: every method starts it at the target's
 CHECKPOINT_SECONDS = 10.0      # the least time between two checkpoint writes
 SCORE_BATCH = 8                # real masks scored together through the backbone
+CONVERGED = 1e-4               # a search round improving the loss by less than this (relative) ends a fit
+
+
+Clock = Literal["wall", "cpu"]   # what a budget counts: wall seconds, or this process's CPU seconds
+
+
+def read_clock(clock: Clock) -> float:
+    """Seconds on `clock`. CPU seconds of a one-thread fit are what it would take alone on one core,
+    so comparisons at equal CPU time do not depend on what else a shared machine runs."""
+    return time.process_time() if clock == "cpu" else time.perf_counter()
 
 
 class OutOfTime(Exception):
@@ -50,8 +60,9 @@ class MaskProblem:
 
     def __init__(self, generator: Generator, target: MaskTarget, loss: MaskLoss, budget: float,
                  render_seed: int = 0, rundir: RunDir | None = None, progress: bool = True,
-                 device: str | torch.device = "cpu") -> None:
+                 device: str | torch.device = "cpu", clock: Clock = "wall") -> None:
         self.generator, self.space, self.target, self.loss = generator, generator.space, target, loss
+        self.clock = clock
         self.budget, self.render_seed, self.rundir, self.device = float(budget), int(render_seed), rundir, device
         self.fixed = np.array([s.is_fixed for s in self.space])
         self.discrete = [i for i, s in enumerate(self.space) if not s.is_fixed and s.kind != "float"]
@@ -66,7 +77,7 @@ class MaskProblem:
         self.stopped: str = saved.get("stopped", "")
         self.status: str = rundir.state.get("status", "running") if saved else "running"
         self.elapsed = float(saved.get("elapsed", 0.0))   # the clock when the fit was last saved
-        self._t0 = time.perf_counter() - self.elapsed
+        self._t0 = read_clock(clock) - self.elapsed
         self._scored: dict[tuple, float] = {}   # loss of every parameter set rendered in this session
         self._eval_seconds, self._evaluations = 0.0, 0
         self._saved_at = time.perf_counter()
@@ -76,7 +87,7 @@ class MaskProblem:
     # -- clock --------------------------------------------------------------------------------
     def now(self) -> float:
         """Seconds since the fit started, counting the time of the runs this one resumes."""
-        return time.perf_counter() - self._t0
+        return read_clock(self.clock) - self._t0
 
     def out_of_time(self, reserve: float = 0.0) -> bool:
         """Whether the budget is spent, or would be after `reserve` more seconds."""
@@ -135,7 +146,7 @@ class MaskProblem:
         todo = list(first.values())
         for start in range(0, len(todo), SCORE_BATCH):
             chunk, done, images, interrupted = todo[start:start + SCORE_BATCH], [], [], False
-            t0 = time.perf_counter()
+            t0 = self.now()
             for i in chunk:
                 if not force and self.best is not None and self.out_of_time():
                     break
@@ -147,7 +158,7 @@ class MaskProblem:
                 done.append(i)
             if images:
                 scores = self.loss.score(torch.from_numpy(np.stack(images))[:, None].to(self.device))
-                self._eval_seconds += time.perf_counter() - t0
+                self._eval_seconds += self.now() - t0
                 self._evaluations += len(done)
                 for j, i in enumerate(done):
                     self._record_real(params[i], phase, {k: float(v[j]) for k, v in scores.items()})

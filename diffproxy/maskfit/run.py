@@ -14,7 +14,7 @@ import hashlib
 import sys
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 from torch import nn
@@ -29,7 +29,7 @@ from ..validation import check_device, check_seed, check_time_budget
 from .loss import MaskLoss
 from .methods import METHODS, ProxyOptions
 from .outputs import write_outputs
-from .problem import MaskProblem, OutOfTime
+from .problem import Clock, MaskProblem, OutOfTime
 from .target import DEFAULT_MAX_RES, MaskTarget, load_mask, mask_target
 
 DEFAULT_BUDGET = 120.0
@@ -105,15 +105,16 @@ def fit_mask(mask: MaskTarget | np.ndarray | str | Path, out_dir: str | Path | N
              progress: bool = True, *, generator: str | Generator = "pptbf", perceptual: nn.Module | None = None,
              backbone: str = "auto", max_res: int = DEFAULT_MAX_RES, render_seed: int = 0,
              options: ProxyOptions = ProxyOptions(), resume: bool = False, force: bool = False,
-             device: str = "cpu") -> FitResult:
+             device: str = "cpu", clock: Clock = "wall") -> FitResult:
     """Fit `generator`'s parameters to a binary mask (file, gray array or `MaskTarget`).
 
     `method`: "proxy" (init search and Adam through `proxy`, default the shipped proxy of the
-    generator), "cmaes" or "powell" (the real generator directly), or "exact" (sweeps on the real
-    generator and Adam through its exact torch version). Every method stops at
+    generator), "cmaes" or "powell" (the real generator directly), or "exact" (a prior screen and
+    sweeps of the real generator scored at a low resolution, then Adam through its exact torch version). Every method stops at
     `time_budget` seconds; the loss is `MaskLoss` on `perceptual` (default: a `PerceptualLoss` on
     `load_backbone(backbone)`) at the target's resolution, capped at `max_res`; masks are rendered
-    with `render_seed`.
+    with `render_seed`. `clock`: what the budget counts, wall seconds or the process's CPU seconds
+    (for comparisons on a shared machine).
     """
     if method not in METHODS:
         raise ParamError(f"unknown method '{method}' (known: {', '.join(METHODS)})")
@@ -122,6 +123,8 @@ def fit_mask(mask: MaskTarget | np.ndarray | str | Path, out_dir: str | Path | N
         check_folder_path(out_dir)
     seed, render_seed = check_seed(seed), check_seed(render_seed, "render seed")
     check_device(device)
+    if clock not in get_args(Clock):
+        raise ParamError(f"unknown clock '{clock}' (known: {', '.join(get_args(Clock))})")
     gen = generators.get(generator) if isinstance(generator, str) else generator
     if method == "exact" and not gen.has_torch:
         raise ParamError(f"method 'exact' needs a generator with an exact torch version; '{gen.name}' has none")
@@ -136,7 +139,7 @@ def fit_mask(mask: MaskTarget | np.ndarray | str | Path, out_dir: str | Path | N
     rundir = None if out_dir is None else RunDir(out_dir, key, resume, force, kind="fit-mask")
     try:
         return _fit(gen, target, proxy, perceptual, backbone_name, method, time_budget, seed, render_seed,
-                    options, rundir, out_dir, progress, device)
+                    options, rundir, out_dir, progress, device, clock)
     finally:
         if rundir is not None:
             rundir.close()
@@ -144,9 +147,10 @@ def fit_mask(mask: MaskTarget | np.ndarray | str | Path, out_dir: str | Path | N
 
 def _fit(gen: Generator, target: MaskTarget, proxy: nn.Module | None, perceptual: nn.Module, backbone_name: str,
          method: str, time_budget: float, seed: int, render_seed: int, options: ProxyOptions,
-         rundir: RunDir | None, out_dir: str | Path | None, progress: bool, device: str) -> FitResult:
+         rundir: RunDir | None, out_dir: str | Path | None, progress: bool, device: str, clock: Clock
+         ) -> FitResult:
     problem = MaskProblem(gen, target, MaskLoss(perceptual, target.mask.to(device)), time_budget, render_seed,
-                          rundir, progress, device)
+                          rundir, progress, device, clock)
     if proxy is not None and proxy.seed != render_seed:
         problem.notices.append(f"the proxy was trained on generator seed {proxy.seed}; masks are rendered "
                                f"with seed {render_seed}")

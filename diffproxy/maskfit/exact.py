@@ -1,0 +1,187 @@
+"""The `exact` mask-fitting method: a cheap prior screen, cheap discrete sweeps, Adam through `render_torch`.
+
+Where the time of the first version went (docs/pptbf.md): one Adam step through the exact PPTBF
+(forward and backward of the render and the perceptual loss) costs about four real evaluations
+at 64², and its gradient reaches only the contour pixels, so 30 steps bought less than the same
+time of Powell's sweeps. What is cheap is a real render scored at a lower resolution: at 32² it
+costs a third of a 64² evaluation and ranks candidates nearly as the 64² loss does (Spearman
+0.84–0.98 over 128 prior draws on four held-out targets; the 64² best was in the 32² top five on
+all four), and the best of 128 prior draws already beat CMA-ES's 90 s result on both targets
+measured. So the method screens the artist prior at the low resolution, confirming each new leader
+with a real evaluation, sweeps the discrete and stepwise parameters of the best start at the low
+resolution too, and only then spends Adam steps on the continuous parameters of the best starts,
+all of them in one batched `render_torch` call, first at the low resolution, then at the working one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..coordinate_descent import coordinate_descent
+from ..generators.pptbf import STEPWISE
+from .loss import MaskLoss
+from .problem import CONVERGED, MaskProblem, OutOfTime
+
+
+@dataclass(frozen=True)
+class ExactOptions:
+    """How `exact` spends its time (the run also ends when the budget does)."""
+
+    screen_res: int = 32        # resolution of the cheap scores (the backbone needs at least 32²)
+    samples: int = 256          # artist-prior draws screened (plus the start θ)
+    batch: int = 16             # draws rendered and scored together
+    screen_share: float = 0.35  # the screen stops (after its first batch) at this share of the budget
+    starts: int = 4             # best screened θ confirmed for real and refined by Adam together
+    stepwise_grid: int = 9      # even grid over each piecewise-constant continuous parameter
+    steps: int = 10             # Adam steps per round at each resolution
+    lr: float = 0.05            # normalised units
+    real_every: int = 5         # Adam steps between real evaluations of every start
+
+
+class CheapScore:
+    """Real renders scored at `res` against the area-averaged target: a ranking at a fraction of the
+    cost of a real evaluation. Scores are remembered per rounded parameter set; `OutOfTime` once the
+    budget is spent, as `MaskProblem.evaluate` does."""
+
+    def __init__(self, problem: MaskProblem, res: int) -> None:
+        self.problem, self.res = problem, min(res, problem.target.res)
+        loss = problem.loss
+        self.loss = loss if self.res == problem.target.res else MaskLoss(
+            loss.perceptual, problem.target.at(self.res).to(problem.device), loss.feature_weight, loss.style_weight)
+        self._memo: dict[tuple, float] = {}
+
+    def __call__(self, thetas: np.ndarray) -> np.ndarray:
+        """Cheap losses of normalised θ rows [N, P]."""
+        thetas = np.atleast_2d(thetas)
+        params = [self.problem.params(t) for t in thetas]
+        keys = [tuple(p.values()) for p in params]
+        first: dict[tuple, int] = {}   # the first row of each parameter set not scored yet
+        for i, k in enumerate(keys):
+            if k not in self._memo:
+                first.setdefault(k, i)
+        todo = list(first.values())
+        if todo:
+            if self.problem.out_of_time():
+                raise OutOfTime
+            images = torch.from_numpy(self.problem.render([params[i] for i in todo], self.res))[:, None]
+            for i, v in zip(todo, self.loss(images.to(self.problem.device)).double().cpu().tolist()):
+                self._memo[keys[i]] = v
+        return np.array([self._memo[k] for k in keys])
+
+
+def screen_prior(problem: MaskProblem, cheap: CheapScore, seed: int, o: ExactOptions) -> np.ndarray:
+    """The `starts` best of the start θ and `samples` prior draws by cheap score, scored for real.
+
+    Each batch's best is scored for real as soon as it leads the screen, so the fit has a real
+    result within the first batch and the history shows how quickly the screen gets there.
+    """
+    candidates = np.concatenate([problem.start[None], problem.sample(o.samples, seed)])
+    scores = np.full(len(candidates), np.inf)
+    lead = np.inf
+    for i in range(0, len(candidates), o.batch):
+        if i and problem.now() >= o.screen_share * problem.budget:
+            break
+        batch = cheap(candidates[i:i + o.batch])
+        scores[i:i + len(batch)] = batch
+        j = int(np.argmin(batch))
+        if batch[j] < lead:
+            lead = float(batch[j])
+            problem.evaluate(candidates[i + j], "screen")
+    top = candidates[np.argsort(scores)[:o.starts]]
+    problem.evaluate(top, "screen")
+    return top
+
+
+def cheap_sweep(problem: MaskProblem, cheap: CheapScore, x: np.ndarray, o: ExactOptions) -> np.ndarray:
+    """One sweep of every discrete parameter's artist values and an even grid over each stepwise one,
+    the others held, scored cheaply; the result is scored for real."""
+    grid = np.linspace(0.0, 1.0, o.stepwise_grid)
+
+    def values(i: int, value: float) -> np.ndarray:
+        s = problem.space.specs[i]
+        if s.kind == "float":
+            return grid[np.abs(grid - value) > 1e-9]
+        v = s.integer_grid()
+        return v[np.rint(v * s.span) != np.rint(value * s.span)]
+
+    stepwise = [i for i in problem.continuous if problem.space.specs[i].name in STEPWISE]
+    blocks = [[i] for i in problem.discrete + stepwise]
+    x, _, _ = coordinate_descent(x, blocks, values, cheap, float(cheap(x)[0]), sweeps=1)
+    problem.evaluate(x, "sweep")
+    return x
+
+
+def _gradient_columns(problem: MaskProblem) -> list[int]:
+    """The continuous parameters the image is differentiable in (not the stepwise ones)."""
+    return [i for i in problem.continuous if problem.space.specs[i].name not in STEPWISE]
+
+
+def adam_starts(problem: MaskProblem, loss: MaskLoss, res: int, starts: np.ndarray, o: ExactOptions,
+                phase: str) -> np.ndarray:
+    """Adam on the continuous θ of every start at once through one batched `render_torch` at `res`.
+
+    Discrete and stepwise parameters are held. A step whose loss or gradient is not finite is
+    skipped and reported. Every start is scored for real every `real_every` steps and at the end
+    (the problem keeps the best); returns each start's θ of lowest differentiable loss.
+    """
+    free = _gradient_columns(problem)
+    if not free:
+        return starts
+    specs = [problem.space.specs[i] for i in free]
+    lows = torch.tensor([s.artist_low for s in specs], dtype=torch.float32)
+    spans = torch.tensor([s.span for s in specs], dtype=torch.float32)
+    held = {name: torch.tensor([p[name] for p in (problem.params(x) for x in starts)])
+            for name in problem.space.names if name not in {s.name for s in specs}}
+    theta = torch.tensor(starts[:, free], dtype=torch.float32, requires_grad=True)
+    opt = torch.optim.Adam([theta], lr=o.lr)
+    best, best_loss = starts.copy(), np.full(len(starts), np.inf)
+    for step in range(1, o.steps + 1):
+        if problem.out_of_time():
+            raise OutOfTime
+        raw = lows + theta * spans
+        params = {**held, **{s.name: raw[:, k] for k, s in enumerate(specs)}}
+        images = problem.generator.render_torch(params, res, seed=problem.render_seed)
+        losses = loss(images[:, None].to(problem.device))
+        opt.zero_grad(set_to_none=True)
+        losses.sum().backward()
+        if not (torch.isfinite(losses).all() and torch.isfinite(theta.grad).all()):
+            problem.notices.append(f"exact: Adam step {step} at {res}² was skipped (non-finite loss or gradient)")
+            continue
+        values = losses.detach().double().cpu().numpy()
+        better = values < best_loss
+        best[np.ix_(better, free)] = theta.detach().double().numpy()[better]
+        best_loss[better] = values[better]
+        opt.step()
+        with torch.no_grad():
+            theta.clamp_(0.0, 1.0)
+        problem.log_proxy(phase, float(values.min()), kind="exact")
+        if step % o.real_every == 0 or step == o.steps:
+            problem.evaluate(best, phase)
+    return best
+
+
+def exact_search(problem: MaskProblem, *, seed: int = 0, exact_options: ExactOptions = ExactOptions(),
+                 **_: Any) -> str:
+    """Cheap prior screen, then rounds of Adam on the best starts at the screen resolution, a cheap
+    sweep of the best of them, and Adam at the working resolution, until a round stalls or the
+    budget ends (`OutOfTime`)."""
+    o = exact_options
+    cheap = CheapScore(problem, o.screen_res)
+    state = problem.state or {}
+    starts = np.array(state["starts"]) if "starts" in state else screen_prior(problem, cheap, seed, o)
+    problem.checkpoint({"starts": starts.tolist()}, force=True)
+    while True:
+        before = problem.best.loss
+        if cheap.res < problem.target.res:
+            starts = adam_starts(problem, cheap.loss, cheap.res, starts, o, "adam_coarse")
+        starts = starts[np.argsort(problem.evaluate(starts, "adam_coarse"))]   # scored already: no renders
+        starts[0] = cheap_sweep(problem, cheap, starts[0], o)
+        starts = adam_starts(problem, problem.loss, problem.target.res, starts, o, "adam")
+        starts = starts[np.argsort(problem.evaluate(starts, "adam"))]
+        problem.checkpoint({"starts": starts.tolist()}, force=True)
+        if before - problem.best.loss <= CONVERGED * abs(before):
+            return "converged"
