@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/mask_fitting.py [--n 10] [--only 0,3] [--res 128] [--budget 120]
         [--clock cpu] [--methods proxy,cmaes,powell,exact] [--masks a.png b.png] [--no-photo]
         [--out out/mask_fitting]
+    .venv/bin/python benchmarks/mask_fitting.py --merge part1.json part2.json [--out folder]
 
 Targets: `--n` masks rendered by the real PPTBF at `--res`² from held-out artist-prior parameters
 (fixed sampling seed, generator seed 0; `--only` keeps those of the given indices, so that a run
@@ -17,6 +18,8 @@ never did; Hu et al. report 40×). The proxy and exact methods' real losses are 
 they render (the proxy's best init candidates, every `real_every` Adam steps, the end), so their
 time to reach a loss is an upper bound. With `--out`, each fit's folder and `contact.png` (one row
 per target: target, then each method's fitted mask in `--methods` order) are written there.
+`--merge` joins the JSON of runs split with `--only` (same settings) into one, means and speed-ups
+recomputed, and with `--out` renders their contact sheet again from the recorded parameters.
 """
 
 from __future__ import annotations
@@ -94,6 +97,38 @@ def summary(rows: list[dict], method: str) -> dict:
             "geometric_mean_ratio": float(np.exp(np.mean(np.log(ratios)))) if ratios else None}
 
 
+def aggregate(rows: list[dict], methods: list[str]) -> dict:
+    """The run-wide figures of per-target rows: each method's means and the speed-up summaries."""
+    return {"mean": {m: {k: float(np.mean([r["methods"][m][k] for r in rows])) for k in FIGURES} for m in methods},
+            "speedup": {m: summary(rows, m) for m in GRADIENT_METHODS if m in methods}}
+
+
+RUN_SETTINGS = ("res", "budget_seconds", "clock", "methods", "seed", "target_sample_seed", "render_seed", "backbone")
+
+
+def merge(paths: list[str], out: str | None) -> dict:
+    """One result from the JSON of runs that differ only in their targets (`--only`)."""
+    parts = [json.loads(Path(p).read_text()) for p in paths]
+    for p, part in zip(paths[1:], parts[1:]):
+        differ = [k for k in RUN_SETTINGS if part.get(k) != parts[0].get(k)]
+        if differ:
+            sys.exit(f"{p}: settings {differ} differ from {paths[0]}'s: only runs split by --only can be merged")
+    rows = [r for part in parts for r in part["targets"]]
+    result = {**{k: v for k, v in parts[0].items() if k != "targets"}, **aggregate(rows, parts[0]["methods"]),
+              "merged_from": paths, "targets": rows}
+    if out:
+        gen, res = generators.get("pptbf"), result["res"]
+        sheet = []
+        for r in rows:
+            if "params" not in r:
+                sys.exit(f"target {r['name']} has no generator parameters: its contact sheet row cannot be rendered")
+            sheet += [mask_target(gen.render(r["params"], res, seed=0), r["name"], res).mask[0, 0].numpy()]
+            sheet += list(gen.render_batch([r["methods"][m]["params"] for m in result["methods"]], res,
+                                           seed=result["render_seed"]))
+        save_png(Path(out) / "contact.png", grid(sheet, cols=1 + len(result["methods"])))
+    return result
+
+
 def warm_up(proxy: torch.nn.Module | None, perceptual: PerceptualLoss, res: int) -> None:
     """First calls pay one-off costs (kernel selection, lazy imports) that no method should be timed on."""
     with torch.no_grad():
@@ -118,7 +153,11 @@ def main() -> None:
     ap.add_argument("--backbone", default="auto", help="perceptual backbone (default auto)")
     ap.add_argument("--seed", type=int, default=0, help="search seed of every method")
     ap.add_argument("--out", help="folder for each fit's outputs and contact.png")
+    ap.add_argument("--merge", nargs="+", metavar="JSON", help="join the results of runs split with --only")
     args = ap.parse_args()
+    if args.merge:
+        print(json.dumps(merge(args.merge, args.out), indent=2))
+        return
     methods = [m for m in args.methods.split(",") if m]
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
@@ -147,8 +186,7 @@ def main() -> None:
         "res": args.res, "budget_seconds": args.budget, "clock": args.clock, "methods": methods, "seed": args.seed,
         "target_sample_seed": HELD_OUT_SEED, "render_seed": 0, "backbone": perceptual.backbone_name,
         "proxy": None if proxy is None else {k: proxy.card.get(k) for k in PROXY_CARD_FIELDS},
-        "mean": {m: {k: float(np.mean([r["methods"][m][k] for r in rows])) for k in FIGURES} for m in methods},
-        "speedup": {m: summary(rows, m) for m in GRADIENT_METHODS if m in methods},
+        **aggregate(rows, methods),
         "targets": rows,
     }
     if args.out:

@@ -54,10 +54,13 @@ def test_cheap_score_is_the_loss_at_its_resolution_and_renders_each_parameter_se
     assert CheapScore(problem, 128).res == 64   # never finer than the working resolution
 
 
-def test_cheap_score_stops_when_the_budget_is_spent():
+def test_cheap_score_stops_when_the_budget_is_spent_once_the_fit_has_a_result():
     problem = _stripes_problem(budget=1e-9)
+    cheap = CheapScore(problem, 32)
+    assert np.isfinite(cheap(problem.start)).all()   # no real result yet: the screen's first batch runs
+    problem.evaluate(problem.start, "start")
     with pytest.raises(OutOfTime):
-        CheapScore(problem, 32)(problem.start)
+        cheap(problem.sample(1, seed=0))
 
 
 def test_screen_returns_the_best_draws_and_scores_each_new_leader_for_real():

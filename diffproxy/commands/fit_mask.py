@@ -18,8 +18,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("mask", help="mask image, white = foreground (gray/RGB/RGBA, 8/16-bit; thresholded at 0.5)")
     p.add_argument("-o", "--output", required=True, help="folder for params.json, mask.png, report.html, …")
     p.add_argument("--method", choices=tuple(METHODS), default="proxy",
-                   help="proxy: the paper's proxy search; cmaes, powell: on the real PPTBF; exact: Adam through "
-                   "the exact differentiable PPTBF with discrete sweeps")
+                   help="proxy: the paper's proxy search; cmaes, powell: on the real PPTBF; exact: a prior screen "
+                   "and discrete sweeps scored at 32², then Adam through the exact differentiable PPTBF")
     p.add_argument("--time-budget", type=float, metavar="S", help="seconds for the search (default 120)")
     p.add_argument("--seed", type=int, default=0, help="search seed (init samples, CMA-ES)")
     p.add_argument("--render-seed", type=int, default=0, help="PPTBF generator seed of the fitted mask")

@@ -45,7 +45,7 @@ class ExactOptions:
 class CheapScore:
     """Real renders scored at `res` against the area-averaged target: a ranking at a fraction of the
     cost of a real evaluation. Scores are remembered per rounded parameter set; `OutOfTime` once the
-    budget is spent, as `MaskProblem.evaluate` does."""
+    budget is spent and the fit has a real result, as `MaskProblem.evaluate` does."""
 
     def __init__(self, problem: MaskProblem, res: int) -> None:
         self.problem, self.res = problem, min(res, problem.target.res)
@@ -65,7 +65,7 @@ class CheapScore:
                 first.setdefault(k, i)
         todo = list(first.values())
         if todo:
-            if self.problem.out_of_time():
+            if self.problem.best is not None and self.problem.out_of_time():
                 raise OutOfTime
             images = torch.from_numpy(self.problem.render([params[i] for i in todo], self.res))[:, None]
             for i, v in zip(todo, self.loss(images.to(self.problem.device)).double().cpu().tolist()):
