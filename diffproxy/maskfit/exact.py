@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..coordinate_descent import coordinate_descent
+from ..search import coordinate_descent
 from ..generators.pptbf import STEPWISE
 from .loss import MaskLoss
 from .problem import CONVERGED, MaskProblem, OutOfTime

@@ -25,8 +25,7 @@ import torch._dynamo  # noqa: F401  (torch.optim loads it on first use, seconds 
 from scipy.optimize import minimize
 from torch import nn
 
-from ..cma_search import ResumableCMA
-from ..coordinate_descent import coordinate_descent
+from ..search import ResumableCMA, coordinate_descent
 from .exact import exact_search
 from .loss import MaskLoss
 from .problem import CONVERGED, MaskProblem, OutOfTime
