@@ -36,7 +36,7 @@ import torch
 
 from diffproxy import generators
 from diffproxy.images import grid, load_image, save_png
-from diffproxy.maskfit import METHODS, fit_mask, load_mask, mask_target
+from diffproxy.maskfit import METHODS, ExactOptions, fit_mask, load_mask, mask_target
 from diffproxy.maskfit.problem import Clock
 from diffproxy.search import time_to_reach
 from diffproxy.perceptual import PerceptualLoss, load_backbone
@@ -104,7 +104,8 @@ def aggregate(rows: list[dict], methods: list[str]) -> dict:
             "speedup": {m: summary(rows, m) for m in GRADIENT_METHODS if m in methods}}
 
 
-RUN_SETTINGS = ("res", "budget_seconds", "clock", "methods", "seed", "target_sample_seed", "render_seed", "backbone")
+RUN_SETTINGS = ("res", "budget_seconds", "clock", "exact_batch", "methods", "seed", "target_sample_seed", "render_seed",
+                "backbone")
 
 
 def merge(paths: list[str], out: str | None) -> dict:
@@ -147,6 +148,8 @@ def main() -> None:
     ap.add_argument("--budget", type=float, default=120.0, help="seconds per method and target (default 120)")
     ap.add_argument("--clock", choices=get_args(Clock), default="cpu",
                     help="what budgets and times count (default cpu: this process's CPU seconds)")
+    ap.add_argument("--exact-batch", type=int, default=ExactOptions.batch,
+                    help=f"prior draws per screen batch of the exact method (default {ExactOptions.batch})")
     ap.add_argument("--methods", default="proxy,cmaes,powell", help="comma-separated, from " + ",".join(METHODS))
     ap.add_argument("--masks", nargs="*", default=[], help="real mask files to fit as well")
     ap.add_argument("--no-photo", action="store_true", help="skip the segmented bundled brick photo")
@@ -174,7 +177,7 @@ def main() -> None:
         fits = {m: fit_mask(target, out_dir=Path(args.out) / name / m if args.out else None, method=m,
                             time_budget=args.budget, seed=args.seed, proxy=proxy, perceptual=perceptual,
                             progress=False, max_res=args.res, force=True,
-                            clock=args.clock) for m in methods}
+                            clock=args.clock, exact_options=ExactOptions(batch=args.exact_batch)) for m in methods}
         rows.append({"name": name, **info, "coverage": target.coverage,
                      "methods": {m: {**{k: getattr(f, k) for k in FIGURES}, "stopped": f.stopped,
                                      "params": f.params} for m, f in fits.items()},
@@ -184,7 +187,8 @@ def main() -> None:
               file=sys.stderr)
 
     result = {
-        "res": args.res, "budget_seconds": args.budget, "clock": args.clock, "methods": methods, "seed": args.seed,
+        "res": args.res, "budget_seconds": args.budget, "clock": args.clock, "exact_batch": args.exact_batch,
+        "methods": methods, "seed": args.seed,
         "target_sample_seed": HELD_OUT_SEED, "render_seed": 0, "backbone": perceptual.backbone_name,
         "proxy": None if proxy is None else {k: proxy.card.get(k) for k in PROXY_CARD_FIELDS},
         **aggregate(rows, methods),

@@ -146,3 +146,12 @@ def test_an_unknown_clock_is_refused():
     with pytest.raises(ParamError, match="unknown clock 'gpu'"):
         fit_mask(MASK_STRIPES.render({}, 32), method="cmaes", generator=MASK_STRIPES,
                  perceptual=StandInPerceptual(), progress=False, time_budget=1.0, clock="gpu")
+
+
+def test_fit_mask_runs_exact_with_its_options_and_the_cpu_clock():
+    stripes = generators.get("stripes")
+    r = fit_mask(stripes.render({"stripes": 5, "width": 0.3}, 64), method="exact", generator=stripes,
+                 perceptual=StandInPerceptual(), progress=False, time_budget=2.0, clock="cpu",
+                 exact_options=ExactOptions(samples=6, batch=3, starts=2, steps=2, real_every=1))
+    assert r.method == "exact" and r.history[0]["phase"] == "screen" and r.stopped in ("converged", "budget")
+    assert sum(h["kind"] == "exact" for h in r.history) % 2 == 0   # 2 Adam steps per phase and round

@@ -26,6 +26,7 @@ from ..search import RunDir
 from ..output_folder import check_folder_path
 from ..params import Params
 from ..validation import check_device, check_seed, check_time_budget
+from .exact import ExactOptions
 from .loss import MaskLoss
 from .methods import METHODS, ProxyOptions
 from .outputs import write_outputs
@@ -105,15 +106,16 @@ def fit_mask(mask: MaskTarget | np.ndarray | str | Path, out_dir: str | Path | N
              progress: bool = True, *, generator: str | Generator = "pptbf", perceptual: nn.Module | None = None,
              backbone: str = "auto", max_res: int = DEFAULT_MAX_RES, render_seed: int = 0,
              options: ProxyOptions = ProxyOptions(), resume: bool = False, force: bool = False,
-             device: str = "cpu", clock: Clock = "wall") -> FitResult:
+             device: str = "cpu", clock: Clock = "wall", exact_options: ExactOptions = ExactOptions()) -> FitResult:
     """Fit `generator`'s parameters to a binary mask (file, gray array or `MaskTarget`).
 
     `method`: "proxy" (init search and Adam through `proxy`, default the shipped proxy of the
     generator), "cmaes" or "powell" (the real generator directly), or "exact" (a prior screen and
-    sweeps of the real generator scored at a low resolution, then Adam through its exact torch version). Every method stops at
-    `time_budget` seconds; the loss is `MaskLoss` on `perceptual` (default: a `PerceptualLoss` on
-    `load_backbone(backbone)`) at the target's resolution, capped at `max_res`; masks are rendered
-    with `render_seed`. `clock`: what the budget counts, wall seconds or the process's CPU seconds
+    sweeps of the real generator scored at a low resolution, then Adam through its exact torch
+    version). Every method stops at `time_budget` seconds; the loss is `MaskLoss` on `perceptual`
+    (default: a `PerceptualLoss` on `load_backbone(backbone)`) at the target's resolution, capped at
+    `max_res`; masks are rendered with `render_seed`; `options` and `exact_options` tune the proxy
+    and exact methods. `clock`: what the budget counts, wall seconds or the process's CPU seconds
     (for comparisons on a shared machine).
     """
     if method not in METHODS:
@@ -139,14 +141,14 @@ def fit_mask(mask: MaskTarget | np.ndarray | str | Path, out_dir: str | Path | N
     rundir = None if out_dir is None else RunDir(out_dir, key, resume, force, kind="fit-mask")
     try:
         return _fit(gen, target, proxy, perceptual, backbone_name, method, time_budget, seed, render_seed,
-                    options, rundir, out_dir, progress, device, clock)
+                    (options, exact_options), rundir, out_dir, progress, device, clock)
     finally:
         if rundir is not None:
             rundir.close()
 
 
 def _fit(gen: Generator, target: MaskTarget, proxy: nn.Module | None, perceptual: nn.Module, backbone_name: str,
-         method: str, time_budget: float, seed: int, render_seed: int, options: ProxyOptions,
+         method: str, time_budget: float, seed: int, render_seed: int, options: tuple[ProxyOptions, ExactOptions],
          rundir: RunDir | None, out_dir: str | Path | None, progress: bool, device: str, clock: Clock
          ) -> FitResult:
     problem = MaskProblem(gen, target, MaskLoss(perceptual, target.mask.to(device)), time_budget, render_seed,
@@ -160,7 +162,7 @@ def _fit(gen: Generator, target: MaskTarget, proxy: nn.Module | None, perceptual
         if problem.status != "complete":
             try:
                 problem.stopped = METHODS[method](problem, proxy=proxy, perceptual=perceptual, seed=seed,
-                                                  options=options)
+                                                  options=options[0], exact_options=options[1])
             except OutOfTime:
                 problem.stopped = "budget"
             problem.save("complete")
