@@ -1,7 +1,7 @@
 """Mask fitting with a PPTBF: the proxy and the exact PPTBF against CMA-ES and Powell on the real one.
 
     .venv/bin/python benchmarks/mask_fitting.py [--n 10] [--only 0,3] [--res 128] [--budget 120]
-        [--clock cpu] [--methods proxy,cmaes,powell,exact] [--masks a.png b.png] [--no-photo]
+        [--clock cpu] [--exact-batch 16] [--methods proxy,cmaes,powell,exact] [--masks a.png b.png] [--no-photo]
         [--out out/mask_fitting]
     .venv/bin/python benchmarks/mask_fitting.py --merge part1.json part2.json [--out folder]
 

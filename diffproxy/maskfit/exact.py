@@ -3,14 +3,16 @@
 Where the time of the first version went (docs/pptbf.md): one Adam step through the exact PPTBF
 (forward and backward of the render and the perceptual loss) costs about four real evaluations
 at 64², and its gradient reaches only the contour pixels, so 30 steps bought less than the same
-time of Powell's sweeps. What is cheap is a real render scored at a lower resolution: at 32² it
-costs a third of a 64² evaluation and ranks candidates nearly as the 64² loss does (Spearman
-0.84–0.98 over 128 prior draws on four held-out targets; the 64² best was in the 32² top five on
-all four), and the best of 128 prior draws already beat CMA-ES's 90 s result on both targets
-measured. So the method screens the artist prior at the low resolution, confirming each new leader
-with a real evaluation, sweeps the discrete and stepwise parameters of the best start at the low
-resolution too, and only then spends Adam steps on the continuous parameters of the best starts,
-all of them in one batched `render_torch` call, first at the low resolution, then at the working one.
+time of Powell's sweeps. A real render scored at a lower resolution ranks candidates nearly as
+the 64² loss does (Spearman 0.84–0.98 over 128 prior draws on four held-out targets; the 64² best
+was in the 32² top five on all four), and the best of 128 prior draws already beat CMA-ES's 90 s
+result on both targets measured. At 32² the loss costs a third of its 64² price, but most of a
+PPTBF render is its resolution-independent set-up (the cell polygons), so a 32² score costs
+between a half and a third of a real evaluation. So the method screens the artist prior at the
+low resolution, confirming each new leader with a real evaluation, then spends Adam steps on the
+continuous parameters of the best starts, all of them in one batched `render_torch` call at the
+low resolution, sweeps the discrete and stepwise parameters of the best start scored at the low
+resolution too, and runs Adam again at the working resolution. Measured: docs/RESULTS.md.
 """
 
 from __future__ import annotations
@@ -68,7 +70,9 @@ class CheapScore:
             if self.problem.best is not None and self.problem.out_of_time():
                 raise OutOfTime
             images = torch.from_numpy(self.problem.render([params[i] for i in todo], self.res))[:, None]
-            for i, v in zip(todo, self.loss(images.to(self.problem.device)).double().cpu().tolist()):
+            with torch.no_grad():
+                losses = self.loss(images.to(self.problem.device)).double().cpu().tolist()
+            for i, v in zip(todo, losses):
                 self._memo[keys[i]] = v
         return np.array([self._memo[k] for k in keys])
 
