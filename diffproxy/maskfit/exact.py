@@ -35,7 +35,7 @@ class ExactOptions:
 
     screen_res: int = 32        # resolution of the cheap scores (the backbone needs at least 32²)
     samples: int = 256          # artist-prior draws screened (plus the start θ)
-    batch: int = 16             # draws rendered and scored together
+    batch: int = 4              # draws rendered and scored together (the first real result comes after one batch)
     screen_share: float = 0.35  # the screen stops (after its first batch) at this share of the budget
     starts: int = 4             # best screened θ confirmed for real and refined by Adam together
     stepwise_grid: int = 9      # even grid over each piecewise-constant continuous parameter
