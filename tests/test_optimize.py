@@ -22,7 +22,8 @@ from graph_standins import standin_loader
 
 TINY = dataclasses.replace(get_preset("fast"), res=32, scales=(32,), stage1_steps=3, stage2_steps=4,
                            stage3_steps=3, init_samples=6, init_batch=4, checkpoint_every=2, polish_sweeps=1,
-                           polish_floats=3, polish_joint=(64, 1))
+                           polish_floats=3, polish_joint=(64, 1), hybrid_joint=(64, 1), hybrid_floats=3,
+                           hybrid_scan_sweeps=1, hybrid_local_radius=1, hybrid_local_sweeps=1)
 
 
 @pytest.fixture(scope="module")
@@ -47,10 +48,15 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     stage2 = r.stages["stage2"]      # the best loss is the lowest step's, the first the start's
     assert len(stage2.history) == TINY.stage2_steps + 1 and stage2.initial_loss == stage2.history[0]["total"]
     assert stage2.best_loss == min(h["total"] for h in stage2.history)
-    polish = r.stages["polish"]      # best so far over every start, ending at the best start's loss
+    polish = r.stages["polish"]
+    wide = polish.wide               # the hybrid polish's wide scans: the best start's loss kept
+    assert wide["best_loss"] == min(wide["start_losses"])
+    assert len(wide["start_losses"]) == 4  # from Stage II's result and Stage I's state, joint and single
+    # then its local scan, best so far, from the lowest of the wide result and the starts: TINY's res is
+    # below hybrid_scan_res, so both score one loss and the local scan starts at the wide scan's best
     totals = [h["total"] for h in polish.history]
-    assert totals == sorted(totals, reverse=True) and totals[-1] == polish.best_loss == min(polish.start_losses)
-    assert len(polish.start_losses) == 4    # from Stage II's result and Stage I's state, joint and single
+    assert totals == sorted(totals, reverse=True) and totals[-1] == polish.best_loss
+    assert polish.initial_loss == pytest.approx(wide["best_loss"], rel=1e-4)
     assert isinstance(r.final_params["bricks"]["bricks_x"], int)
     for f in ("graph.json", "report.html", "loss_history.csv", "result.json", "timings.json", "loss_curves.png",
               "renders/target.png", "renders/initial.png", "renders/stage2.png", "renders/final_tiled.png",

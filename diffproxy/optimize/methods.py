@@ -11,16 +11,17 @@ cannot cross from one integer's basin to another's, so a count Stage II leaves w
 through Stage III, while the real generator tells the few hundred count combinations apart at the
 cost of as many renders.
 
-`ours` (the hybrid): counts as in ours_polish (init search, Stage II, the polish's count scans),
-then Stage III optimises the continuous generator parameters by Adam through the exact generators
-together with the filters, so the polish no longer grids them. Why: counts need a search (the loss
-over a count is a needle), while continuous parameters have smooth basins that the exact
-gradients descend more finely than an 11-point grid. A node whose generator has no exact version
-falls back to ours_polish's treatment: real generator, continuous parameters on the polish grid,
-filters only in Stage III.
+`ours` (the hybrid): Stage I; the init search with the real generators at a coarse scoring
+resolution; Stage II through the proxies; a polish that scans each node's counts over their whole
+range and the continuous parameters of its exact generator on a coarse grid, coarse to fine
+(`_hybrid_polish`); then Stage III optimises the continuous generator parameters by Adam through the
+exact generators together with the filters. Why: counts need a search (the loss over a count is a
+needle), while continuous parameters have smooth basins that the exact gradients descend more
+finely than a grid; the coarse grid is there so that a count is not scanned at continuous values it
+would compensate for. A node whose generator has no exact version gets the polish's full
+`polish_floats` grid and no gradient in Stage III.
 
-`exact`: the hybrid without any learned proxy (init search and scans with the real generators,
-then Stage III through the exact ones).
+`exact`: the hybrid without any learned proxy (no Stage II).
 
 `match`: filters only (MATch). `cmaes`: gradient-free CMA-ES over every parameter with the real
 generators. `grid`: proxy-free coordinate-descent grid search over the generator parameters
@@ -29,6 +30,7 @@ between two filter stages (Li et al. 2023).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
@@ -37,13 +39,15 @@ from typing import Callable
 import numpy as np
 import torch
 
+from ..graph import Graph
 from ..graph.model import GeneratorMode
 from ..graph.placement import placement_candidates
 from ..search import ResumableCMA
 from .adam_stage import AdamStage
 from .init_search import init_search
 from .method import Method, Plan, PlannedStage, RunContext
-from .scan import best_of_starts, coordinate_scan, scan_renders
+from .presets import OptimizePreset
+from .scan import best_of_starts, coordinate_scan, keep_lowest, scan_renders
 from .summary import StageSummary
 
 METHODS: dict[str, Method] = {}
@@ -61,9 +65,10 @@ def method(name: str, *, needs_proxies: bool, description: str) -> Callable[[Cal
     return define
 
 
-def _search(ctx: RunContext, mode: GeneratorMode) -> StageSummary:
-    """Stage II's init search, its samples scored through the proxies or the real generators under
-    every placement of the preset; the best θ_g and placement are written to the graph."""
+def _search(ctx: RunContext, mode: GeneratorMode, res: int | None = None, supersample: bool = False) -> StageSummary:
+    """Stage II's init search, its samples scored through the proxies or the real generators (at
+    `res`, None: the preset's; `supersample`: `Problem.render_scored_at`) under every placement of
+    the preset; the best θ_g and placement are written to the graph."""
     problem = ctx.problem
     p = problem.preset
     problem.set_generator_mode(mode)
@@ -73,7 +78,7 @@ def _search(ctx: RunContext, mode: GeneratorMode) -> StageSummary:
         return StageSummary(stopped="no generator parameters")
     t0 = time.perf_counter()
     found = init_search(problem, theta, p.init_samples, p.init_batch, ctx.seed, ctx.progress,
-                        placement_candidates(p.placement_repeats))
+                        placement_candidates(p.placement_repeats), res, supersample)
     theta.replace(theta_g=found.theta_g).write_to(problem.graph)
     for nid in problem.graph.generator_nodes():
         problem.graph.set_placement(nid, found.placement)
@@ -85,13 +90,26 @@ def _search(ctx: RunContext, mode: GeneratorMode) -> StageSummary:
 
 def _init_search(ctx: RunContext, mode: GeneratorMode) -> PlannedStage:
     p = ctx.problem.preset
-    units = (p.init_samples + 1) * max(1, len(placement_candidates(p.placement_repeats)))
-    return PlannedStage("init_search", units, lambda: _search(ctx, mode))
+    return PlannedStage("init_search", _search_units(p), lambda: _search(ctx, mode))
 
 
-def _polish(ctx: RunContext, no_grid: frozenset[str] = frozenset()) -> PlannedStage:
-    """The real-generator coordinate descent from the current graph and Stage I's state, the lowest kept;
-    the continuous parameters of the nodes in `no_grid` are left to Stage III's gradients."""
+def _search_units(p: OptimizePreset) -> int:
+    return (p.init_samples + 1) * max(1, len(placement_candidates(p.placement_repeats)))
+
+
+def _hybrid_init_search(ctx: RunContext) -> PlannedStage:
+    """The hybrid's init search: the real generators (exact, and cheaper than the proxies: per
+    sample a sixth of a 64² proxy render's time here), drawn at the preset's resolution and scored
+    at `hybrid_search_res`. Measured risk: on red_brick's first recovery target this chose the
+    pattern repeated twice where the proxies' search at 64² kept it once (docs/RESULTS.md)."""
+    p = ctx.problem.preset
+    return PlannedStage("init_search", _search_units(p),
+                        lambda: _search(ctx, "real", p.hybrid_search_res, supersample=True))
+
+
+def _polish(ctx: RunContext) -> PlannedStage:
+    """ours_polish's real-generator coordinate descent from the current graph and Stage I's state,
+    the lowest kept."""
     problem = ctx.problem
     p = problem.preset
     on = p.polish_radius != 0 and p.polish_sweeps > 0
@@ -99,14 +117,66 @@ def _polish(ctx: RunContext, no_grid: frozenset[str] = frozenset()) -> PlannedSt
     def polish() -> StageSummary:
         if not on:
             return StageSummary(stopped="off in this preset")
-        starts = [problem.graph.copy()] + ([ctx.stage_graph("stage1")] if p.polish_restart else [])
         return best_of_starts(problem, [(start, functools.partial(
             coordinate_scan, problem, radius=p.polish_radius, floats=p.polish_floats, sweeps=p.polish_sweeps,
-            joint_limit=joint, progress=ctx.progress, res=p.polish_res, no_grid=no_grid))
-            for start in starts for joint in p.polish_joint])
+            joint_limit=joint, progress=ctx.progress, res=p.polish_res))
+            for start in _polish_starts(ctx) for joint in p.polish_joint])
 
     units = (1 + p.polish_restart) * sum(scan_renders(problem, p.polish_radius, p.polish_floats, p.polish_sweeps,
-                                                       joint, no_grid) for joint in p.polish_joint) if on else 0
+                                                      joint) for joint in p.polish_joint) if on else 0
+    return PlannedStage("polish", units, polish)
+
+
+def _polish_starts(ctx: RunContext) -> list[Graph]:
+    """The polish's start graphs: the current one, and Stage I's state if the preset restarts."""
+    return [ctx.problem.graph.copy()] + ([ctx.stage_graph("stage1")] if ctx.problem.preset.polish_restart else [])
+
+
+def _hybrid_polish(ctx: RunContext) -> PlannedStage:
+    """The hybrid's polish, coarse to fine, real generators, Stage II's objective.
+
+    First a *wide* scan from each start (`_polish_starts`) at `hybrid_scan_res` (supersampled:
+    `Problem.render_scored_at`): each node's counts over their whole artist range (jointly up to
+    each `hybrid_joint` limit) and every continuous parameter of a node with an exact generator on
+    a coarse `hybrid_floats`-point grid (other nodes: `polish_floats`), `hybrid_scan_sweeps`
+    sweeps; the lowest start kept. Then a *local* scan at the preset's resolution from the lowest
+    there of the wide scan's result and the starts (so the polish never ends above where it
+    began): the counts within ±`hybrid_local_radius` jointly and the same grids, up to
+    `hybrid_local_sweeps` sweeps.
+
+    Why the coarse grid: a count scan at Stage II's continuous values lets a count compensate for
+    them (red_brick: truth 5 × 14, Stage II 5 × 8, a count-only scan 12 × 10) and Stage III's
+    gradients cannot move a count back; a few values per continuous parameter let the scan reach
+    the right basin, and Stage III's exact gradients refine within it. Why coarse to fine: ranking
+    hundreds of count combinations needs fewer pixels than fitting (the 32² loss costs a quarter of
+    the 64² one), and the local scan at full resolution corrects a ranking the coarse one got wrong
+    between neighbouring counts. The stage's history and losses are the local scan's; `wide`
+    summarises the first.
+    """
+    problem = ctx.problem
+    p = problem.preset
+    on = p.polish_radius != 0 and p.polish_sweeps > 0
+    floats = {nid: p.hybrid_floats for nid in problem.exact_nodes()}
+    local_joint = max(p.hybrid_joint)
+
+    def polish() -> StageSummary:
+        if not on:
+            return StageSummary(stopped="off in this preset")
+        starts = _polish_starts(ctx)
+        wide = best_of_starts(problem, [(start, functools.partial(
+            coordinate_scan, problem, radius=None, floats=p.polish_floats, sweeps=p.hybrid_scan_sweeps,
+            joint_limit=joint, progress=ctx.progress, res=p.hybrid_scan_res, node_floats=floats, supersample=True))
+            for start in starts for joint in p.hybrid_joint])
+        keep_lowest(problem, [problem.graph.copy(), *starts])
+        theta = problem.evaluator.parameters()
+        theta.project_()
+        local = coordinate_scan(problem, theta, p.hybrid_local_radius, 0, p.hybrid_local_sweeps, local_joint,
+                                ctx.progress)
+        return dataclasses.replace(local, seconds=wide.seconds + local.seconds, wide=wide.without_history())
+
+    units = ((1 + p.polish_restart) * sum(scan_renders(problem, None, p.polish_floats, p.hybrid_scan_sweeps, joint,
+                                                       floats) for joint in p.hybrid_joint)
+             + scan_renders(problem, p.hybrid_local_radius, 0, p.hybrid_local_sweeps, local_joint)) if on else 0
     return PlannedStage("polish", units, polish)
 
 
@@ -135,8 +205,7 @@ def _stage3_exact(ctx: RunContext) -> PlannedStage:
     """Stage III through the exact generators: the filters and the continuous θ_g together, on the
     preset's `exact_loss` (default Stage II's objective, feature + α·style: the structure a generator
     parameter moves is what the feature term sees). Counts get no gradient and stay as the search
-    left them. A graph without any exact generator gets the paper's Stage III, so the hybrid is then
-    exactly ours_polish."""
+    left them. A graph without any exact generator gets the paper's Stage III (filters only)."""
     p = ctx.problem.preset
     if not ctx.problem.exact_nodes():
         return _stage3_real(ctx)
@@ -144,11 +213,10 @@ def _stage3_exact(ctx: RunContext) -> PlannedStage:
                      steps=p.stage3_steps, lr=p.lr_filters, lr_generators=p.lr_exact).planned(ctx)
 
 
-@method("ours", needs_proxies=True, description="the hybrid: counts by proxy search and real-generator scans, "
-        "continuous generator parameters through the exact generators")
+@method("ours", needs_proxies=True, description="the hybrid: counts by real-generator search, Stage II through "
+        "the proxies and coarse-to-fine scans, continuous generator parameters through the exact generators")
 def ours(ctx: RunContext) -> Plan:
-    return [_stage1(ctx), _init_search(ctx, "proxy"), _stage2(ctx), _polish(ctx, no_grid=ctx.problem.exact_nodes()),
-            _stage3_exact(ctx)]
+    return [_stage1(ctx), _hybrid_init_search(ctx), _stage2(ctx), _hybrid_polish(ctx), _stage3_exact(ctx)]
 
 
 @method("ours_paper", needs_proxies=True, description="the paper's three stages through the proxies")
@@ -165,8 +233,7 @@ def ours_polish(ctx: RunContext) -> Plan:
 @method("exact", needs_proxies=False, description="the hybrid without proxies (search and scans with the real "
         "generators, Stage III through the exact ones)")
 def exact(ctx: RunContext) -> Plan:
-    return [_stage1(ctx), _init_search(ctx, "real"), _polish(ctx, no_grid=ctx.problem.exact_nodes()),
-            _stage3_exact(ctx)]
+    return [_stage1(ctx), _hybrid_init_search(ctx), _hybrid_polish(ctx), _stage3_exact(ctx)]
 
 
 @method("match", needs_proxies=False, description="filters only (MATch)")

@@ -1,13 +1,14 @@
 """The optimiser's discrete searches over θ_g with the real generators: the polish's and `grid`'s
-coordinate descents (the loop itself is `search.coordinate_descent`), their share of the progress
-bar, and the best of several starts."""
+coordinate descents and the hybrid's coarse-to-fine ones (the loop itself is
+`search.coordinate_descent`), their candidates and share of the progress bar, and the best of
+several starts."""
 
 from __future__ import annotations
 
 import dataclasses
 import math
 import time
-from typing import Callable
+from typing import Callable, Mapping
 
 import numpy as np
 import torch
@@ -19,12 +20,16 @@ from .problem import Problem
 from .summary import StageSummary
 
 
-def _scan_blocks(theta: GraphParameters, radius: int | None, floats: int, joint_limit: int,
-                 no_grid: frozenset[str] = frozenset()) -> tuple[list[list[int]], Callable[[int, float], np.ndarray]]:
+def scan_blocks(theta: GraphParameters, radius: int | None, floats: int, joint_limit: int,
+                node_floats: Mapping[str, int] | None = None
+                ) -> tuple[list[list[int]], Callable[[int, float], np.ndarray]]:
     """The blocks of θ_g a coordinate descent scans from θ's values, and each column's candidates
-    (no continuous values on the nodes in `no_grid`)."""
+    (`floats` values per continuous parameter, `node_floats[node]` on the nodes it names; 0: none).
+
+    Why per node: the hybrid grids an exact node's continuous parameters coarsely (Stage III's
+    exact gradients refine them) and a node without an exact generator on the full grid."""
     specs = [r.spec for r in theta.refs_g]
-    grids = [0 if r.node in no_grid else floats for r in theta.refs_g]
+    grids = [(node_floats or {}).get(r.node, floats) for r in theta.refs_g]
 
     def candidates(j: int, value: float) -> np.ndarray:
         return spec_values(specs[j], value, radius, grids[j])
@@ -35,31 +40,32 @@ def _scan_blocks(theta: GraphParameters, radius: int | None, floats: int, joint_
 
 
 def scan_renders(problem: Problem, radius: int | None, floats: int, sweeps: int, joint_limit: int,
-                  no_grid: frozenset[str] = frozenset()) -> int:
+                 node_floats: Mapping[str, int] | None = None) -> int:
     """The renders a coordinate descent from the graph's current θ_g scores if it runs every sweep: its
     share of the progress bar (exact for whole-range scans; with a `radius`, counted at the current
     values)."""
     theta = problem.evaluator.parameters()
-    blocks, candidates = _scan_blocks(theta, radius, floats, joint_limit, no_grid)
+    blocks, candidates = scan_blocks(theta, radius, floats, joint_limit, node_floats)
     x0 = theta.theta_g.detach().cpu().double().numpy()
     return 1 + sweeps * sum(math.prod(len(candidates(j, float(x0[j]))) for j in b) for b in blocks)
 
 
 def coordinate_scan(problem: Problem, theta: GraphParameters, radius: int | None, floats: int, sweeps: int,
-                        joint_limit: int = 1, progress: RunProgress = SILENT,
-                        res: int | None = None, no_grid: frozenset[str] = frozenset()) -> StageSummary:
-    """Coordinate descent over θ_g with the real generators and the Stage II objective (at `res`), from
-    θ's values: counts within `radius` (None: whole artist range; a node's counts jointly up to
-    `joint_limit` combinations), `floats` values per continuous parameter (none on the nodes in
-    `no_grid`). Writes the best θ_g to the graph."""
+                    joint_limit: int = 1, progress: RunProgress = SILENT, res: int | None = None,
+                    node_floats: Mapping[str, int] | None = None, supersample: bool = False) -> StageSummary:
+    """Coordinate descent over θ_g with the real generators and the Stage II objective (at `res`,
+    `supersample`d or not: `Problem.render_scored_at`), from θ's values: counts within `radius`
+    (None: whole artist range; a node's counts jointly up to `joint_limit` combinations), `floats`
+    values per continuous parameter (`node_floats[node]` on the nodes it names). Writes the best θ_g
+    to the graph."""
     problem.set_generator_mode("real")
     like = theta.theta_g.detach()
-    blocks, candidates = _scan_blocks(theta, radius, floats, joint_limit, no_grid)
+    blocks, candidates = scan_blocks(theta, radius, floats, joint_limit, node_floats)
 
     def score(trial: np.ndarray) -> np.ndarray:
         t = torch.tensor(trial, dtype=like.dtype, device=like.device)
         b = problem.preset.init_batch
-        losses = np.concatenate([problem.objective(theta.replace(theta_g=t[i:i + b]), res)
+        losses = np.concatenate([problem.objective(theta.replace(theta_g=t[i:i + b]), res, supersample)
                                  for i in range(0, len(t), b)])
         progress.update(len(trial))
         return losses
@@ -80,7 +86,7 @@ def coordinate_scan(problem: Problem, theta: GraphParameters, radius: int | None
 
 
 def best_of_starts(problem: Problem, starts: list[tuple[Graph, Callable[[GraphParameters], StageSummary]]]
-             ) -> StageSummary:
+                   ) -> StageSummary:
     """Run each search from its start graph's parameters and keep the lowest result in the graph.
 
     Why: a count that Stage II leaves at a harmonic (28 rows of alternating height for 14) is a local
@@ -112,3 +118,18 @@ def best_of_starts(problem: Problem, starts: list[tuple[Graph, Callable[[GraphPa
         problem.graph.set_params(nid, values)
     return dataclasses.replace(out, initial_loss=history[0]["total"], seconds=seconds, steps=len(history) - 1,
                                start_losses=seen, history=history)
+
+
+def keep_lowest(problem: Problem, graphs: list[Graph]) -> None:
+    """Set the graph's parameters to those of the one in `graphs` with the lowest Stage II
+    objective at the preset's resolution (real generators). Why: the hybrid polish's wide scans rank
+    at a coarse resolution, and its local scan must not start above where the polish began."""
+    problem.set_generator_mode("real")
+    losses = []
+    for g in graphs:
+        for nid in problem.graph.order:
+            problem.graph.set_params(nid, g.params(nid))
+        losses.append(float(problem.objective(problem.evaluator.parameters())[0]))
+    best = graphs[int(np.argmin(losses))]
+    for nid in problem.graph.order:
+        problem.graph.set_params(nid, best.params(nid))

@@ -35,6 +35,7 @@ class StageSummary:
     sweeps: int | None = None
     start_losses: list[float] | None = None  # each start's best, in the order the starts ran
     best_start: int | None = None
+    wide: dict[str, Any] | None = None      # the hybrid polish's wide scan, before its local one
     # CMA-ES
     evaluations: int | None = None
 
