@@ -323,15 +323,16 @@ def before_mkdir(path: str | os.PathLike) -> None:
 
 def record(paths: Iterable[str | os.PathLike], dirs: Iterable[str | os.PathLike] = ()) -> None:
     """Record files and folders written other than through `images` (renamed into place, written by
-    a library or a worker process) in the open output folder each lies in, if any."""
-    for path in paths:
-        hit = owner_of(path)
-        if hit is not None:
-            hit[0].record([Path(path)])
-    for path in dirs:
-        hit = owner_of(path)
-        if hit is not None:
-            hit[0].record((), [Path(path)])
+    a library or a worker process) in the open output folder each lies in, if any: one manifest
+    write per folder, not one per path."""
+    grouped: dict[int, tuple[OutputFolder, list[Path], list[Path]]] = {}
+    for items, slot in ((paths, 1), (dirs, 2)):
+        for path in items:
+            hit = owner_of(path)
+            if hit is not None:
+                grouped.setdefault(id(hit[0]), (hit[0], [], []))[slot].append(Path(path))
+    for folder, files, folders in grouped.values():
+        folder.record(files, folders)
 
 
 def forget(path: str | os.PathLike) -> None:

@@ -176,3 +176,13 @@ def test_set_mode_and_set_params_errors_name_the_node():
     original = copy.deepcopy(g.to_json())
     g.set_params("mix", {"mode": filters.get("blend").space["mode"].choices.index("screen")})
     assert g.to_json()["nodes"]["mix"]["params"]["mode"] == "screen" != original["nodes"]["mix"]["params"]["mode"]
+
+
+def test_set_params_from_takes_every_node_s_values_from_a_copy():
+    g = load_graph("red_brick")
+    other = g.copy()
+    other.set_params("bricks", {"bricks_x": 7})
+    other.set_params("worn", {"opacity": 0.25})
+    assert g.params("bricks")["bricks_x"] != 7
+    g.set_params_from(other)
+    assert all(g.params(nid) == other.params(nid) for nid in g.order)

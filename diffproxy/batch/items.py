@@ -17,11 +17,10 @@ from pathlib import Path
 from typing import Sequence
 
 from ..errors import DiffproxyError
-from ..graph import resolve_graph_path
+from ..graph import AUTO, resolve_graph_path
 from ..output_folder import safe_name
 
 PHOTO_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".webp", ".bmp")
-AUTO = "auto"   # as a graph: the best bundled example for each photo, chosen when its item runs
 
 
 class ItemState(Enum):
@@ -62,9 +61,10 @@ def batch_items(photos: Sequence[str | os.PathLike], graphs: Sequence[str], out:
     if not graphs:
         raise DiffproxyError("--graphs needs at least one graph name or path")
     items, seen = [], {}
+    stems = {graph: graph if graph == AUTO else resolve_graph_path(graph).stem for graph in graphs}
     for photo in expand_photos(photos):
         for graph in graphs:
-            name = safe_name(f"{photo.stem}--{graph if graph == AUTO else resolve_graph_path(graph).stem}", "item")
+            name = safe_name(f"{photo.stem}--{stems[graph]}", "item")
             if name in seen:
                 raise DiffproxyError(f"photos '{seen[name]}' and '{photo}' would share the run folder '{name}' "
                                      f"(same file name): rename one or run them in separate batches")

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import DiffproxyError
+from ..graph import AUTO
 from ..optimize import PRESETS
 from ..optimize.methods import DEFAULT_METHOD, METHODS
 from .device_arg import add_device_argument
@@ -17,7 +18,6 @@ if TYPE_CHECKING:
     from ..optimize import OptimizeResult
 
 NAME = "optimize"
-AUTO = "auto"
 HELP = "optimise a material graph's parameters to match a target (photo or SVBRDF map folder)"
 METHOD_HELP = "; ".join(f"{m.name}: {m.description}" for m in METHODS.values())
 

@@ -9,6 +9,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 EXAMPLES_DIR = Path(__file__).resolve().parent.parent / "assets" / "graphs"
+# The graph name that means "choose": `optimize auto` and `batch --graphs auto` rank the bundled
+# examples against each photo instead of taking one graph.
+AUTO = "auto"
 
 
 @dataclass(frozen=True)

@@ -146,6 +146,12 @@ class Graph:
             self._params[node_id][name] = checked
             stored[name] = _json_value(spec, checked)
 
+    def set_params_from(self, other: "Graph") -> None:
+        """Every node's parameters from `other`, a copy of this graph at other values (a stage's
+        result, a search's start)."""
+        for nid in self.order:
+            self.set_params(nid, other.params(nid))
+
     def set_mode(self, node_id: str, mode: GeneratorMode) -> None:
         """Switch a generator node between its real generator, its proxy and its exact version."""
         self.mode(node_id)

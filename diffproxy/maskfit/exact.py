@@ -138,8 +138,8 @@ def adam_starts(problem: MaskProblem, loss: MaskLoss, res: int, starts: np.ndarr
     specs = [problem.space.specs[i] for i in free]
     lows = torch.tensor([s.artist_low for s in specs], dtype=torch.float32)
     spans = torch.tensor([s.span for s in specs], dtype=torch.float32)
-    held = {name: torch.tensor([p[name] for p in (problem.params(x) for x in starts)])
-            for name in problem.space.names if name not in {s.name for s in specs}}
+    rows, moved = [problem.params(x) for x in starts], {s.name for s in specs}
+    held = {name: torch.tensor([r[name] for r in rows]) for name in problem.space.names if name not in moved}
     theta = torch.tensor(starts[:, free], dtype=torch.float32, requires_grad=True)
     opt = torch.optim.Adam([theta], lr=o.lr)
     best, best_loss = starts.copy(), np.full(len(starts), np.inf)

@@ -112,7 +112,7 @@ def _polish(ctx: RunContext) -> PlannedStage:
     the lowest kept."""
     problem = ctx.problem
     p = problem.preset
-    on = p.polish_radius != 0 and p.polish_sweeps > 0
+    on = p.polish_on
 
     def polish() -> StageSummary:
         if not on:
@@ -141,7 +141,7 @@ def _hybrid_polish(ctx: RunContext) -> PlannedStage:
     a coarse `hybrid_floats`-point grid (other nodes: `polish_floats`), `hybrid_scan_sweeps`
     sweeps; the lowest start kept. Then a *local* scan at the preset's resolution from the lowest
     there of the wide scan's result and the starts (so the polish never ends above where it
-    began): the counts within ±`hybrid_local_radius` jointly and the same grids, up to
+    began): the counts within ±`hybrid_local_radius` jointly, no continuous grid, up to
     `hybrid_local_sweeps` sweeps.
 
     Why the coarse grid: a count scan at Stage II's continuous values lets a count compensate for
@@ -155,7 +155,7 @@ def _hybrid_polish(ctx: RunContext) -> PlannedStage:
     """
     problem = ctx.problem
     p = problem.preset
-    on = p.polish_radius != 0 and p.polish_sweeps > 0
+    on = p.polish_on
     floats = {nid: p.hybrid_floats for nid in problem.exact_nodes()}
     local_joint = max(p.hybrid_joint)
 
@@ -203,9 +203,10 @@ def _stage3_real(ctx: RunContext) -> PlannedStage:
 
 def _stage3_exact(ctx: RunContext) -> PlannedStage:
     """Stage III through the exact generators: the filters and the continuous θ_g together, on the
-    preset's `exact_loss` (default Stage II's objective, feature + α·style: the structure a generator
-    parameter moves is what the feature term sees). Counts get no gradient and stay as the search
-    left them. A graph without any exact generator gets the paper's Stage III (filters only)."""
+    preset's `exact_loss` ("style" by default: on red_brick it ended at style 0.034 where "global",
+    Stage II's objective, ended at 0.056, at a cost in feature loss; docs/RESULTS.md).
+    Counts get no gradient and stay as the search left them. A graph without any exact generator
+    gets the paper's Stage III (filters only)."""
     p = ctx.problem.preset
     if not ctx.problem.exact_nodes():
         return _stage3_real(ctx)

@@ -63,6 +63,11 @@ class OptimizePreset:
             raise DiffproxyError(f"preset '{self.name}': supersample must be a whole number ≥ 1, not "
                                  f"{self.supersample!r}")
 
+    @property
+    def polish_on(self) -> bool:
+        """Whether the polish runs at all (`--no-polish` sets the radius to 0)."""
+        return self.polish_radius != 0 and self.polish_sweeps > 0
+
     def to_json(self) -> dict:
         return asdict(self)
 

@@ -135,8 +135,7 @@ def _run(graph: Graph, target: Target, preset: OptimizePreset, method: str, rund
             if done is not None:
                 summaries[name] = StageSummary.from_json(done)
                 restored = ctx.stage_graph(name)
-                for nid in graph.order:
-                    graph.set_params(nid, restored.params(nid))
+                graph.set_params_from(restored)
                 for nid in graph.generator_nodes():
                     graph.set_placement(nid, restored.placement(nid))
                 continue

@@ -100,8 +100,7 @@ def best_of_starts(problem: Problem, starts: list[tuple[Graph, Callable[[GraphPa
     history: list[dict[str, float]] = []
     seconds, seen = 0.0, []
     for start, search in starts:
-        for nid in problem.graph.order:
-            problem.graph.set_params(nid, start.params(nid))
+        problem.graph.set_params_from(start)
         theta = problem.evaluator.parameters()
         theta.project_()
         out = search(theta)
@@ -127,9 +126,7 @@ def keep_lowest(problem: Problem, graphs: list[Graph]) -> None:
     problem.set_generator_mode("real")
     losses = []
     for g in graphs:
-        for nid in problem.graph.order:
-            problem.graph.set_params(nid, g.params(nid))
+        problem.graph.set_params_from(g)
         losses.append(float(problem.objective(problem.evaluator.parameters())[0]))
     best = graphs[int(np.argmin(losses))]
-    for nid in problem.graph.order:
-        problem.graph.set_params(nid, best.params(nid))
+    problem.graph.set_params_from(best)
