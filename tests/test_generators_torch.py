@@ -1,6 +1,8 @@
 """The exact differentiable generators (`render_torch`): the same images as `render`, batched,
 float32, tileable, and gradients that agree with central finite differences."""
 
+from dataclasses import dataclass
+
 import numpy as np
 import pytest
 import torch
@@ -8,7 +10,7 @@ import torch
 from diffproxy import generators
 from diffproxy.errors import ParamError
 from diffproxy.generators import base
-from diffproxy.generators.torch_params import CACHED_TABLE_RES, cached_by_counts
+from diffproxy.generators.torch_params import CACHED_TABLE_RES, cached_by_counts, tensors_by_counts
 
 TORCH_NAMES = sorted(n for n in generators.names() if generators.get(n).has_torch)
 EQUAL_ATOL = 1e-3
@@ -77,6 +79,34 @@ def test_count_tables_are_kept_up_to_the_cached_resolution():
     big = CACHED_TABLE_RES * 2
     assert table(big, 3, cpu) is not table(big, 3, cpu)  # above the cap: built every time
     assert builds == [(64, 3), (64, 4), (big, 3), (big, 3)]
+
+
+@dataclass(frozen=True)
+class _Draws:
+    index: np.ndarray
+    u: np.ndarray
+
+
+def test_count_draws_come_back_as_device_tensors_kept_per_counts():
+    draws = []
+
+    def draw(seed: int, n: int) -> tuple:
+        draws.append((seed, n))
+        u = np.linspace(0.0, 1.0, n)
+        return u, {7: u * 2.0}, _Draws(np.arange(n), u)
+
+    twin = tensors_by_counts(draw)
+    cpu = torch.device("cpu")
+    u, by_salt, record = twin(1, 3, cpu)
+    assert twin(1, 3, cpu)[0] is u and draws == [(1, 3)]  # the same counts: kept
+    twin(1, 4, cpu)
+    assert draws == [(1, 3), (1, 4)]
+    assert u.dtype == torch.float32 and record.index.dtype == torch.int32 and record.u.dtype == torch.float32
+    torch.testing.assert_close(by_salt[7], torch.tensor([0.0, 1.0, 2.0]))
+    assert torch.equal(record.index, torch.tensor([0, 1, 2], dtype=torch.int32))
+    with pytest.raises(TypeError):  # shared between callers: read-only
+        by_salt[7] = u
+    assert twin.__name__ == "draw_torch"
 
 
 @pytest.mark.parametrize("name", TORCH_NAMES)

@@ -29,7 +29,6 @@ does the choice of a pixel's slot (where the coverage on either side of a joint 
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping
@@ -42,7 +41,7 @@ from . import register
 from .base import Generator
 from ..hashing import hash_uniform, random_factor
 from .shapes import array_module, lower_bound
-from .torch_params import cached_by_counts
+from .torch_params import cached_by_counts, tensors_by_counts
 
 #: Arc radius in group units: a quarter circle whose chord is one column (½) wide.
 ARC_RADIUS = math.sqrt(2.0) / 4.0
@@ -108,15 +107,8 @@ def brick_draws(n: int, rows_per_group: int, groups: int, seed: int) -> BrickDra
     return BrickDraws(slot, n + odd, odd, u_joint, u_width, u_height, u_color)
 
 
-@functools.lru_cache(maxsize=64)
-def brick_draws_torch(n: int, rows_per_group: int, groups: int, seed: int, device: torch.device) -> BrickDraws:
-    """`brick_draws` as tensors on `device` (float32, int32), kept per counts: hashing them costs
-    about half a 256² render, and an optimiser that holds the counts asks for the same ones."""
-    draws = brick_draws(n, rows_per_group, groups, seed)
-
-    def tensor(x: np.ndarray) -> torch.Tensor:
-        return torch.from_numpy(x).to(device=device, dtype=torch.float32 if x.dtype.kind == "f" else torch.int32)
-    return BrickDraws(**{f.name: tensor(getattr(draws, f.name)) for f in fields(BrickDraws)})
+#: `brick_draws` on a device, kept per counts: hashing them costs about half a 256² render.
+brick_draws_torch = tensors_by_counts(brick_draws)
 
 
 @dataclass(frozen=True)

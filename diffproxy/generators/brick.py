@@ -11,7 +11,6 @@ resolution, bevel 0 included. Per-brick luminance and slope come from `hash_unif
 
 from __future__ import annotations
 
-import functools
 
 import numpy as np
 import torch
@@ -21,6 +20,7 @@ from . import register
 from .base import Generator
 from ..hashing import hash_uniform
 from .shapes import array_module, as_float, lower_bound, ramp_integral
+from .torch_params import tensors_by_counts
 
 SALT_LUMINANCE = 1
 SALT_SLOPE = 2
@@ -132,11 +132,8 @@ def brick_hashes(seed: int, cols: int, rows: int) -> tuple[np.ndarray, np.ndarra
             hash_uniform(seed, np.arange(rows), SALT_ROW))
 
 
-@functools.lru_cache(maxsize=64)
-def brick_hashes_torch(seed: int, cols: int, rows: int, device: torch.device) -> tuple[torch.Tensor, ...]:
-    """`brick_hashes` as float32 tensors on `device`, kept per counts (an optimiser that holds the
-    counts asks for the same ones; hashing is a sixth of a 256² render)."""
-    return tuple(torch.from_numpy(a).to(device, torch.float32) for a in brick_hashes(seed, cols, rows))
+#: `brick_hashes` on a device, kept per counts: hashing is a sixth of a 256² render.
+brick_hashes_torch = tensors_by_counts(brick_hashes)
 
 
 def constant_zero(value: torch.Tensor) -> bool:

@@ -10,10 +10,8 @@ and keeps the maximum (blending max over a background of 0).
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field
-from types import MappingProxyType
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -24,6 +22,7 @@ from . import register, shapes
 from .base import Generator
 from ..hashing import hash_uniform, random_factor
 from .shapes import array_module, lower_bound
+from .torch_params import tensors_by_counts
 
 #: Salts of the per-tile random attributes (one independent uniform per attribute and tile).
 SALT_JITTER_X, SALT_JITTER_Y, SALT_SCALE, SALT_ROTATION, SALT_LUMINANCE, SALT_MASK = range(1, 7)
@@ -107,12 +106,8 @@ def tile_uniforms(seed: int, nx: int, ny: int) -> dict[int, np.ndarray]:
             for salt in (SALT_JITTER_X, SALT_JITTER_Y, SALT_SCALE, SALT_ROTATION, SALT_LUMINANCE, SALT_MASK)}
 
 
-@functools.lru_cache(maxsize=64)
-def tile_uniforms_torch(seed: int, nx: int, ny: int, device: torch.device) -> Mapping[int, torch.Tensor]:
-    """`tile_uniforms` as float32 tensors on `device`, kept per counts: hashing costs about a
-    quarter of a 256² render, and an optimiser that holds the counts asks for the same ones."""
-    return MappingProxyType({salt: torch.from_numpy(a).to(device, torch.float32)
-                             for salt, a in tile_uniforms(seed, nx, ny).items()})
+#: `tile_uniforms` on a device, kept per counts: hashing costs about a quarter of a 256² render.
+tile_uniforms_torch = tensors_by_counts(tile_uniforms)
 
 
 def tile_layout(p: Params, seed: int) -> TileLayout:

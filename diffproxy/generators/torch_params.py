@@ -9,10 +9,13 @@ render with fixed tile counts.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
-from typing import Callable, Iterator, Mapping, TypeVar
+from types import MappingProxyType
+from typing import Any, Callable, Iterator, Mapping, TypeVar
 
+import numpy as np
 import torch
 
 from ..errors import ParamError
@@ -39,6 +42,36 @@ def cached_by_counts(build: Callable[..., T]) -> Callable[..., T]:
     def table(res: int, *counts_and_device):
         return (cached if res <= CACHED_TABLE_RES else build)(res, *counts_and_device)
     return table
+
+
+def tensors_by_counts(draw: Callable[..., Any]) -> Callable[..., Any]:
+    """The torch twin of `draw(*counts)`, whose numpy arrays (alone, in a tuple, a mapping or a
+    dataclass) depend on the counts and the seed only: `twin(*counts, device)` gives the same
+    structure as float32 (int32 for integer arrays) tensors on `device`, kept for the last 64
+    counts, because hashing costs a sizeable part of a 256² render and an optimiser that holds the
+    counts asks for the same draws every step. Mappings come back read-only: they are shared."""
+
+    @functools.lru_cache(maxsize=64)
+    def twin(*counts_and_device):
+        *counts, device = counts_and_device
+        return _on_device(draw(*counts), device)
+    twin.__name__ = twin.__qualname__ = f"{draw.__name__}_torch"
+    twin.__doc__ = f"`{draw.__name__}(*counts)` as tensors on the last argument, a device, kept per counts."
+    return twin
+
+
+def _on_device(value: Any, device: torch.device) -> Any:
+    """`value`'s numpy arrays as tensors on `device` (float32, or int32 for integers), same structure."""
+    if isinstance(value, np.ndarray):
+        return torch.from_numpy(value).to(device, torch.float32 if value.dtype.kind == "f" else torch.int32)
+    if isinstance(value, Mapping):
+        return MappingProxyType({key: _on_device(v, device) for key, v in value.items()})
+    if isinstance(value, tuple):
+        return tuple(_on_device(v, device) for v in value)
+    if dataclasses.is_dataclass(value):
+        return dataclasses.replace(value, **{f.name: _on_device(getattr(value, f.name), device)
+                                             for f in dataclasses.fields(value)})
+    raise TypeError(f"tensors_by_counts: cannot move a {type(value).__name__} to a device")
 
 
 @dataclass(frozen=True)
