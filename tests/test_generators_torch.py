@@ -31,6 +31,20 @@ def test_matches_the_numpy_render(name):
 
 
 @pytest.mark.parametrize("name", TORCH_NAMES)
+def test_float64_renders_the_same_image_in_float64(name):
+    g = generators.get(name)
+    for p in g.space.sample(2, seed=5):
+        wide = g.render_torch(p, 64, seed=1, dtype=torch.float64)
+        assert wide.dtype == torch.float64
+        assert (wide - g.render_torch(p, 64, seed=1).double()).abs().max() <= EQUAL_ATOL, p
+
+
+def test_render_torch_refuses_other_dtypes():
+    with pytest.raises(ParamError, match="dtype"):
+        generators.get("brick").render_torch({}, 32, dtype=torch.float16)
+
+
+@pytest.mark.parametrize("name", TORCH_NAMES)
 def test_batch_matches_single_and_mixes_counts(name):
     g = generators.get(name)
     samples = g.space.sample(5, seed=8)

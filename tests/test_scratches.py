@@ -107,13 +107,12 @@ def test_torch_gradients_agree_with_float64_differences_at_a_tiny_step(scratches
     """Rotation and placement swing long lines across pixels, so a float32 central difference
     has to be fine to measure the slope; run in float64, one at a step of 1e-7 agrees to 1e-5."""
     p = scratches.space.validate(scratches.space.sample(1, seed=4)[0])
-    counts = {s.name: int(p[s.name]) for s in scratches.space if s.kind != "float"}
     weights = torch.rand(48, 48, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
     for name in ("rotation", "position_random"):
         def loss(v: torch.Tensor, name: str = name) -> torch.Tensor:
-            values = {s.name: torch.tensor([float(p[s.name])], dtype=torch.float64)
-                      for s in scratches.space if s.kind == "float"}
-            return (scratches._render_torch(counts, {**values, name: v.reshape(1)}, 48, 1)[0] * weights).mean()
+            img = scratches.render_torch({**p, name: v}, 48, seed=1, dtype=torch.float64)
+            assert img.dtype == torch.float64
+            return (img * weights).mean()
 
         x = torch.tensor(float(p[name]), dtype=torch.float64, requires_grad=True)
         loss(x).backward()

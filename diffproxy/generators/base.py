@@ -20,6 +20,9 @@ MAX_RES = 8192
 #: least one), two 256² images, so that a chunk's per-pixel temporaries (512 KiB each) stay in cache.
 RENDER_CHUNK_PIXELS = 1 << 17
 
+#: The precisions `render_torch` renders in.
+TORCH_DTYPES = (torch.float32, torch.float64)
+
 
 def check_resolution(res: Any) -> int:
     """Return `res` as an int, or raise a clear error for a non-positive or absurd size."""
@@ -77,30 +80,36 @@ class Generator(ABC):
                 or cls._render_torch_groups is not Generator._render_torch_groups)
 
     def render_torch(self, params: Mapping[str, TorchValue] | None = None, res: int = 256, seed: int = 0,
-                     device: torch.device | str | None = None) -> torch.Tensor:
-        """The same image as `render`, as a float32 tensor that is differentiable in every
-        continuous parameter: (res, res), or (B, res, res) when any parameter is a 1-d tensor.
+                     device: torch.device | str | None = None, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+        """The same image as `render`, as a tensor that is differentiable in every continuous
+        parameter: (res, res), or (B, res, res) when any parameter is a 1-d tensor.
 
         Values are raw units (numbers or tensors); discrete parameters are rounded and have no
-        gradient. The device is that of the tensors given, else `device`, else the CPU.
+        gradient. The device is that of the tensors given, else `device`, else the CPU. `dtype` is
+        float32, the optimisers' precision; float64 is for gradient checks whose finite differences
+        need a step below float32's resolution: every generator but PPTBF (whose float32 result is
+        cast) then computes from float64 parameters, with its per-tile random draws still float32.
         """
         res = check_resolution(res)
         if not self.has_torch:
             raise ParamError(f"generator '{self.name}' has no exact torch version")
+        if dtype not in TORCH_DTYPES:
+            raise ParamError(f"render_torch: dtype must be torch.float32 or torch.float64, got {dtype}")
         params = dict(params or {})
         batch = batch_size(params)
         tensors = [v for v in params.values() if isinstance(v, torch.Tensor)]
         where = torch.device(device) if device is not None else (tensors[0].device if tensors else torch.device("cpu"))
-        columns = as_columns(self.space, params, batch or 1, where)
-        out = self._render_torch_groups(list(groups(self.space, columns)), res, check_seed(seed))
+        columns = as_columns(self.space, params, batch or 1, where, dtype)
+        out = self._render_torch_groups(list(groups(self.space, columns)), res, check_seed(seed)).to(dtype)
         # In place when no gradient is recorded (clamp's backward needs its input): one image batch less.
         out = out.clamp(0.0, 1.0) if out.requires_grad else out.clamp_(0.0, 1.0)
         return out if batch is not None else out[0]
 
     def _render_torch_groups(self, parts: list[ParamGroup], res: int, seed: int) -> torch.Tensor:
         """Render every group of a batch: a new (batch, res, res) tensor in batch order (the caller
-        clamps it in place). Override where groups can share work that does not depend on the
-        counts (scratches rasterise every group's segments in one pass)."""
+        clamps it in place). Override this or `_render_torch`; override this where groups can
+        share work that does not depend on the counts (scratches rasterise every group's segments
+        in one pass)."""
         per_chunk = max(1, RENDER_CHUNK_PIXELS // (res * res))
         return merge([(g.index[start:start + per_chunk],
                        self._render_torch(g.discrete, {k: v[start:start + per_chunk] for k, v in g.continuous.items()},
@@ -109,15 +118,9 @@ class Generator(ABC):
 
     def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
                       seed: int) -> torch.Tensor:
-        """Render b items that share `discrete` values: float32 (b, res, res), any range (clamped
-        by the caller). `continuous` holds one (b,) tensor per continuous parameter, in range.
-        A generator that overrides `_render_torch_groups` instead gets this as one group."""
-        if type(self)._render_torch_groups is Generator._render_torch_groups:
-            raise NotImplementedError
-        batch = next(iter(continuous.values())).shape[0]
-        device = next(iter(continuous.values())).device
-        return self._render_torch_groups([ParamGroup(torch.arange(batch, device=device), discrete, continuous)],
-                                         res, seed)
+        """Render b items that share `discrete` values: (b, res, res), any range (clamped by the
+        caller). `continuous` holds one (b,) tensor per continuous parameter, in range."""
+        raise NotImplementedError
 
     def __repr__(self) -> str:
         return f"<generator {self.name}: {len(self.space)} parameters>"

@@ -79,7 +79,8 @@ class ParamGroup:
     """The batch items that share one set of discrete values.
 
     `index` holds their positions in the batch; `discrete` their shared values (Python ints; bools
-    as 0/1); `continuous` one float32 tensor of shape (len(index),) per continuous parameter.
+    as 0/1); `continuous` one tensor of shape (len(index),) per continuous parameter, float32
+    unless `render_torch` was asked for float64.
     """
 
     index: torch.Tensor
@@ -100,8 +101,8 @@ def batch_size(params: Mapping[str, TorchValue]) -> int | None:
 
 
 def as_columns(space: ParamSpace, params: Mapping[str, TorchValue] | None, batch: int,
-               device: torch.device) -> dict[str, torch.Tensor]:
-    """Every parameter of `space` as a float32 tensor of shape (batch,) on `device`, in raw units.
+               device: torch.device, dtype: torch.dtype = torch.float32) -> dict[str, torch.Tensor]:
+    """Every parameter of `space` as a `dtype` tensor of shape (batch,) on `device`, in raw units.
 
     Missing names take their defaults. Unknown names, non-finite values and values outside the
     full range raise a `ParamError` naming the parameter.
@@ -114,9 +115,9 @@ def as_columns(space: ParamSpace, params: Mapping[str, TorchValue] | None, batch
     for spec in space:
         value = params.get(spec.name, spec.default)
         if isinstance(value, torch.Tensor):
-            column = value.to(device=device, dtype=torch.float32).expand(batch)
+            column = value.to(device=device, dtype=dtype).expand(batch)
         else:
-            column = torch.full((batch,), float(spec.check(value)), dtype=torch.float32, device=device)
+            column = torch.full((batch,), float(spec.check(value)), dtype=dtype, device=device)
         plain = column.detach()
         if not bool(torch.isfinite(plain).all()):
             raise ParamError(f"parameter '{spec.name}': value is not finite")
