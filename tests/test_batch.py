@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from diffproxy import cli
+from diffproxy import cli, perceptual
 from diffproxy.batch import ItemState, batch_items, item_state, parse_shard, run_batch, shard
 from diffproxy.batch import run as batch_run
 from diffproxy.errors import DiffproxyError
@@ -37,7 +37,12 @@ def tiny_runs(monkeypatch, backbone):
     """Preset 'quick' at 32² and a handful of steps; the backbone built once; style-loss evaluations
     counted, and a Ctrl-C raised at evaluation `stop`."""
     monkeypatch.setitem(PRESETS, "quick", TINY_QUICK)
-    monkeypatch.setitem(batch_run._backbones, "cpu", backbone)
+    monkeypatch.setitem(batch_run.BACKBONES, "cpu", backbone)
+
+    def build_again(*args, **kwargs):
+        raise AssertionError("batch built a backbone though BACKBONES held one")
+
+    monkeypatch.setattr(perceptual, "load_backbone", build_again)
     calls = {"n": 0, "stop": np.inf}
     style_loss = Problem.style_loss
 

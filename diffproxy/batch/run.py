@@ -46,17 +46,19 @@ class ItemOutcome:
         return asdict(self)
 
 
-_backbones: dict[str, Backbone] = {}
+#: The perceptual backbone per device, built once per process and only when an item needs it (it
+#: takes seconds; a rerun that skips every item should not). Forked workers inherit it, so a caller
+#: that already holds one (a test session, a notebook) may put it here for `diffproxy batch` to use.
+BACKBONES: dict[str, Backbone] = {}
 
 
 def _backbone(device: str) -> Backbone:
-    """The perceptual backbone, built once per process and only when an item needs it (it takes
-    seconds; a rerun that skips every item should not)."""
-    if device not in _backbones:
+    """`BACKBONES[device]`, built on first use."""
+    if device not in BACKBONES:
         from ..perceptual import load_backbone
 
-        _backbones[device] = load_backbone("auto", device=device)
-    return _backbones[device]
+        BACKBONES[device] = load_backbone("auto", device=device)
+    return BACKBONES[device]
 
 
 def run_item(item: BatchItem, method: str, preset: str, seed: int, device: str,
