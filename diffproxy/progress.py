@@ -68,6 +68,11 @@ class RunProgress:
         self._move_to(self._start.get(stage, 0.0) + self._shares.get(stage, 0.0))
         self._stage = None
 
+    @property
+    def position(self) -> tuple[float, float]:
+        """(units done, units planned) on the bar: (0, 0) while disabled or before `plan`."""
+        return (self._bar.n, self._bar.total) if self._bar is not None else (0.0, 0.0)
+
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()

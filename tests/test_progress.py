@@ -8,17 +8,17 @@ from diffproxy.progress import SILENT, RunProgress
 def test_stages_fill_their_planned_shares_and_an_early_stop_jumps_to_the_end(capsys):
     bar = RunProgress(desc="ours")
     bar.plan([("stage1", 10), ("polish", 100), ("stage3", 10)])
-    assert bar._bar.total == 120
+    assert bar.position == (0, 120)
     bar.begin("stage1")
     bar.update(4, loss=0.5)
-    assert bar._bar.n == 4
+    assert bar.position[0] == 4
     bar.update(50)                            # a stage never runs past its share
-    assert bar._bar.n == 10
+    assert bar.position[0] == 10
     bar.end("stage1")
     bar.begin("polish")
     bar.update(30)
     bar.end("polish")                         # converged early: the bar stands at the polish's end
-    assert bar._bar.n == 110
+    assert bar.position[0] == 110
     bar.begin("stage3")
     bar.update(10)
     bar.close()
@@ -29,7 +29,7 @@ def test_stages_fill_their_planned_shares_and_an_early_stop_jumps_to_the_end(cap
 def test_a_resumed_run_starts_after_its_finished_stages():
     bar = RunProgress()
     bar.plan([("a", 5), ("b", 5)], done=["a"])
-    assert bar._bar.n == 5 and bar._bar.total == 10
+    assert bar.position == (5, 10)
     bar.close()
 
 
@@ -40,7 +40,7 @@ def test_disabled_progress_does_nothing(progress, capsys):
     progress.update(3, loss=1.0)
     progress.end("a")
     progress.close()
-    assert not progress.enabled and capsys.readouterr().err == ""
+    assert not progress.enabled and progress.position == (0, 0) and capsys.readouterr().err == ""
 
 
 def test_a_run_shows_one_bar_across_its_stages(tmp_path, capsys):
