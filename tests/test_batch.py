@@ -77,7 +77,7 @@ def test_items_are_every_photo_graph_pair_and_shards_split_them(photos, tmp_path
         batch_items([tmp_path / "missing.png"], ["red_brick"], tmp_path / "out")
 
 
-def test_two_photo_batch_resumes_an_interrupted_item_and_skips_finished_ones(photos, tmp_path, tiny_runs,
+def test_two_photo_batch_resumes_an_interrupted_item_and_skips_finished_ones(photos, tmp_path, tiny_runs, monkeypatch,
                                                                              backbone, capsys):
     out = tmp_path / "out"
     items = batch_items([photos], ["red_brick"], out)
@@ -102,6 +102,9 @@ def test_two_photo_batch_resumes_an_interrupted_item_and_skips_finished_ones(pho
     for item in items:
         assert item_state(item, "match", "quick", 0) is ItemState.DONE
         assert json.loads((item.folder / "result.json").read_text())["status"] == "complete"
+    with monkeypatch.context() as patch:        # the same preset name with other settings: not this run
+        patch.setitem(PRESETS, "quick", dataclasses.replace(TINY_QUICK, polish_radius=0))
+        assert item_state(items[0], "match", "quick", 0) is ItemState.PARTIAL
     html = (out / "index.html").read_text()
     assert "2 of 2 items finished" in html
     for item in items:

@@ -154,6 +154,20 @@ def test_optimize_and_demo_json_and_quiet(tiny_optimize, tmp_path, capsys):
     assert json.loads(captured.out)["preset"] == "fast" and "%" not in captured.err
 
 
+def test_a_run_changed_by_a_preset_override_does_not_resume_a_plain_one(tiny_optimize, tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["optimize", "red_brick", str(tiny_optimize), "-o", str(out), "--preset", "quick", "--method", "match",
+            "--quiet"]
+    assert cli.main(args) == 0
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    capsys.readouterr()
+    assert cli.main([*args, "--resume", "--no-polish"]) == 2
+    error = capsys.readouterr().err.splitlines()[-1]           # after the target's resize notice
+    assert "different run" in error and "preset_settings" in error and "--force" in error
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before     # nothing deleted or changed
+    assert cli.main([*args, "--resume"]) == 0                  # the same settings resume
+
+
 def test_render_json(tmp_path, capsys):
     assert cli.main(["render", "wood_planks", "--res", "16", "--tile", "1", "-o", str(tmp_path / "r"), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)

@@ -26,7 +26,7 @@ PHOTO_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".webp", ".bmp")
 class ItemState(Enum):
     NEW = "new"            # no run folder yet
     PARTIAL = "partial"    # a run folder from an interrupted or killed run: it resumes
-    DONE = "done"          # finished with this method, preset and seed: skipped
+    DONE = "done"          # finished with this method, preset (and its settings) and seed: skipped
 
 
 @dataclass(frozen=True)
@@ -87,8 +87,12 @@ def shard(items: Sequence[BatchItem], index: int, count: int) -> list[BatchItem]
 
 
 def item_state(item: BatchItem, method: str, preset: str, seed: int) -> ItemState:
-    """DONE only when the folder's run finished with the same method, preset and seed; a folder
-    holding another run counts as PARTIAL, so resuming it fails with the run folder's own error."""
+    """DONE only when the folder's run finished with the same method, preset (name and settings)
+    and seed; a folder holding another run counts as PARTIAL, so resuming it fails with the run
+    folder's own error."""
+    from ..optimize import get_preset
+    from ..optimize.run import PRESET_SETTINGS
+
     result, state = item.folder / "result.json", item.folder / "run.json"
     if not state.exists():
         return ItemState.NEW
@@ -97,5 +101,6 @@ def item_state(item: BatchItem, method: str, preset: str, seed: int) -> ItemStat
         status = json.loads(result.read_text()).get("status") if result.exists() else None
     except (OSError, json.JSONDecodeError):
         return ItemState.PARTIAL
-    same = (key.get("method"), key.get("preset"), key.get("seed")) == (method, preset, seed)
+    same = ((key.get("method"), key.get("preset"), key.get(PRESET_SETTINGS), key.get("seed"))
+            == (method, preset, get_preset(preset).digest(), seed))
     return ItemState.DONE if same and status == "complete" else ItemState.PARTIAL

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import asdict, dataclass
 from typing import Literal
 
@@ -70,6 +72,11 @@ class OptimizePreset:
 
     def to_json(self) -> dict:
         return asdict(self)
+
+    def digest(self) -> str:
+        """The first 16 hex digits of the SHA-256 of every setting: what a run folder records, so
+        a run resumes only with the settings it started with (`--no-polish` changes them)."""
+        return hashlib.sha256(json.dumps(self.to_json(), sort_keys=True).encode()).hexdigest()[:16]
 
 
 PRESETS = {

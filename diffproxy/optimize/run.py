@@ -57,13 +57,19 @@ class OptimizeResult:
         return summary
 
 
-def run_key(graph: Graph, target: Target, method: str, preset: str, seed: int) -> dict[str, Any]:
+#: The run key's field for `OptimizePreset.digest()`: the preset's name alone does not say how it was run.
+PRESET_SETTINGS = "preset_settings"
+
+
+def run_key(graph: Graph, target: Target, method: str, preset: OptimizePreset, seed: int) -> dict[str, Any]:
     """What identifies a run: the graph's content, the target's content (SHA-256 of its file or map
-    files), the method, preset and seed. The target's path is not part of it: a moved target resumes,
-    a changed one does not."""
+    files), the method, the preset's name and a digest of all its settings (an override such as
+    `--no-polish` makes another run), and the seed. The target's path is not part of it: a moved
+    target resumes, a changed one does not."""
     digest = hashlib.sha256(json.dumps(graph.to_json(), sort_keys=True).encode()).hexdigest()[:16]
     content = target.sha256 or hashlib.sha256(target.image.cpu().numpy().tobytes()).hexdigest()
-    return {"graph": digest, "target": content, "method": method, "preset": preset, "seed": seed}
+    return {"graph": digest, "target": content, "method": method, "preset": preset.name,
+            PRESET_SETTINGS: preset.digest(), "seed": seed}
 
 
 
@@ -98,7 +104,7 @@ def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | Op
     torch.manual_seed(seed)
     backbone = backbone or load_backbone("auto", device=device)
     folder = out_dir if out_dir is not None else Path(_tmpdir())
-    rundir = RunDir(folder, run_key(graph, target, method, preset.name, seed), resume, force)
+    rundir = RunDir(folder, run_key(graph, target, method, preset, seed), resume, force)
     try:
         return _run(graph, target, preset, method, rundir, out_dir, seed, device, progress, backbone,
                     time_budget, proxy_loader, normal_convention)
