@@ -117,6 +117,11 @@ class OutputFolder:
         foreign = self.foreign()
         return ", ".join(foreign[:3]) + (", …" if len(foreign) > 3 else "")
 
+    def other_owner(self) -> str | None:
+        """The command whose output the folder holds when that is another command than this one
+        (it recorded files under another kind), else None: each command refuses such a folder."""
+        return self.owner if self.files and self.owner != self.kind else None
+
     def is_empty(self) -> bool:
         """Nothing in the folder but (possibly) its manifest and lock."""
         return not any(e.name not in OWN for e in os.scandir(self.path))

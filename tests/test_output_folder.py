@@ -162,3 +162,17 @@ def test_safe_name_keeps_portable_names_and_never_names_a_parent():
     assert safe_name("brick photo (2)--red brick", "item") == "brick_photo_2_--red_brick"
     assert safe_name("ü/..\\x", "item") == "_.._x"          # separators and non-ASCII become '_'
     assert [safe_name(n, "graph") for n in ("", ".", "..")] == ["graph"] * 3
+
+
+def test_other_owner_names_another_commands_output_only(tmp_path):
+    with open_folder(tmp_path / "f", "render") as folder:
+        assert folder.other_owner() is None                               # a new folder: no one's
+        atomic_write_bytes(folder.path / "basecolor.png", b"png")
+        folder.claim()
+    with open_folder(tmp_path / "f", "render") as folder:
+        assert folder.other_owner() is None                               # its own output
+    with open_folder(tmp_path / "f", "optimize") as folder:
+        assert folder.other_owner() == "render"
+        folder.clear()
+    with open_folder(tmp_path / "f", "optimize") as folder:
+        assert folder.other_owner() is None                               # cleared: nothing of render's left

@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     res = check_resolution(args.res if args.res is not None else graph.resolution)
     check_render_fits(graph.name, len(graph.nodes), res, args.tile)
     with open_folder(args.output, NAME) as folder:
-        theirs = folder.owner if folder.files and folder.owner != NAME else None
+        theirs = folder.other_owner()
         if (theirs or folder.foreign()) and not args.force:
             what = (f"the output of `diffproxy {theirs}`" if theirs
                     else f"files diffproxy did not write ({folder.describe_foreign()})")

@@ -32,7 +32,7 @@ def open_dataset_folder(root: str | Path) -> OutputFolder:
     caller against the dataset spec before any is used)."""
     folder = open_folder(root, KIND)
     try:
-        if folder.files and folder.owner != KIND:
+        if folder.other_owner():
             raise DatasetError(f"dataset folder '{folder.path}' holds the output of `diffproxy {folder.owner}`; "
                                f"choose another folder")
         unrecorded = [n for n in folder.foreign() if not DATASET_TEMPORARY.fullmatch(n)]

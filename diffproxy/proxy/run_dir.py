@@ -84,7 +84,7 @@ class RunDirectory:
             self.folder = None
 
     def _claim(self, folder: OutputFolder, identity: Mapping[str, Any], resume: bool) -> bool:
-        if folder.files and folder.owner != KIND:
+        if folder.other_owner():
             raise CheckpointError(f"run folder '{self.root}' holds the output of `diffproxy {folder.owner}`; "
                                   "choose another folder")
         stored = self.identity()

@@ -41,7 +41,7 @@ class RunDir:
     def _previous(self, resume: bool, force: bool) -> dict[str, Any] | None:
         """The state of the run to continue, or None after making the folder this run's."""
         folder, state_file = self.folder, self.path / STATE_FILE
-        if folder.files and folder.owner != folder.kind:
+        if folder.other_owner():
             if not force:
                 raise DiffproxyError(f"output folder '{self.path}' holds the output of `diffproxy {folder.owner}`; "
                                      f"choose another folder or use --force to replace it")
