@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import socket
 import tempfile
 from pathlib import Path
 from typing import Callable, Mapping
@@ -25,13 +24,13 @@ from .gltf import GLTF_NAME, GLTF_NORMAL_NAME, ORM_NAME, gltf_document, orm_imag
 from .graph import Evaluator, Graph, ProxyLoader, save_graph
 from .images import atomic_write_bytes, ensure_writable_dir, require_openexr, save_exr, save_png, tile
 from .mtlx import DEFAULT_HEIGHT_SCALE, materialx_document, xml_name
-from .output_folder import folder_mode, process_alive
+from .output_folder import Writer, folder_mode
 from .render import CONVENTIONS, NormalConvention, render_maps
 
 MAP_BITS = {"basecolor": 8, "normal": 16, "roughness": 8, "metallic": 8, "height": 16}
 EXR_MAPS = ("normal", "roughness", "metallic", "height")   # the linear data maps; base colour is sRGB
 DEFAULT_NORMAL_CONVENTION: NormalConvention = "opengl"     # Blender's, glTF's, MaterialX's
-STAGING_OWNER = ".diffproxy-owner"                         # "host pid" of the process writing a staging folder
+STAGING_OWNER = ".diffproxy-owner"                         # the `Writer` of a staging folder
 EXPORT_FILES = (*(f"{name}.png" for name in MAP_BITS), *(f"{name}.exr" for name in EXR_MAPS), "render.png",
                 "tiled.png", "material.mtlx", ORM_NAME, GLTF_NORMAL_NAME, GLTF_NAME, "graph.json")
 """Every file `export_material` may write into its output folder (the EXR copies and the OpenGL normal
@@ -124,7 +123,7 @@ def _publish(output: Path, write: Callable[[Path], None]) -> dict[str, Path]:
     staging = Path(tempfile.mkdtemp(dir=parent, prefix=f".{output.name}.", suffix=".partial"))
     staging.chmod(folder_mode())   # the published folder's permissions follow the umask
     try:
-        (staging / STAGING_OWNER).write_text(_owner(os.getpid()))
+        (staging / STAGING_OWNER).write_text(Writer.this_process().line())
         write(staging)
         (staging / STAGING_OWNER).unlink()
         names = sorted(p.name for p in staging.iterdir())
@@ -142,22 +141,14 @@ def _publish(output: Path, write: Callable[[Path], None]) -> dict[str, Path]:
     return {name: output / name for name in names}
 
 
-def _owner(pid: int) -> str:
-    return f"{socket.gethostname()} {pid}\n"
-
-
 def remove_stale_staging(parent: Path, name: str) -> list[Path]:
     """Remove the staging folders `.{name}.*.partial` in `parent` whose writer, recorded in the
     folder's owner file, was a process on this machine that no longer runs. Folders without that
     file, or of a live or remote process, are left alone. Returns what was removed."""
     removed = []
     for folder in parent.glob(f".{name}.*.partial"):
-        try:
-            host, pid = (folder / STAGING_OWNER).read_text().split()
-            dead = host == socket.gethostname() and not process_alive(int(pid))
-        except (OSError, ValueError):
-            continue
-        if dead and folder.is_dir() and not folder.is_symlink():
+        writer = Writer.read(folder / STAGING_OWNER)
+        if writer is not None and writer.gone() and folder.is_dir() and not folder.is_symlink():
             shutil.rmtree(folder, ignore_errors=True)
             removed.append(folder)
     return removed

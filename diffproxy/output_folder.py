@@ -16,6 +16,7 @@ import os
 import re
 import socket
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator
 
@@ -75,6 +76,38 @@ def process_alive(pid: int) -> bool:
     except PermissionError:
         return True
     return True
+
+
+@dataclass(frozen=True)
+class Writer:
+    """The process writing a folder, as its lock (and an export's staging folder) records it: a
+    pid means something only on its own host, so another host's record is never judged stale."""
+
+    pid: int
+    host: str
+
+    @classmethod
+    def this_process(cls) -> "Writer":
+        return cls(os.getpid(), socket.gethostname())
+
+    @classmethod
+    def read(cls, path: Path) -> "Writer | None":
+        """The writer recorded in `path`, or None when it is missing or unreadable."""
+        try:
+            pid, host = path.read_text().split()
+            return cls(int(pid), host)
+        except (OSError, ValueError):
+            return None
+
+    def line(self) -> str:
+        return f"{self.pid} {self.host}\n"
+
+    def is_this_process(self) -> bool:
+        return self == Writer.this_process()
+
+    def gone(self) -> bool:
+        """Whether the writer no longer runs: only a process of this host can be known to be gone."""
+        return self.host == socket.gethostname() and not process_alive(self.pid)
 
 
 class OutputFolder:
@@ -214,20 +247,22 @@ class OutputFolder:
     # -- lifetime -----------------------------------------------------------------------------
     def _lock(self) -> None:
         lock = self.path / LOCK
-        me = f"{os.getpid()} {socket.gethostname()}\n"
         for _ in range(2):
             try:
                 fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
             except FileExistsError:
-                pid = _lock_pid(lock)
-                if pid is not None and pid != os.getpid() and process_alive(pid):
+                holder = Writer.read(lock)
+                if holder is not None and not holder.is_this_process() and not holder.gone():
+                    remote = holder.host != socket.gethostname()
+                    where = f" on host {holder.host}" if remote else ""
+                    advice = f", or remove '{lock}' if that process no longer runs," if remote else ""
                     raise OutputFolderError(f"output folder '{self.path}' is in use by another diffproxy "
-                                            f"process (pid {pid}); wait for it to finish or use another "
-                                            f"folder") from None
-                lock.unlink(missing_ok=True)   # a dead writer's lock (or our own): taken over
+                                            f"process (pid {holder.pid}{where}); wait for it to finish{advice} "
+                                            f"or use another folder") from None
+                lock.unlink(missing_ok=True)   # a dead writer's lock, an unreadable one or our own: taken over
                 continue
             with os.fdopen(fd, "w") as f:
-                f.write(me)
+                f.write(Writer.this_process().line())
             return
         raise OutputFolderError(f"cannot take the lock '{lock}'")
 
@@ -249,13 +284,6 @@ class OutputFolder:
 
     def __exit__(self, *_: object) -> None:
         self.close()
-
-
-def _lock_pid(lock: Path) -> int | None:
-    try:
-        return int(lock.read_text().split()[0])
-    except (OSError, ValueError, IndexError):
-        return None
 
 
 def _own_temporary(name: str, ours: set[str]) -> bool:

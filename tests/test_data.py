@@ -4,6 +4,7 @@ import argparse
 import json
 import pickle
 import shutil
+import socket
 from itertools import islice
 from pathlib import Path
 from types import SimpleNamespace
@@ -18,7 +19,7 @@ from diffproxy.data import OnlineDataset, ShardDataset, index_dataset, read_mani
 from diffproxy.data import online
 from diffproxy.data.sampling import sample_shard
 from diffproxy.errors import DatasetError, DiffproxyError
-from diffproxy.output_folder import LOCK, MANIFEST, OWN, OutputFolderError
+from diffproxy.output_folder import LOCK, MANIFEST, OWN, OutputFolderError, Writer
 
 GEN = "scratches"  # fast, and owned by the same module set as these tests
 RES = 32
@@ -178,7 +179,7 @@ def test_a_second_writer_is_refused_and_a_dead_writers_lock_is_taken_over(full, 
     (root / "shard-00001.json").unlink()
     sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
     try:
-        (root / LOCK).write_text(f"{sleeper.pid} host\n")
+        (root / LOCK).write_text(Writer(sleeper.pid, socket.gethostname()).line())
         with pytest.raises(OutputFolderError, match=f"in use by another diffproxy process \\(pid {sleeper.pid}\\)"):
             write_dataset(root, **SMALL)
         with pytest.raises(OutputFolderError, match="in use"):

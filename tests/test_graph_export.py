@@ -7,6 +7,7 @@ import json
 import os
 import select
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -23,6 +24,7 @@ from diffproxy.export import STAGING_OWNER, convert_normal, export_material, mat
 from diffproxy.graph import load_graph
 from diffproxy.graph.examples import EXAMPLES_DIR
 from diffproxy.images import load_exr
+from diffproxy.output_folder import Writer
 from graph_standins import standin_loader
 
 mx = pytest.importorskip("MaterialX")
@@ -214,14 +216,14 @@ def test_exr_without_openexr_is_one_clear_error(tmp_path, monkeypatch):
 def test_stale_staging_of_a_dead_process_is_removed_and_others_are_kept(tmp_path):
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
-    host = os.uname().nodename
+    host = socket.gethostname()
     stale, live, unmarked, other = (tmp_path / f".out.{k}.partial" for k in ("a1", "b2", "c3", "d4"))
-    for folder, owner in ((stale, f"{host} {dead.pid}"), (live, f"{host} {os.getpid()}"), (unmarked, None),
-                          (other, f"elsewhere {dead.pid}")):
+    for folder, owner in ((stale, Writer(dead.pid, host)), (live, Writer(os.getpid(), host)), (unmarked, None),
+                          (other, Writer(dead.pid, "elsewhere"))):
         folder.mkdir()
         (folder / "height.png").write_bytes(b"half")
         if owner:
-            (folder / STAGING_OWNER).write_text(owner)
+            (folder / STAGING_OWNER).write_text(owner.line())
     (tmp_path / ".out.x.partial.keep").mkdir()
     export_material(load_graph(GRAPH), tmp_path / "out", res=16)
     assert not stale.exists()

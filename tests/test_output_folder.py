@@ -2,6 +2,7 @@
 
 import json
 import os
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -13,7 +14,7 @@ from diffproxy.cli import main
 from diffproxy.errors import DiffproxyError
 from diffproxy.images import atomic_write_bytes, ensure_writable_dir
 from diffproxy.search import RunDir
-from diffproxy.output_folder import LOCK, MANIFEST, OutputFolderError, open_folder
+from diffproxy.output_folder import LOCK, MANIFEST, OutputFolderError, Writer, open_folder
 
 GRAPH = "red_brick"
 KEY = {"graph": "g", "target": "t" * 64, "method": "match", "preset": "p", "seed": 0}
@@ -105,17 +106,22 @@ def test_render_refuses_a_run_folder_and_a_foreign_one(tmp_path, capsys):
 
 def test_second_writer_is_refused_and_a_dead_writers_lock_is_taken_over(tmp_path):
     out = tmp_path / "o"
+    here = socket.gethostname()
     sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
     try:
         out.mkdir()
-        (out / LOCK).write_text(f"{sleeper.pid} host\n")
+        (out / LOCK).write_text(Writer(sleeper.pid, here).line())
         with pytest.raises(OutputFolderError, match=f"in use by another diffproxy process \\(pid {sleeper.pid}\\)"):
             open_folder(out, "render")
     finally:
         sleeper.kill()
         sleeper.wait()
+    (out / LOCK).write_text(Writer(sleeper.pid, "elsewhere").line())   # dead here, but its pid is another host's
+    with pytest.raises(OutputFolderError, match=f"pid {sleeper.pid} on host elsewhere.*remove '.*{LOCK}'"):
+        open_folder(out, "render")
+    (out / LOCK).write_text(Writer(sleeper.pid, here).line())
     with open_folder(out, "render") as folder:               # the pid is dead now: its lock is stale
-        assert (out / LOCK).read_text().split()[0] == str(os.getpid()) and folder.is_empty()
+        assert Writer.read(out / LOCK) == Writer(os.getpid(), here) and folder.is_empty()
     assert not (out / LOCK).exists()
 
 

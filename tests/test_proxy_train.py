@@ -3,6 +3,7 @@ learning, logs and grids, the SSIM metric, held-out evaluation, proxy inversion 
 
 import csv
 import json
+import socket
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from skimage.metrics import structural_similarity
 from diffproxy import cli
 from diffproxy.data import write_dataset
 from diffproxy.errors import CheckpointError, DatasetError
-from diffproxy.output_folder import LOCK, MANIFEST, OutputFolderError
+from diffproxy.output_folder import LOCK, MANIFEST, OutputFolderError, Writer
 from diffproxy.proxy import NonFiniteLossError, Trainer, inversion_benchmark
 from diffproxy.proxy.batches import OnlineBatches, ShardBatches, open_batches
 from diffproxy.proxy.checkpoint import list_checkpoints, load_training_checkpoint
@@ -136,7 +137,7 @@ def test_a_second_writer_is_refused_and_a_dead_writers_lock_is_taken_over(tmp_pa
     before = (run / "log.csv").read_text()
     sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
     try:
-        (run / LOCK).write_text(f"{sleeper.pid} host\n")
+        (run / LOCK).write_text(Writer(sleeper.pid, socket.gethostname()).line())
         with pytest.raises(OutputFolderError, match=f"in use by another diffproxy process \\(pid {sleeper.pid}\\)"):
             trainer(run, resume=True)
         with pytest.raises(OutputFolderError, match="in use"):
