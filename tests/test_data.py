@@ -17,6 +17,7 @@ from diffproxy import cli, generators
 from diffproxy.commands import dataset_index
 from diffproxy.data import OnlineDataset, ShardDataset, index_dataset, read_manifest, write_dataset
 from diffproxy.data import online
+from diffproxy.data import shard as shard_module
 from diffproxy.data.sampling import sample_shard
 from diffproxy.errors import DatasetError, DiffproxyError
 from diffproxy.output_folder import LOCK, MANIFEST, OWN, OutputFolderError, Writer
@@ -248,18 +249,38 @@ def test_corrupt_or_missing_shard_files_are_named(full, tmp_path):
         ShardDataset(root)
 
 
-def test_a_shard_with_flipped_bytes_is_refused_on_load_and_completeness_check(full, tmp_path):
+def test_a_shard_with_flipped_bytes_is_refused_before_it_joins_a_manifest(full, tmp_path):
     root = tmp_path / "ds"
     shutil.copytree(full, root)
     data = bytearray((root / "shard-00001.images.npy").read_bytes())
     data[-3] ^= 0xFF                           # one pixel: the file still parses, with the recorded shape
     (root / "shard-00001.images.npy").write_bytes(bytes(data))
     with pytest.raises(DatasetError, match="shard-00001.images.npy' is corrupt: its SHA-256 differs"):
-        ShardDataset(root)
-    with pytest.raises(DatasetError, match="is corrupt"):
         index_dataset(root)
     manifest = json.loads((root / "manifest.json").read_text())
     assert all(len(s["images_sha256"]) == len(s["params_sha256"]) == 64 for s in manifest["shards"])
+    (root / "manifest.json").unlink()          # as if the shard had been copied in: the writer checks it
+    with pytest.raises(DatasetError, match="shard-00001.images.npy' is corrupt"):
+        write_dataset(root, **SMALL)
+
+
+def test_only_shards_entering_a_manifest_are_hashed(full, tmp_path, monkeypatch):
+    root = tmp_path / "ds"
+    shutil.copytree(full, root)
+    hashed = []
+    sha256_file = shard_module.sha256_file
+    monkeypatch.setattr(shard_module, "sha256_file", lambda path: hashed.append(path.name) or sha256_file(path))
+    ShardDataset(root)                                 # training start: the manifest's shards are trusted
+    write_dataset(root, **SMALL)                       # a rerun: every shard listed already
+    assert hashed == []
+    index_dataset(root)                                # the explicit check hashes every file
+    assert sorted(hashed) == sorted(p.name for p in root.glob("shard-*.npy")) and len(hashed) == 6
+    hashed.clear()
+    manifest = json.loads((root / "manifest.json").read_text())
+    manifest["shards"] = [s for s in manifest["shards"] if s["index"] != 2]
+    (root / "manifest.json").write_text(json.dumps(manifest))
+    write_dataset(root, **SMALL)                       # shard 2 joins the manifest: checked first
+    assert sorted(hashed) == ["shard-00002.images.npy", "shard-00002.params.npy"]
 
 
 def test_bad_arguments_and_unwritable_folder_are_clear_errors(tmp_path, capsys):

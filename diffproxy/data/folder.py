@@ -11,18 +11,11 @@ from pathlib import Path
 
 from ..errors import DatasetError
 from ..output_folder import OutputFolder, open_folder
-from .shard import shard_stem
 
 KIND = "dataset"
 DATASET_FILE = re.compile(r"shard-\d+\.(json|images\.npy|params\.npy)|manifest\.json")
 """The names a dataset folder's own files have."""
 DATASET_TEMPORARY = re.compile(r"\.(shard-\d+\.(json|images\.npy|params\.npy)|manifest\.json)\..*\.tmp")
-
-
-def shard_file_names(index: int) -> tuple[str, str, str]:
-    """The three files of shard `index`: images, parameters, record."""
-    stem = shard_stem(index)
-    return f"{stem}.images.npy", f"{stem}.params.npy", f"{stem}.json"
 
 
 def open_dataset_folder(root: str | Path) -> OutputFolder:

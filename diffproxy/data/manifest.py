@@ -66,5 +66,5 @@ def index_dataset(root: Path) -> dict[str, Any]:
         spec = found[min(found)][0]
         for other, record in found.values():
             spec.check_same(other, root / record.record_name)
-            open_shard(root, spec, record)
+            open_shard(root, spec, record, verify=True)
         return write_manifest(root, spec, (r for _, r in found.values()))

@@ -25,8 +25,10 @@ from .spec import DatasetSpec
 RECORD_PATTERN = re.compile(r"shard-(\d+)\.json")
 
 
-def shard_stem(index: int) -> str:
-    return f"shard-{index:05d}"
+def shard_file_names(index: int) -> tuple[str, str, str]:
+    """The three files of shard `index`: images, parameters, record."""
+    stem = f"shard-{index:05d}"
+    return f"{stem}.images.npy", f"{stem}.params.npy", f"{stem}.json"
 
 
 @dataclass(frozen=True)
@@ -43,7 +45,7 @@ class ShardRecord:
 
     @property
     def record_name(self) -> str:
-        return f"{shard_stem(self.index)}.json"
+        return shard_file_names(self.index)[2]
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -69,8 +71,7 @@ def read_json(path: Path) -> dict[str, Any]:
 def write_shard(root: Path, spec: DatasetSpec, index: int, sample_seed: int, images: np.ndarray,
                 raw_params: np.ndarray) -> ShardRecord:
     """Write a shard's arrays, then its record (the record's presence marks the shard complete)."""
-    stem = shard_stem(index)
-    names, digests = (f"{stem}.images.npy", f"{stem}.params.npy"), []
+    names, digests = shard_file_names(index)[:2], []
     for name, array in zip(names, (images, raw_params)):
         buf = io.BytesIO()
         np.save(buf, array, allow_pickle=False)
@@ -95,8 +96,11 @@ def read_record(path: Path) -> tuple[DatasetSpec, ShardRecord]:
     return spec, record
 
 
-def open_shard(root: Path, spec: DatasetSpec, record: ShardRecord) -> tuple[np.ndarray, np.ndarray]:
-    """Memory-map a shard's (images, raw params), checking record, count, checksums, dtypes and shapes."""
+def open_shard(root: Path, spec: DatasetSpec, record: ShardRecord, verify: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Memory-map a shard's (images, raw params), checking record, count, dtypes and shapes, and
+    with `verify` the files' SHA-256 against the record's. A shard is verified before it enters a
+    manifest (`dataset-index`, and a writer resuming beside shards its manifest does not list);
+    readers of a manifest do not hash it again (each hash reads every byte of the shard)."""
     record_spec, on_disk = read_record(root / record.record_name)
     spec.check_same(record_spec, root / record.record_name)
     if on_disk != record:
@@ -110,7 +114,7 @@ def open_shard(root: Path, spec: DatasetSpec, record: ShardRecord) -> tuple[np.n
     for name, (dtype, shape, digest) in expected.items():
         path = root / name
         try:
-            if digest and sha256_file(path) != digest:
+            if verify and digest and sha256_file(path) != digest:
                 raise DatasetError(f"shard file '{path}' is corrupt: its SHA-256 differs from the one in "
                                    f"'{record.record_name}' (render the shard again: delete both and rerun)")
             a = np.load(path, mmap_mode="r", allow_pickle=False)

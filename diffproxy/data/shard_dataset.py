@@ -39,7 +39,8 @@ class ShardDataset(Dataset):
         self._arrays = self._open()
 
     def _open(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        return [open_shard(self.root, self._spec, r) for r in self._records]
+        # The manifest's shards were verified against their checksums when they were listed.
+        return [open_shard(self.root, self._spec, r, verify=False) for r in self._records]
 
     def __len__(self) -> int:
         return int(self._offsets[-1])

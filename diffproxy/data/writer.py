@@ -26,10 +26,10 @@ from ..generators import check_resolution
 from ..images import to_uint
 from ..params import PRIORS
 from ..validation import check_seed
-from .folder import open_dataset_folder, shard_file_names
+from .folder import open_dataset_folder
 from .manifest import MANIFEST, manifest_json, read_manifest, write_manifest
 from .sampling import sample_shard, shard_seed
-from .shard import ShardRecord, open_shard, scan_records, write_shard
+from .shard import ShardRecord, open_shard, scan_records, shard_file_names, write_shard
 from .spec import DatasetSpec
 
 RENDER_BATCH = 32
@@ -104,14 +104,17 @@ def _render_all(root: Path, spec: DatasetSpec, todo: list[int], workers: int):
 
 
 def _complete_shards(root: Path, spec: DatasetSpec) -> dict[int, ShardRecord]:
-    """The shards already in `root`, after checking the folder holds this very dataset."""
+    """The shards already in `root`, after checking the folder holds this very dataset; those its
+    manifest does not list yet (copied in, or written by a run killed before its manifest) are
+    verified against their checksums before they join it."""
+    listed: list[ShardRecord] = []
     if (root / MANIFEST).exists():
-        theirs, _, _ = read_manifest(root)
+        theirs, listed, _ = read_manifest(root)
         spec.check_same(theirs, root / MANIFEST)
     done = {}
     for index, (theirs, record) in scan_records(root).items():
         spec.check_same(theirs, root / record.record_name)
-        open_shard(root, spec, record)
+        open_shard(root, spec, record, verify=record not in listed)
         done[index] = record
     return done
 
