@@ -10,9 +10,12 @@ from PIL import Image
 
 from diffproxy import cli, perceptual
 from diffproxy.batch import ItemState, batch_items, item_state, parse_shard, run_batch, shard
+from diffproxy.batch import gallery
 from diffproxy.batch import run as batch_run
+from diffproxy.batch.gallery import Gallery
 from diffproxy.errors import DiffproxyError
 from diffproxy.optimize import PRESETS, get_preset, run
+from diffproxy.optimize.outputs import RESULT_FILE, read_result
 from diffproxy.optimize.problem import Problem
 
 STEPS = 6
@@ -138,6 +141,23 @@ def test_auto_items_rank_the_examples_once_and_keep_their_choice(photos, tmp_pat
     assert chosen["status"] == "complete" and (out / "wall--auto" / "report.html").is_file()
     assert cli.main(args) == 0                                           # a rerun skips the finished item
     assert [o["state"] for o in json.loads(capsys.readouterr().out)["items"]] == ["skipped"]
+
+
+def test_the_gallery_rereads_only_the_item_that_changed(photos, tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    items = batch_items([photos], ["red_brick"], out)
+    reads = []
+    monkeypatch.setattr(gallery, "read_result", lambda folder: reads.append(folder.name) or read_result(folder))
+    page = Gallery(out, items)
+    assert sorted(reads) == sorted(item.name for item in items)
+    reads.clear()
+    items[0].folder.mkdir(parents=True)
+    (items[0].folder / RESULT_FILE).write_text(json.dumps(
+        {"status": "complete", "initial_loss": {"style": 2.0}, "final_loss": {"style": 1.0}, "seconds": 3.0,
+         "method": "match", "preset": "quick"}))
+    html = page.update(items[0].name).read_text()
+    assert reads == [items[0].name]
+    assert "1 of 2 items finished" in html and "style: 2.0000 → 1.0000" in html and html.count("pending") == 1
 
 
 def test_batch_rejects_bad_jobs_and_a_foreign_index(photos, tmp_path, capsys):

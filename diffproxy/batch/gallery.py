@@ -1,16 +1,18 @@
 """`index.html` of a batch: one row per item (target | result render | losses), each linking to the
-item's own report. Rebuilt from the item folders alone, so any machine of a sharded batch can
-write it and it shows every shard's finished items."""
+item's own report. Built from the item folders alone, so any machine of a sharded batch can write
+it and it shows every shard's finished items. A `Gallery` keeps each item's row and rebuilds only
+the rows of items that changed: rewritten after every item, it reads each result once, not every
+item's result each time."""
 
 from __future__ import annotations
 
 import html
-import json
 from pathlib import Path
 from typing import Any, Sequence
 
 from ..errors import DiffproxyError
 from ..images import atomic_write_bytes
+from ..optimize.outputs import read_result
 from .items import BatchItem
 
 MARK = "<meta name='generator' content='diffproxy batch'>"   # an index.html without it is the user's: kept
@@ -18,13 +20,6 @@ STYLE = ("body{font-family:system-ui,sans-serif;margin:24px;background:#fafafa;c
          "table{border-collapse:collapse}td,th{border:1px solid #ddd;padding:6px 10px;vertical-align:middle}"
          "th{background:#eee}img{width:256px;height:256px;image-rendering:auto;background:#fff}"
          "td.losses{font-size:13px;white-space:nowrap}")
-
-
-def _result(item: BatchItem) -> dict[str, Any] | None:
-    try:
-        return json.loads((item.folder / "result.json").read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
 
 
 def _image_cell(item: BatchItem, out: Path, relative: str, alt: str) -> str:
@@ -45,26 +40,47 @@ def _losses_cell(result: dict[str, Any] | None) -> str:
     return "<td class='losses'>" + "<br>".join(lines) + "</td>"
 
 
-def write_gallery(out: str | Path, items: Sequence[BatchItem]) -> Path:
-    """Write `out/index.html` for `items` (all of the batch's, not one shard's); an index.html that
+def _row(item: BatchItem, out: Path) -> tuple[str, bool]:
+    """An item's table row, and whether its run is complete, from its folder."""
+    result = read_result(item.folder)
+    report = item.folder / "report.html"
+    link = (f"<a href='{html.escape(report.relative_to(out).as_posix())}'>{html.escape(item.name)}</a>"
+            if report.is_file() else html.escape(item.name))
+    row = (f"<tr><td>{link}<br><small>{html.escape(item.photo.name)} × {html.escape(item.graph)}"
+           f"</small></td>{_image_cell(item, out, 'renders/target.png', 'target')}"
+           f"{_image_cell(item, out, 'renders/final.png', 'result')}{_losses_cell(result)}</tr>")
+    return row, result is not None and result.get("status") == "complete"
+
+
+class Gallery:
+    """`out/index.html` for `items` (all of the batch's, not one shard's). An index.html that
     diffproxy did not write is refused, never overwritten."""
-    out = Path(out)
-    path = out / "index.html"
-    if path.is_file() and MARK not in path.read_text(encoding="utf-8", errors="replace"):
-        raise DiffproxyError(f"'{path}' exists and was not written by diffproxy batch; choose another output folder")
-    rows, finished = [], 0
-    for item in items:
-        result = _result(item)
-        finished += result is not None and result.get("status") == "complete"
-        report = item.folder / "report.html"
-        link = (f"<a href='{html.escape(report.relative_to(out).as_posix())}'>{html.escape(item.name)}</a>"
-                if report.is_file() else html.escape(item.name))
-        rows.append(f"<tr><td>{link}<br><small>{html.escape(item.photo.name)} × {html.escape(item.graph)}"
-                    f"</small></td>{_image_cell(item, out, 'renders/target.png', 'target')}"
-                    f"{_image_cell(item, out, 'renders/final.png', 'result')}{_losses_cell(result)}</tr>")
-    doc = (f"<!doctype html><html><head><meta charset='utf-8'>{MARK}<title>diffproxy batch</title>"
-           f"<style>{STYLE}</style></head><body><h1>diffproxy batch</h1>"
-           f"<p>{finished} of {len(items)} items finished.</p><table><tr><th>item (report)</th><th>target</th>"
-           "<th>result render</th><th>losses (initial → final)</th></tr>" + "\n".join(rows) + "</table></body></html>")
-    atomic_write_bytes(path, doc.encode("utf-8"))
-    return path
+
+    def __init__(self, out: str | Path, items: Sequence[BatchItem]) -> None:
+        self.out = Path(out)
+        self.path = self.out / "index.html"
+        if self.path.is_file() and MARK not in self.path.read_text(encoding="utf-8", errors="replace"):
+            raise DiffproxyError(f"'{self.path}' exists and was not written by diffproxy batch; choose another "
+                                 f"output folder")
+        self.items = {item.name: item for item in items}
+        self.rows = {name: _row(item, self.out) for name, item in self.items.items()}
+
+    def update(self, name: str) -> Path:
+        """Rebuild item `name`'s row from its folder, and write the page."""
+        self.rows[name] = _row(self.items[name], self.out)
+        return self.write()
+
+    def write(self) -> Path:
+        finished = sum(done for _, done in self.rows.values())
+        doc = (f"<!doctype html><html><head><meta charset='utf-8'>{MARK}<title>diffproxy batch</title>"
+               f"<style>{STYLE}</style></head><body><h1>diffproxy batch</h1>"
+               f"<p>{finished} of {len(self.rows)} items finished.</p><table><tr><th>item (report)</th>"
+               "<th>target</th><th>result render</th><th>losses (initial → final)</th></tr>"
+               + "\n".join(row for row, _ in self.rows.values()) + "</table></body></html>")
+        atomic_write_bytes(self.path, doc.encode("utf-8"))
+        return self.path
+
+
+def write_gallery(out: str | Path, items: Sequence[BatchItem]) -> Path:
+    """Write `out/index.html` for `items` from their folders as they are now."""
+    return Gallery(out, items).write()

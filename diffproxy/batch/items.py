@@ -18,7 +18,11 @@ from typing import Sequence
 
 from ..errors import DiffproxyError
 from ..graph import AUTO, resolve_graph_path
+from ..optimize import get_preset
+from ..optimize.outputs import read_result
+from ..optimize.run import PRESET_SETTINGS
 from ..output_folder import safe_name
+from ..search.run_dir import STATE_FILE
 
 PHOTO_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".webp", ".bmp")
 
@@ -90,17 +94,14 @@ def item_state(item: BatchItem, method: str, preset: str, seed: int) -> ItemStat
     """DONE only when the folder's run finished with the same method, preset (name and settings)
     and seed; a folder holding another run counts as PARTIAL, so resuming it fails with the run
     folder's own error."""
-    from ..optimize import get_preset
-    from ..optimize.run import PRESET_SETTINGS
-
-    result, state = item.folder / "result.json", item.folder / "run.json"
+    state = item.folder / STATE_FILE
     if not state.exists():
         return ItemState.NEW
     try:
         key = json.loads(state.read_text()).get("key", {})
-        status = json.loads(result.read_text()).get("status") if result.exists() else None
     except (OSError, json.JSONDecodeError):
         return ItemState.PARTIAL
+    status = (read_result(item.folder) or {}).get("status")
     same = ((key.get("method"), key.get("preset"), key.get(PRESET_SETTINGS), key.get("seed"))
             == (method, preset, get_preset(preset).digest(), seed))
     return ItemState.DONE if same and status == "complete" else ItemState.PARTIAL

@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from ..errors import DiffproxyError
 from ..perceptual import Backbone
-from .gallery import write_gallery
+from .gallery import Gallery, write_gallery
 from .items import AUTO, BatchItem, ItemState, item_state
 
 
@@ -116,13 +116,14 @@ def run_batch(items: Sequence[BatchItem], all_items: Sequence[BatchItem], out: s
     """Run `items` (this shard's) and keep `out/index.html` showing `all_items` (the whole batch's)."""
     if jobs < 1:
         raise DiffproxyError(f"--jobs must be ≥ 1, got {jobs}")
-    write_gallery(out, all_items)
+    gallery = Gallery(out, all_items)
+    gallery.write()
     bar = tqdm(total=len(items), desc="batch", unit="item", disable=not progress, dynamic_ncols=True)
     outcomes: list[ItemOutcome] = []
 
     def record(outcome: ItemOutcome) -> None:
         outcomes.append(outcome)
-        write_gallery(out, all_items)
+        gallery.update(outcome.item)
         bar.set_postfix_str(f"{outcome.item}: {outcome.state}", refresh=False)
         bar.update()
 
@@ -141,6 +142,6 @@ def run_batch(items: Sequence[BatchItem], all_items: Sequence[BatchItem], out: s
                     raise
     finally:
         bar.close()
-        write_gallery(out, all_items)
+        write_gallery(out, all_items)    # every row again: other shards' items finished meanwhile
     order = {item.name: i for i, item in enumerate(items)}
     return sorted(outcomes, key=lambda o: order[o.item])

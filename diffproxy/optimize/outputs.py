@@ -23,10 +23,21 @@ if TYPE_CHECKING:
     from .run import OptimizeResult
     from .target import Target
 
+#: A finished run's summary in its folder (`OptimizeResult.to_json`), written last.
+RESULT_FILE = "result.json"
+
 STAGE_TITLES = {"initial": "initial", "stage1": "after Stage I", "init_search": "after init search",
                 "stage2": "after Stage II (proxies)", "polish": "after the polish (real generators)",
                 "stage3": "after Stage III (final)", "match": "MATch (final)",
                 "cmaes": "CMA-ES (final)", "grid": "grid search"}
+
+
+def read_result(folder: Path) -> dict[str, Any] | None:
+    """The summary a run left in `folder`, or None when it has none (not finished) or it cannot be read."""
+    try:
+        return json.loads((folder / RESULT_FILE).read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
 
 
 def _image(t: torch.Tensor):
@@ -76,7 +87,7 @@ def write_outputs(result: "OptimizeResult", problem: "Problem", target: "Target"
     plot_curves(out / "loss_curves.png", {k: v for k, v in curves.items() if v}, xlabel="seconds",
                 ylabel="stage loss")
 
-    atomic_write_bytes(out / "result.json", json.dumps(result.to_json(), indent=2, default=str).encode())
+    atomic_write_bytes(out / RESULT_FILE, json.dumps(result.to_json(), indent=2, default=str).encode())
     timings = {k: s.seconds for k, s in result.stages.items()} | {"total": result.seconds}
     atomic_write_bytes(out / "timings.json", json.dumps(timings, indent=2).encode())
     write_report(out / "report.html", _report(result, figures))
@@ -84,7 +95,7 @@ def write_outputs(result: "OptimizeResult", problem: "Problem", target: "Target"
 
 LINKS = (("optimised graph (JSON)", "graph.json"), ("initial graph", "initial_graph.json"),
          ("MaterialX", "material/material.mtlx"), ("glTF", "material/material.gltf"),
-         ("loss history (CSV)", "loss_history.csv"), ("result (JSON)", "result.json"), ("timings", "timings.json"))
+         ("loss history (CSV)", "loss_history.csv"), ("result (JSON)", RESULT_FILE), ("timings", "timings.json"))
 
 
 def _parameter_groups(result: "OptimizeResult") -> list[tuple[str, list[tuple[tuple[object, ...], bool]]]]:
