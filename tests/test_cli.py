@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from diffproxy import cli
+from diffproxy.commands import device_arg
 from diffproxy.errors import GraphError
 from diffproxy.graph import example_names, load_graph, resolve_graph_path
 from diffproxy.graph.examples import EXAMPLES_DIR
@@ -75,6 +76,16 @@ def test_choices_come_from_the_registries():
     for command in ("optimize", "render", "fit-mask", "demo", "train", "proxy-eval"):
         assert choices(command, "--device") == available_devices()
     assert available_devices()[0] == "cpu"
+
+
+def test_building_the_parser_probes_no_device(monkeypatch, tmp_path):
+    probes = []
+    monkeypatch.setattr(device_arg, "available_devices", lambda: probes.append(1) or ("cpu",))
+    parser = cli.build_parser()
+    assert probes == []
+    out = str(tmp_path / "r")
+    assert parser.parse_args(["render", "red_brick", "-o", out]).device == "cpu" and probes == []  # the default
+    assert parser.parse_args(["render", "red_brick", "-o", out, "--device", "cpu"]).device == "cpu" and probes
 
 
 def test_python_m_and_version(capsys):
