@@ -96,6 +96,8 @@ def test_two_photo_batch_resumes_an_interrupted_item_and_skips_finished_ones(pho
     assert tiny_runs["n"] == (STEPS + 1) + (STEPS + 1 - 4)
     for item in items:
         assert item_state(item, "match", "quick", 0) is ItemState.DONE
+        # another colour weight is another run: not skipped (resuming it fails with the run folder's error)
+        assert item_state(item, "match", dataclasses.replace(TINY_QUICK, colour_weight=0.1), 0) is ItemState.PARTIAL
         assert json.loads((item.folder / "result.json").read_text())["status"] == "complete"
     html = (out / "index.html").read_text()
     assert "2 of 2 items finished" in html

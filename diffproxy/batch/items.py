@@ -18,6 +18,7 @@ from typing import Sequence
 
 from ..errors import DiffproxyError
 from ..graph import AUTO, resolve_graph_path
+from ..optimize.presets import OptimizePreset, get_preset, preset_changes
 from ..output_folder import safe_name
 
 PHOTO_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".webp", ".bmp")
@@ -86,9 +87,11 @@ def shard(items: Sequence[BatchItem], index: int, count: int) -> list[BatchItem]
     return list(items[index::count])
 
 
-def item_state(item: BatchItem, method: str, preset: str, seed: int) -> ItemState:
-    """DONE only when the folder's run finished with the same method, preset and seed; a folder
-    holding another run counts as PARTIAL, so resuming it fails with the run folder's own error."""
+def item_state(item: BatchItem, method: str, preset: str | OptimizePreset, seed: int) -> ItemState:
+    """DONE only when the folder's run finished with the same method, preset (and changes to it, e.g.
+    `--colour-weight`) and seed; a folder holding another run counts as PARTIAL, so resuming it fails
+    with the run folder's own error."""
+    preset = get_preset(preset) if isinstance(preset, str) else preset
     result, state = item.folder / "result.json", item.folder / "run.json"
     if not state.exists():
         return ItemState.NEW
@@ -97,5 +100,6 @@ def item_state(item: BatchItem, method: str, preset: str, seed: int) -> ItemStat
         status = json.loads(result.read_text()).get("status") if result.exists() else None
     except (OSError, json.JSONDecodeError):
         return ItemState.PARTIAL
-    same = (key.get("method"), key.get("preset"), key.get("seed")) == (method, preset, seed)
+    same = ((key.get("method"), key.get("preset"), key.get("seed"), key.get("preset_changes", {}))
+            == (method, preset.name, seed, preset_changes(preset)))
     return ItemState.DONE if same and status == "complete" else ItemState.PARTIAL

@@ -19,6 +19,7 @@ from typing import Any, Literal, Sequence, get_args
 from tqdm import tqdm
 
 from ..errors import DiffproxyError
+from ..optimize.presets import OptimizePreset, get_preset
 from ..perceptual import Backbone
 from .gallery import write_gallery
 from .items import AUTO, BatchItem, ItemState, item_state
@@ -59,7 +60,7 @@ def _backbone(device: str) -> Backbone:
     return _backbones[device]
 
 
-def run_item(item: BatchItem, method: str, preset: str, seed: int, device: str,
+def run_item(item: BatchItem, method: str, preset: OptimizePreset, seed: int, device: str,
              backbone: Backbone | None = None) -> ItemOutcome:
     """One item: skipped when done, else optimised (resuming what its folder holds)."""
     from ..optimize import run
@@ -80,15 +81,14 @@ def run_item(item: BatchItem, method: str, preset: str, seed: int, device: str,
                        seconds=time.perf_counter() - t0, final_loss=result.final_loss)
 
 
-def _chosen_graph(item: BatchItem, preset: str, seed: int, device: str, backbone: Backbone) -> str:
+def _chosen_graph(item: BatchItem, preset: OptimizePreset, seed: int, device: str, backbone: Backbone) -> str:
     """An `auto` item's graph: the best of the bundled examples for its photo, ranked once and
     stored beside its run folder (`<item>.ranking.json`), so a resumed item keeps its choice."""
     from ..graph import example_names
-    from ..optimize import get_preset
     from ..optimize.graph_choice import ranked
 
     ranking = ranked(item.folder.with_name(f"{item.name}.ranking.json"), item.photo, example_names(),
-                     get_preset(preset), backbone, seed, device, progress=False, reuse=True)
+                     preset, backbone, seed, device, progress=False, reuse=True)
     return ranking[0].source
 
 
@@ -109,9 +109,10 @@ def _context(device: str) -> multiprocessing.context.BaseContext:
 
 
 def run_batch(items: Sequence[BatchItem], all_items: Sequence[BatchItem], out: str | Path, method: str,
-              preset: str, seed: int = 0, device: str = "cpu", jobs: int = 1, progress: bool = True,
-              backbone: Backbone | None = None) -> list[ItemOutcome]:
+              preset: str | OptimizePreset, seed: int = 0, device: str = "cpu", jobs: int = 1,
+              progress: bool = True, backbone: Backbone | None = None) -> list[ItemOutcome]:
     """Run `items` (this shard's) and keep `out/index.html` showing `all_items` (the whole batch's)."""
+    preset = get_preset(preset) if isinstance(preset, str) else preset
     if jobs < 1:
         raise DiffproxyError(f"--jobs must be ≥ 1, got {jobs}")
     write_gallery(out, all_items)

@@ -7,8 +7,9 @@ import sys
 from pathlib import Path
 
 from ..batch import AUTO, OUTCOMES, batch_items, parse_shard, run_batch, shard
-from ..optimize import PRESETS
+from ..optimize import PRESETS, get_preset
 from ..optimize.methods import DEFAULT_METHOD, METHODS
+from .colour_weight_arg import add_colour_weight_argument, with_colour_weight
 from .device_arg import add_device_argument
 from .optimize import METHOD_HELP
 from .output_options import add_output_options, emit
@@ -31,15 +32,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", choices=tuple(PRESETS), default="fast", help="optimisation preset of every item")
     p.add_argument("--method", choices=tuple(METHODS), default=DEFAULT_METHOD, help=METHOD_HELP)
     p.add_argument("--seed", type=int, default=0, help="seed of every item's run")
+    add_colour_weight_argument(p)
     add_device_argument(p)
     add_output_options(p)
 
 
 def run(args: argparse.Namespace) -> int:
+    preset = with_colour_weight(get_preset(args.preset), args.colour_weight)
     index, count = parse_shard(args.shard)
     items = batch_items(args.photos, args.graphs, args.output)
     mine = shard(items, index, count)
-    outcomes = run_batch(mine, items, args.output, method=args.method, preset=args.preset, seed=args.seed,
+    outcomes = run_batch(mine, items, args.output, method=args.method, preset=preset, seed=args.seed,
                          device=args.device, jobs=args.jobs, progress=not (args.quiet or args.json))
     failed = [o for o in outcomes if o.state == "failed"]
     for o in failed:

@@ -10,6 +10,7 @@ from ..errors import DiffproxyError
 from ..graph import AUTO
 from ..optimize import PRESETS
 from ..optimize.methods import DEFAULT_METHOD, METHODS
+from .colour_weight_arg import add_colour_weight_argument, with_colour_weight
 from .device_arg import add_device_argument
 from .output_options import add_output_options, emit, emit_run
 from .render import add_normal_convention
@@ -39,6 +40,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--top", type=int, default=1, help="with graph 'auto': how many of the best-ranked graphs to optimise")
     p.add_argument("--no-polish", action="store_true",
                    help="leave out the real-generator polish between Stages II and III")
+    add_colour_weight_argument(p)
     add_normal_convention(p)
     p.add_argument("--resume", action="store_true", help="continue the run held in the output folder")
     p.add_argument("--force", action="store_true",
@@ -51,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..optimize import get_preset, run as optimize
 
-    preset = get_preset(args.preset)
+    preset = with_colour_weight(get_preset(args.preset), args.colour_weight)
     if args.no_polish:
         preset = dataclasses.replace(preset, polish_radius=0)
     if args.graph == AUTO:

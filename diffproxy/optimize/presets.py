@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import math
 from dataclasses import asdict, dataclass
 from typing import Literal
 
@@ -59,6 +61,10 @@ class OptimizePreset:
     exact_loss: Literal["global", "style"] = "style"  # the hybrid's Stage III: Stage II's objective or the style loss
 
     def __post_init__(self) -> None:
+        w = self.colour_weight
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
+            raise DiffproxyError(f"preset '{self.name}': colour weight (--colour-weight) must be a finite "
+                                 f"number ≥ 0, not {w!r}")
         if isinstance(self.supersample, bool) or not isinstance(self.supersample, int) or self.supersample < 1:
             raise DiffproxyError(f"preset '{self.name}': supersample must be a whole number ≥ 1, not "
                                  f"{self.supersample!r}")
@@ -91,6 +97,18 @@ PRESETS = {
                             stage3_steps=130, init_samples=100, init_batch=25, halve_every=40,
                             checkpoint_every=10, cmaes_seconds=30.0, grid_sweeps=2, grid_values=11),
 }
+
+
+def preset_changes(preset: OptimizePreset) -> dict:
+    """The fields of `preset` that differ from the bundled preset of its name (all of them, as JSON,
+    for a preset of another name), e.g. {"colour_weight": 0.1}, as JSON holds them (lists for tuples):
+    part of a run's key, which the run folder's state file stores."""
+    base = PRESETS.get(preset.name)
+    mine = json.loads(json.dumps(preset.to_json()))
+    if base is None:
+        return mine
+    theirs = json.loads(json.dumps(base.to_json()))
+    return {k: v for k, v in mine.items() if v != theirs[k]}
 
 
 def get_preset(name: str) -> OptimizePreset:

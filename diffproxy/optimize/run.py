@@ -25,7 +25,7 @@ from ..validation import check_device, check_seed, check_time_budget
 from .method import RunContext
 from .methods import DEFAULT_METHOD, METHODS
 from .outputs import write_outputs
-from .presets import OptimizePreset, get_preset
+from .presets import OptimizePreset, get_preset, preset_changes
 from .problem import Problem
 from .summary import StageSummary
 from .target import Target, load_target
@@ -57,13 +57,16 @@ class OptimizeResult:
         return summary
 
 
-def run_key(graph: Graph, target: Target, method: str, preset: str, seed: int) -> dict[str, Any]:
+def run_key(graph: Graph, target: Target, method: str, preset: OptimizePreset, seed: int) -> dict[str, Any]:
     """What identifies a run: the graph's content, the target's content (SHA-256 of its file or map
-    files), the method, preset and seed. The target's path is not part of it: a moved target resumes,
-    a changed one does not."""
+    files), the method, preset and seed, and the preset's fields changed from the named one
+    (`--colour-weight`, `--no-polish`; only when there are any, so a plain run's key is as it was).
+    The target's path is not part of it: a moved target resumes, a changed one does not."""
     digest = hashlib.sha256(json.dumps(graph.to_json(), sort_keys=True).encode()).hexdigest()[:16]
     content = target.sha256 or hashlib.sha256(target.image.cpu().numpy().tobytes()).hexdigest()
-    return {"graph": digest, "target": content, "method": method, "preset": preset, "seed": seed}
+    key = {"graph": digest, "target": content, "method": method, "preset": preset.name, "seed": seed}
+    changes = preset_changes(preset)
+    return key | ({"preset_changes": changes} if changes else {})
 
 
 
@@ -98,7 +101,7 @@ def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | Op
     torch.manual_seed(seed)
     backbone = backbone or load_backbone("auto", device=device)
     folder = out_dir if out_dir is not None else Path(_tmpdir())
-    rundir = RunDir(folder, run_key(graph, target, method, preset.name, seed), resume, force)
+    rundir = RunDir(folder, run_key(graph, target, method, preset, seed), resume, force)
     try:
         return _run(graph, target, preset, method, rundir, out_dir, seed, device, progress, backbone,
                     time_budget, proxy_loader, normal_convention)
