@@ -41,25 +41,17 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 
-from diffproxy.filters import REGISTRY
 from diffproxy.graph import Evaluator, Graph, load_graph
 from diffproxy.images import load_image
 from diffproxy.judge import HeldOutJudge, colour_delta_e, radial_log_spectrum, spectrum_distance
 from diffproxy.optimize import get_preset
+from diffproxy.optimize.noise_hold import noise_fed_nodes
 from diffproxy.optimize.problem import Problem
 from diffproxy.perceptual import load_backbone
 
 BANDS = ((0, 8), (8, 16), (16, 32))    # spectrum bins (radius − 1) at 64²
 
 STAGE_ORDER = ("stage1", "init_search", "stage2", "polish", "stage3", "match", "grid", "cmaes")
-
-
-def noise_fed_nodes(graph: Graph) -> list[str]:
-    """Nodes with an input from a noise source (a filter node type with no inputs that is not optimised)."""
-    sources = {nid for nid, node in graph.nodes.items()
-               if node.type in REGISTRY.names() and not REGISTRY.get(node.type).inputs
-               and not REGISTRY.get(node.type).optimizable}
-    return [nid for nid, node in graph.nodes.items() if sources & set(node.inputs.values())]
 
 
 @torch.no_grad()

@@ -9,6 +9,7 @@ from ..graph import GraphParameters
 from ..graph.model import GeneratorMode
 from ..search import run_adam
 from .method import PlannedStage, RunContext
+from .noise_hold import hold_gradients, noise_fed_nodes
 from .problem import Problem
 from .summary import StageSummary
 
@@ -32,6 +33,7 @@ class AdamStage:
     lr_generators: float | None = None
     halve_every: int | None = None   # the rates halve every this many steps (None: constant)
     optional: bool = False           # finding nothing better than its start is expected (the summary says skipped)
+    hold_noise: bool = False         # the nodes a noise source feeds keep their values (noise_hold.py)
 
     def planned(self, ctx: RunContext) -> PlannedStage:
         """This stage in a plan: one unit per evaluation (steps + the final one)."""
@@ -58,9 +60,10 @@ def run_adam_stage(ctx: RunContext, stage: AdamStage) -> StageSummary:
         return StageSummary(stopped="nothing to optimise")
     fn = problem.style_loss if stage.loss == "style" else problem.global_loss
     rates = stage.lr if stage.lr_generators is None else [r for _, r in pairs]
+    hold = hold_gradients(theta, noise_fed_nodes(problem.graph)) if stage.hold_noise else None
     result = run_adam(stage.name, [t for t, _ in pairs], lambda: fn(theta), theta.project_, stage.steps, rates,
                       stage.halve_every, ctx.run.checkpoint(stage.name), problem.preset.checkpoint_every,
-                      ctx.progress)
+                      ctx.progress, mask_gradients=hold)
     _write_back(problem, theta, stage.moves)
     return StageSummary(best_loss=result.best_loss, initial_loss=result.initial_loss, steps=result.steps_run,
                         seconds=result.seconds, stopped=result.stopped, history=result.history,

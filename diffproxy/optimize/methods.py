@@ -188,10 +188,12 @@ def _stage1(ctx: RunContext) -> PlannedStage:
 
 
 def _stage2(ctx: RunContext) -> PlannedStage:
-    """Stage II: every parameter through the proxies on the global loss, the rate halving."""
+    """Stage II: every parameter through the proxies on the global loss, the rate halving (the nodes a
+    noise source feeds held where the preset says so: `noise_hold.py`)."""
     p = ctx.problem.preset
     return AdamStage(name="stage2", mode="proxy", moves="generators_and_filters", loss="global",
-                     steps=p.stage2_steps, lr=p.lr_global, halve_every=p.halve_every).planned(ctx)
+                     steps=p.stage2_steps, lr=p.lr_global, halve_every=p.halve_every,
+                     hold_noise=p.hold_noise_in_proxy_stages).planned(ctx)
 
 
 def _stage3_real(ctx: RunContext) -> PlannedStage:

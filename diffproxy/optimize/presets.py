@@ -35,6 +35,10 @@ class OptimizePreset:
     supersample: int = 1            # renders are made this many times finer and area-averaged to `res`
                                     # (as a photo target is; Problem.render). Off: on the photo benchmark,
                                     # 2 won on 1 of 4 targets (docs/RESULTS.md)
+    hold_noise_in_proxy_stages: bool = False  # the parameters of the nodes a fixed noise source feeds
+                                    # stay as they are in the stages through the proxies (Stage II;
+                                    # `noise_hold.py`): a proxy that draws its pattern fainter than the
+                                    # real generator leaves the noise as the only texture source there
     checkpoint_every: int = 25
     cmaes_seconds: float = 900.0    # the gradient-free baseline's default time budget
     grid_sweeps: int = 5            # coordinate-descent grid baseline: sweeps over θ_g …
