@@ -18,6 +18,7 @@ from typing import Sequence
 
 from ..errors import DiffproxyError
 from ..graph import AUTO, resolve_graph_path
+from ..optimize.presets import OptimizePreset, get_preset
 from ..output_folder import safe_name
 
 PHOTO_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".webp", ".bmp")
@@ -86,13 +87,13 @@ def shard(items: Sequence[BatchItem], index: int, count: int) -> list[BatchItem]
     return list(items[index::count])
 
 
-def item_state(item: BatchItem, method: str, preset: str, seed: int) -> ItemState:
-    """DONE only when the folder's run finished with the same method, preset (name and settings)
-    and seed; a folder holding another run counts as PARTIAL, so resuming it fails with the run
-    folder's own error."""
-    from ..optimize import get_preset
+def item_state(item: BatchItem, method: str, preset: str | OptimizePreset, seed: int) -> ItemState:
+    """DONE only when the folder's run finished with the same method, preset (name and settings,
+    e.g. `--colour-weight`) and seed; a folder holding another run counts as PARTIAL, so resuming it
+    fails with the run folder's own error."""
     from ..optimize.run import PRESET_SETTINGS
 
+    preset = get_preset(preset) if isinstance(preset, str) else preset
     result, state = item.folder / "result.json", item.folder / "run.json"
     if not state.exists():
         return ItemState.NEW
@@ -102,5 +103,5 @@ def item_state(item: BatchItem, method: str, preset: str, seed: int) -> ItemStat
     except (OSError, json.JSONDecodeError):
         return ItemState.PARTIAL
     same = ((key.get("method"), key.get("preset"), key.get(PRESET_SETTINGS), key.get("seed"))
-            == (method, preset, get_preset(preset).digest(), seed))
+            == (method, preset.name, preset.digest(), seed))
     return ItemState.DONE if same and status == "complete" else ItemState.PARTIAL
