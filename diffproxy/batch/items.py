@@ -18,8 +18,8 @@ from typing import Sequence
 
 from ..errors import DiffproxyError
 from ..graph import AUTO, resolve_graph_path
-from ..optimize import get_preset
 from ..optimize.outputs import read_result
+from ..optimize.presets import OptimizePreset, get_preset
 from ..optimize.run import PRESET_SETTINGS
 from ..output_folder import safe_name
 from ..search.run_dir import STATE_FILE
@@ -90,10 +90,11 @@ def shard(items: Sequence[BatchItem], index: int, count: int) -> list[BatchItem]
     return list(items[index::count])
 
 
-def item_state(item: BatchItem, method: str, preset: str, seed: int) -> ItemState:
-    """DONE only when the folder's run finished with the same method, preset (name and settings)
-    and seed; a folder holding another run counts as PARTIAL, so resuming it fails with the run
-    folder's own error."""
+def item_state(item: BatchItem, method: str, preset: str | OptimizePreset, seed: int) -> ItemState:
+    """DONE only when the folder's run finished with the same method, preset (name and settings,
+    e.g. `--colour-weight`) and seed; a folder holding another run counts as PARTIAL, so resuming it
+    fails with the run folder's own error."""
+    preset = get_preset(preset) if isinstance(preset, str) else preset
     state = item.folder / STATE_FILE
     if not state.exists():
         return ItemState.NEW
@@ -103,5 +104,5 @@ def item_state(item: BatchItem, method: str, preset: str, seed: int) -> ItemStat
         return ItemState.PARTIAL
     status = (read_result(item.folder) or {}).get("status")
     same = ((key.get("method"), key.get("preset"), key.get(PRESET_SETTINGS), key.get("seed"))
-            == (method, preset, get_preset(preset).digest(), seed))
+            == (method, preset.name, preset.digest(), seed))
     return ItemState.DONE if same and status == "complete" else ItemState.PARTIAL

@@ -25,7 +25,7 @@ from ..validation import check_device, check_seed, check_time_budget
 from .method import RunContext
 from .methods import DEFAULT_METHOD, METHODS
 from .outputs import write_outputs
-from .presets import OptimizePreset, get_preset
+from .presets import OptimizePreset, get_preset, preset_changes
 from .problem import Problem
 from .summary import StageSummary
 from .target import Target, load_target
@@ -63,13 +63,14 @@ PRESET_SETTINGS = "preset_settings"
 
 def run_key(graph: Graph, target: Target, method: str, preset: OptimizePreset, seed: int) -> dict[str, Any]:
     """What identifies a run: the graph's content, the target's content (SHA-256 of its file or map
-    files), the method, the preset's name and a digest of all its settings (an override such as
-    `--no-polish` makes another run), and the seed. The target's path is not part of it: a moved
-    target resumes, a changed one does not."""
+    files), the method, the preset's name, a digest of all its settings (so an override such as
+    `--no-polish` or `--colour-weight`, or a preset changed between versions, makes another run)
+    beside the fields changed from the named preset (readable in the run folder), and the seed.
+    The target's path is not part of it: a moved target resumes, a changed one does not."""
     digest = hashlib.sha256(json.dumps(graph.to_json(), sort_keys=True).encode()).hexdigest()[:16]
     content = target.sha256 or hashlib.sha256(target.image.cpu().numpy().tobytes()).hexdigest()
     return {"graph": digest, "target": content, "method": method, "preset": preset.name,
-            PRESET_SETTINGS: preset.digest(), "seed": seed}
+            PRESET_SETTINGS: preset.digest(), "preset_changes": preset_changes(preset), "seed": seed}
 
 
 
