@@ -18,7 +18,9 @@ import torch
 
 from ..params import ParamSpace, ParamSpec, Params
 from . import register
+from . import base as base_module
 from .base import Generator
+from .torch_params import ParamGroup, ungroup
 from ..hashing import hash_uniform
 from .shapes import array_module, as_float, lower_bound, ramp_integral
 
@@ -64,12 +66,13 @@ def alternating_width(second, middle):
     return 2.0 * middle + second * (2.0 - 4.0 * middle)
 
 
-def alternating_cells(u, n: int, middle):
+def alternating_cells(u, n, middle):
     """Split [0, n) into n cells whose widths alternate 2·middle, 2·(1 − middle) in pairs.
 
     If n is odd, the last cell keeps width 1, so the cells still close up on the torus. Returns
     the cell index (as floats), the offset from the cell centre and the cell width for each u, in
-    cell units. `u` and `middle` are numpy arrays and floats, or torch tensors.
+    cell units. `u` and `middle` are numpy arrays and floats, or torch tensors; `n` is an int or
+    (torch) a float tensor of counts that broadcasts against `u`.
     """
     xp = array_module(u, middle)
     u = xp.where(u >= n, u - n, u)  # float32 `x % n` of a tiny negative x rounds to exactly n
@@ -79,8 +82,11 @@ def alternating_cells(u, n: int, middle):
     index = 2.0 * pair + second
     offset = v - (middle + second)
     width = alternating_width(second, middle)
-    if n % 2:
+    odd = n % 2
+    if isinstance(odd, torch.Tensor) or odd:
         last = pair == n // 2
+        if isinstance(odd, torch.Tensor):
+            last = last & (odd == 1)
         index = xp.where(last, n - 1, index)
         offset = xp.where(last, v - 0.5, offset)
         width = xp.where(last, 1.0, width)
@@ -102,12 +108,30 @@ def rounded_box_profile(dx, dy, radius, mortar, bevel, smoothness, pixel: float)
     # is ~10× slower than of other values; the depths are unchanged in float32.
     outside = xp.sqrt(lower_bound(dx, 0.0) ** 2 + lower_bound(dy, 0.0) ** 2 + 1e-30)
     depth = radius - outside - nearer_side.clip(None, 0.0)  # distance inside the rounded inner box
-    scale = 1.0 / bevel
     beyond = (radius + (0.5 * mortar - 0.5 * pixel)) - nearer_side  # to the cell edge − ½ pixel
+    return depth_profile(depth, beyond, mortar, bevel, smoothness, pixel)
+
+
+def depth_profile(depth, beyond, mortar, bevel, smoothness, pixel: float):
+    """The box-filtered bevel ramp at a pixel `depth` inside the rounded inner box, `beyond` its
+    distance to the cell edge less half a pixel (negative: the footprint crosses the edge)."""
+    xp = array_module(depth, beyond)
+    scale = 1.0 / bevel
     inner_end = xp.where(beyond >= 0, depth - 0.5 * pixel, -beyond - 0.5 * mortar)
     profile = ramp_integral((depth + 0.5 * pixel) * scale, smoothness)
     profile = profile - xp.copysign(ramp_integral(inner_end * scale, smoothness), beyond)
     return profile * (bevel / pixel)
+
+
+def side_profile(d, mortar, bevel, smoothness, pixel: float):
+    """`rounded_box_profile` of a pixel whose nearer straight side is at signed distance `d`
+    (max(dx, dy) of the unshifted box), wherever it is not beyond both sides of a corner.
+
+    There the depth inside the rounded box is −d whatever the radius, so the profile depends on
+    d alone and falls as d grows: the profile of max(dx, dy) is the minimum of the two sides'
+    profiles, which the torch version computes per brick row and per pixel row, not per pixel.
+    """
+    return depth_profile(-d, (0.5 * mortar - 0.5 * pixel) - d, mortar, bevel, smoothness, pixel)
 
 
 def brick_shading(lum_u, cos, sin, params):
@@ -191,60 +215,144 @@ class BrickGenerator(Generator):
         profile *= base[row] + along_y[row] * (off_y / width_y)[:, None]
         return profile
 
-    def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
-                      seed: int) -> torch.Tensor:
-        cols, rows = discrete["bricks_x"], discrete["bricks_y"]
-        p = {name: value[:, None, None] for name, value in continuous.items()}  # (b, 1, 1)
+    def _render_torch_groups(self, parts: list[ParamGroup], res: int, seed: int) -> torch.Tensor:
+        """Every group in one vectorised render: the counts are per-item tensors, and the tables
+        per brick row and per brick are padded to the batch's most rows and columns."""
+        batch = ungroup(parts)
+        p = {name: value[:, None, None] for name, value in batch.continuous.items()}  # (b, 1, 1)
+        cols, rows = batch.discrete["bricks_x"][:, None, None], batch.discrete["bricks_y"][:, None, None]
+        most_cols, most_rows = max(g.discrete["bricks_x"] for g in parts), max(g.discrete["bricks_y"] for g in parts)
         device = p["gap"].device
         pixel = 1.0 / res
         t = (torch.arange(res, dtype=torch.float32, device=device) + 0.5) * pixel
-        lum_u, cos, sin, row_u = brick_hashes_torch(seed, cols, rows, device)
+        lum_u, cos, sin, row_u = padded_hashes(parts, batch.group, seed, most_cols, most_rows, device)
 
-        # The same small per-row (b, res) and per-(brick row, x) (b, rows, res) arrays as `_render`,
-        # gathered to 2-D by each pixel row's brick row.
-        row, off_y, width_y = alternating_cells((t * rows + p["middle_size_y"][:, 0]) % rows, rows,
+        # The same small per-row (b, res) and per-(brick row, x) (b, rows, res) arrays as `_render`;
+        # `compose` gathers them to 2-D by each pixel row's brick row.
+        row, off_y, width_y = alternating_cells((t * rows[:, 0] + p["middle_size_y"][:, 0]) % rows[:, 0], rows[:, 0],
                                                 p["middle_size_y"][:, 0])
-        batch = torch.arange(row.shape[0], device=device)[:, None]
-        pick = (batch * rows + row.long()).flatten()  # each pixel row's brick row in (b·rows)
+        items = torch.arange(row.shape[0], device=device)[:, None]
+        pick = (items * most_rows + row.long()).flatten()  # each pixel row's brick row in (b·rows)
 
-        def by_row(a: torch.Tensor) -> torch.Tensor:
-            """(b, rows, res) per brick row → (b, res, res) per pixel row: whole rows copied."""
-            return a.flatten(0, 1).index_select(0, pick).view(-1, res, res)
-
-        row_ids = torch.arange(rows, dtype=torch.float32, device=device)[:, None]
-        shift = row_ids * p["offset"] + p["offset_random"] * (row_u[:, None] - 0.5)
+        row_ids = torch.arange(most_rows, dtype=torch.float32, device=device)[:, None]
+        shift = row_ids * p["offset"] + p["offset_random"] * (row_u[:, :, None] - 0.5)
         u = t * cols + (0.25 - shift % 1.0)
         col, off_x, width_x = alternating_cells(u % cols, cols, p["middle_size_x"])
         col = col.long()
 
-        side = min(1.0 / cols, 1.0 / rows)
+        side = torch.minimum(1.0 / cols, 1.0 / rows)
         mortar = p["gap"] * side
         inner = side - mortar
         bevel = lower_bound(p["bevel"] * 0.5 * inner, 1e-3 * pixel)
         half_x = width_x * (0.5 / cols) - 0.5 * mortar
-        half_y = width_y * (0.5 / rows) - 0.5 * mortar[:, 0]
-        dx = off_x.abs() * (1.0 / cols) - half_x
-        dy = (off_y.abs() * (1.0 / rows) - half_y)[:, :, None]  # (b, res, 1) while no radius is added
-        if constant_zero(p["corner_rounding"]):
-            radius = 0.0
-        else:
-            row_ids = torch.arange(rows, device=device)
-            width_of_row = alternating_width((row_ids % 2).float(), p["middle_size_y"][:, 0])
-            if rows % 2:
-                width_of_row = torch.where(row_ids == rows - 1, 1.0, width_of_row)
-            half_y_of_row = width_of_row * (0.5 / rows) - 0.5 * mortar[:, 0]
-            radius = torch.minimum(torch.minimum(half_x, half_y_of_row[:, :, None]).clip(0.0, None),
-                                   p["corner_rounding"] * 0.5 * inner)
-            dx = dx + radius
-            radius = by_row(radius)
-            dy = dy + radius
+        half_y = width_y * (0.5 / rows[:, 0]) - 0.5 * mortar[:, 0]
+        dx = off_x.abs() * (1.0 / cols) - half_x  # (b, rows, res)
+        dy = (off_y.abs() * (1.0 / rows[:, 0]) - half_y)[:, :, None]  # (b, res, 1)
         smoothness = 0.0 if constant_zero(p["bevel_smoothness"]) else p["bevel_smoothness"]
-        profile = rounded_box_profile(by_row(dx), dy, radius, mortar, bevel, smoothness, pixel)
-
+        # A pixel's profile is the lower of its two sides' (`side_profile`): two small tables and
+        # one minimum per pixel, where the numpy version evaluates the whole formula per pixel.
+        across = side_profile(dx, mortar, bevel, smoothness, pixel).flatten(0, 1)  # (b·rows, res)
+        along = side_profile(dy, mortar, bevel, smoothness, pixel).flatten(0, 1)  # (b·res, 1)
+        corners = corner_rows(dx, dy, pick, p, rows, mortar, bevel, inner, half_x, smoothness, pixel)
         flat, tilt_x, tilt_y = brick_shading(lum_u, cos, sin, p)  # (b, rows, cols)
-        base = flat.gather(2, col) + tilt_x.gather(2, col) * (off_x / width_x)
-        along_y = tilt_y.gather(2, col)
-        return profile * torch.addcmul(by_row(base), by_row(along_y), (off_y / width_y)[:, :, None])
+        base = (flat.gather(2, col) + tilt_x.gather(2, col) * (off_x / width_x)).flatten(0, 1)
+        tilt = tilt_y.gather(2, col).flatten(0, 1)
+        ramp = (off_y / width_y).flatten()[:, None]  # (b·res, 1)
+        return compose(pick, across, along, corners, base, tilt, ramp, res)
+
+
+def compose(pick: torch.Tensor, across: torch.Tensor, along: torch.Tensor,
+            corners: tuple[torch.Tensor, torch.Tensor] | None, base: torch.Tensor, tilt: torch.Tensor,
+            ramp: torch.Tensor, res: int) -> torch.Tensor:
+    """The images from the wall's tables: each pixel row `pick`s its brick row of `across` (the
+    profile across x), `base` and `tilt` (the shading) and has its own `along` (the profile
+    along y) and `ramp`: min(across, along) · (base + tilt · ramp), then the `corners` rows
+    (indices, values) replace theirs. Pixel rows are taken RENDER_CHUNK_PIXELS at a time and
+    written into one new tensor, so that the temporaries stay in cache and memory is touched
+    afresh once (on this CPU a fresh 256² batch's page faults cost more than the arithmetic)."""
+    grad = any(t.requires_grad for t in (across, along, base, tilt, ramp) + (corners or ()))
+    step = max(1, base_module.RENDER_CHUNK_PIXELS // res)  # pixel rows per chunk
+    out = None if grad else across.new_empty(len(pick), res)
+    pieces = []
+    for start in range(0, len(pick), step):
+        rows = pick[start:start + step]
+        within = slice(start, start + len(rows))
+        if grad:
+            profile = torch.minimum(across.index_select(0, rows), along[within])
+        else:
+            profile = torch.index_select(across, 0, rows, out=out[within])
+            torch.minimum(profile, along[within], out=profile)
+        if corners is not None:
+            index, values = corners
+            first, last = torch.searchsorted(index, torch.tensor([start, start + len(rows)])).tolist()
+            if last > first or grad:
+                where = index[first:last] - start
+                profile = (profile.index_copy(0, where, values[first:last]) if grad
+                           else profile.index_copy_(0, where, values[first:last]))
+        shade = base.index_select(0, rows)
+        if grad:
+            pieces.append(profile * torch.addcmul(shade, tilt.index_select(0, rows), ramp[within]))
+        else:
+            profile.mul_(shade.addcmul_(tilt.index_select(0, rows), ramp[within]))
+    return (torch.cat(pieces) if grad else out).view(-1, res, res)
+
+
+def padded_hashes(parts: list[ParamGroup], group: torch.Tensor, seed: int, cols: int, rows: int,
+                  device: torch.device) -> tuple[torch.Tensor, ...]:
+    """Each item's `brick_hashes`, padded to (rows, cols) per brick and (rows,) per row:
+    (b, rows, cols) ×3 and (b, rows). The padding is never gathered; its slope direction is
+    (1, 0), so the shading's division by |cos| + |sin| stays finite (no NaN gradient)."""
+    tables = []
+    for g in parts:
+        lum_u, cos, sin, row_u = brick_hashes_torch(seed, g.discrete["bricks_x"], g.discrete["bricks_y"], device)
+        per_brick = (0, cols - lum_u.shape[1], 0, rows - lum_u.shape[0])
+        pad = torch.nn.functional.pad
+        tables.append((pad(lum_u, per_brick), pad(cos, per_brick, value=1.0), pad(sin, per_brick),
+                       pad(row_u, (0, rows - len(row_u)))))
+    if len(parts) == 1:
+        return tuple(a.expand(len(group), *a.shape) for a in tables[0])
+    return tuple(torch.stack(per_group).index_select(0, group) for per_group in zip(*tables))
+
+
+def corner_rows(dx: torch.Tensor, dy: torch.Tensor, pick: torch.Tensor, p: dict[str, torch.Tensor],
+                rows: torch.Tensor, mortar: torch.Tensor, bevel: torch.Tensor, inner: torch.Tensor,
+                half_x: torch.Tensor, smoothness: float | torch.Tensor,
+                pixel: float) -> tuple[torch.Tensor, torch.Tensor] | None:
+    """The pixel rows that pass beside a corner of the rounded inner box (less than its radius
+    inside the straight side, or less than half a pixel outside it), as their indices in
+    (b·res) and their profiles by the whole `rounded_box_profile`, or None: elsewhere the
+    minimum of the sides' profiles is exact. Without corner rounding these are at most one pixel
+    row per brick edge."""
+    if constant_zero(p["corner_rounding"]):
+        radius, reach = 0.0, 0.0
+    else:
+        row_ids = torch.arange(dx.shape[1], device=dx.device)
+        width_of_row = alternating_width((row_ids % 2).float(), p["middle_size_y"][:, 0])
+        last_of_odd = (row_ids == rows[:, 0] - 1) & (rows[:, 0] % 2 == 1)
+        width_of_row = torch.where(last_of_odd, 1.0, width_of_row)
+        half_y_of_row = width_of_row * (0.5 / rows[:, 0]) - 0.5 * mortar[:, 0]
+        reach = p["corner_rounding"] * 0.5 * inner
+        radius = torch.minimum(torch.minimum(half_x, half_y_of_row[:, :, None]).clip(0.0, None), reach)
+        reach = reach[:, 0]
+    with torch.no_grad():
+        beside = ((dy[:, :, 0] > -reach) & (dy[:, :, 0] < 0.5005 * pixel)).flatten()
+    index = (torch.from_numpy(np.flatnonzero(beside.numpy())) if beside.device.type == "cpu"
+             else beside.nonzero().squeeze(1))
+    if not len(index) and not (isinstance(radius, torch.Tensor) and radius.requires_grad):
+        return None  # (with no rows, a radius that needs a gradient still gets its 0 through them)
+    res = beside.numel() // dy.shape[0]
+    brick_row, item = pick.index_select(0, index), index // res
+
+    def per_row(value: torch.Tensor | float) -> torch.Tensor | float:
+        """A (b, 1, 1) parameter as one value per selected pixel row, (n, 1)."""
+        return value.flatten().index_select(0, item)[:, None] if isinstance(value, torch.Tensor) else value
+
+    if isinstance(radius, torch.Tensor):
+        radius = radius.flatten(0, 1).index_select(0, brick_row)
+    dx_rows = dx.flatten(0, 1).index_select(0, brick_row) + radius
+    dy_rows = dy.flatten(0, 1).index_select(0, index) + radius
+    return index, rounded_box_profile(dx_rows, dy_rows, radius, per_row(mortar), per_row(bevel), per_row(smoothness),
+                                      pixel)
 
 
 register(BrickGenerator())

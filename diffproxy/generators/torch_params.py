@@ -128,3 +128,34 @@ def merge(parts: list[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
     for index, images in parts:
         by_position.update(zip(index.tolist(), images.unbind(0)))
     return torch.stack([by_position[i] for i in range(len(by_position))])
+
+
+@dataclass(frozen=True)
+class Ungrouped:
+    """A batch's groups put back in batch order, for a generator that renders every group in one
+    vectorised pass with the counts as per-item tensors (tables padded to the largest counts):
+    a group's fixed cost, a few hundred small operations, is most of a 256² render.
+
+    `group` holds each item's position in the list of groups; `discrete` and `continuous` one
+    float32 tensor of shape (batch,) per parameter.
+    """
+
+    group: torch.Tensor
+    discrete: dict[str, torch.Tensor]
+    continuous: dict[str, torch.Tensor]
+
+
+def ungroup(parts: list[ParamGroup]) -> Ungrouped:
+    """The groups of one batch in batch order (gradients kept)."""
+    device = parts[0].index.device
+    sizes = torch.tensor([len(g.index) for g in parts], device=device)
+    group = torch.repeat_interleave(torch.arange(len(parts), device=device), sizes)
+    continuous = {k: torch.cat([g.continuous[k] for g in parts]) for k in parts[0].continuous}
+    if len(parts) > 1:  # from the groups' order (first-seen) to the batch's
+        order = torch.cat([g.index for g in parts])
+        inverse = torch.empty_like(order).scatter_(0, order, torch.arange(len(order), device=device))
+        group = group.index_select(0, inverse)
+        continuous = {k: v.index_select(0, inverse) for k, v in continuous.items()}
+    counts = {k: torch.tensor([float(g.discrete[k]) for g in parts], device=device).index_select(0, group)
+              for k in parts[0].discrete}
+    return Ungrouped(group, counts, continuous)
