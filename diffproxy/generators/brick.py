@@ -11,7 +11,6 @@ resolution, bevel 0 included. Per-brick luminance and slope come from `hash_unif
 
 from __future__ import annotations
 
-
 import numpy as np
 import torch
 
@@ -19,10 +18,9 @@ from ..params import ParamSpace, ParamSpec, Params
 from . import register
 from . import base as base_module
 from .base import Generator
-from .torch_params import ParamGroup, ungroup
 from ..hashing import hash_uniform
 from .shapes import array_module, as_float, lower_bound, ramp_integral
-from .torch_params import tensors_by_counts
+from .torch_params import ParamGroup, tensors_by_counts, ungroup
 
 SALT_LUMINANCE = 1
 SALT_SLOPE = 2
@@ -219,9 +217,9 @@ class BrickGenerator(Generator):
         p = {name: value[:, None, None] for name, value in batch.continuous.items()}  # (b, 1, 1)
         cols, rows = batch.discrete["bricks_x"][:, None, None], batch.discrete["bricks_y"][:, None, None]
         most_cols, most_rows = max(g.discrete["bricks_x"] for g in parts), max(g.discrete["bricks_y"] for g in parts)
-        device = p["gap"].device
+        device, dtype = p["gap"].device, p["gap"].dtype
         pixel = 1.0 / res
-        t = (torch.arange(res, dtype=torch.float32, device=device) + 0.5) * pixel
+        t = (torch.arange(res, dtype=dtype, device=device) + 0.5) * pixel
         lum_u, cos, sin, row_u = padded_hashes(parts, batch.group, seed, most_cols, most_rows, device)
 
         # The same small per-row (b, res) and per-(brick row, x) (b, rows, res) arrays as `_render`;
@@ -231,7 +229,7 @@ class BrickGenerator(Generator):
         items = torch.arange(row.shape[0], device=device)[:, None]
         pick = (items * most_rows + row.long()).flatten()  # each pixel row's brick row in (b·rows)
 
-        row_ids = torch.arange(most_rows, dtype=torch.float32, device=device)[:, None]
+        row_ids = torch.arange(most_rows, dtype=dtype, device=device)[:, None]
         shift = row_ids * p["offset"] + p["offset_random"] * (row_u[:, :, None] - 0.5)
         u = t * cols + (0.25 - shift % 1.0)
         col, off_x, width_x = alternating_cells(u % cols, cols, p["middle_size_x"])

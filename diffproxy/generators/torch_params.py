@@ -171,7 +171,7 @@ class Ungrouped:
     a group's fixed cost, a few hundred small operations, is most of a 256² render.
 
     `group` holds each item's position in the list of groups; `discrete` and `continuous` one
-    float32 tensor of shape (batch,) per parameter.
+    tensor of shape (batch,) per parameter, in the continuous parameters' dtype.
     """
 
     group: torch.Tensor
@@ -190,6 +190,7 @@ def ungroup(parts: list[ParamGroup]) -> Ungrouped:
         inverse = torch.empty_like(order).scatter_(0, order, torch.arange(len(order), device=device))
         group = group.index_select(0, inverse)
         continuous = {k: v.index_select(0, inverse) for k, v in continuous.items()}
-    counts = {k: torch.tensor([float(g.discrete[k]) for g in parts], device=device).index_select(0, group)
+    dtype = next(iter(continuous.values())).dtype if continuous else torch.float32
+    counts = {k: torch.tensor([float(g.discrete[k]) for g in parts], dtype=dtype, device=device).index_select(0, group)
               for k in parts[0].discrete}
     return Ungrouped(group, counts, continuous)
