@@ -53,7 +53,7 @@ from diffproxy.judge import ints_exact
 from diffproxy.optimize import get_preset, run
 from diffproxy.optimize.target import Target, load_target
 from diffproxy.photolike import sample_prior
-from diffproxy.search import time_to_reach
+from diffproxy.search import HistoryRecord, time_to_reach
 from diffproxy.perceptual import load_backbone
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -132,9 +132,16 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
     return records
 
 
-def _history(root: Path, record: dict, stages: tuple[str, ...]) -> list[dict]:
+def _history(root: Path, record: dict, stages: tuple[str, ...]) -> list[tuple[str, HistoryRecord]]:
+    """(stage, record) of the run's `loss_history.csv` rows in `stages`."""
     with (record_dir(root, record) / "loss_history.csv").open() as f:
-        return [h for h in csv.DictReader(f) if h["stage"] in stages]
+        return [(h["stage"], HistoryRecord.from_json({k: v for k, v in h.items() if k not in ("method", "stage")}))
+                for h in csv.DictReader(f) if h["stage"] in stages]
+
+
+def _best_so_far(records: list[HistoryRecord]) -> list[HistoryRecord]:
+    """CMA-ES's records with their best so far (folders written before the `best` column kept it as the loss)."""
+    return [r if r.best is not None else dataclasses.replace(r, best=r.loss) for r in records]
 
 
 def _never_as_none(seconds: float) -> float | None:
@@ -160,16 +167,15 @@ def cmaes_time_ratio(root: Path, records: list[dict]) -> list[dict]:
         preset = get_preset(rs["ours"].get("preset", "fast"))
         alpha = preset.style_weight
         goal = rs["ours"]["feature"] + alpha * rs["ours"]["style"]
-        history = [{"seconds": float(h["seconds"]), "total": float(h["total"])}
-                   for h in _history(root, rs["cmaes"], ("cmaes",))]
-        reached = _never_as_none(time_to_reach(history, goal, value="total"))
-        cmaes_final = history[-1]["total"] if history else None
-        ours_real = [{"seconds": float(h["seconds"]), "total": float(h["total"]) if h["stage"] == "polish"
-                      else float(h["feature"]) + alpha * float(h["style"])}
-                     for h in _history(root, rs["ours"], ("polish", "stage3") if preset.polish_res in (None, preset.res)
-                                       else ("stage3",))]
-        ours_real.append({"seconds": rs["ours"]["seconds"], "total": goal})
-        ours_reached = (_never_as_none(time_to_reach(ours_real, cmaes_final, value="total"))
+        history = _best_so_far([h for _, h in _history(root, rs["cmaes"], ("cmaes",))])
+        reached = _never_as_none(time_to_reach(history, goal))
+        cmaes_final = history[-1].best if history else None
+        ours_real = [HistoryRecord(h.step, h.seconds, h.loss if stage == "polish"
+                                   else h.terms["feature"] + alpha * h.terms["style"])
+                     for stage, h in _history(root, rs["ours"], ("polish", "stage3")
+                                              if preset.polish_res in (None, preset.res) else ("stage3",))]
+        ours_real.append(HistoryRecord(len(ours_real), rs["ours"]["seconds"], goal))
+        ours_reached = (_never_as_none(time_to_reach(ours_real, cmaes_final, "loss"))
                         if cmaes_final is not None else None)
         out.append({"graph": graph, "target": target, "ours_seconds": rs["ours"]["seconds"],
                     "cmaes_budget": rs["cmaes"]["seconds"], "ours_total": goal, "cmaes_total": cmaes_final,

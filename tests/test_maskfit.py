@@ -15,6 +15,7 @@ from diffproxy.cli import main
 from diffproxy.errors import CheckpointError, DiffproxyError, ImageError, ParamError
 from diffproxy.maskfit import MaskLoss, ProxyOptions, coverage_error, fit_mask, load_mask, mask_target
 from diffproxy.search import time_to_reach
+from diffproxy.search.history import records_to_json
 from diffproxy.maskfit.methods import proxy_adam
 from diffproxy.maskfit.problem import MaskProblem, OutOfTime
 from diffproxy.proxy.evaluate import evaluate_proxy, mask_iou
@@ -142,18 +143,18 @@ def test_proxy_adam_reduces_the_proxy_loss_and_moves_free_parameters_only(target
     state = {"theta": [start.tolist()], "step": 0, "adam": None}
     assert proxy_adam(problem, proxy, MaskLoss(perceptual, m.mask), state, ProxyOptions(steps=40, lr=0.02,
                                                                                     real_every=20), "cpu") == "steps"
-    losses = [r["loss"] for r in problem.history if r["kind"] == "proxy"]
+    losses = [r.loss for r in problem.history if r.kind == "proxy"]
     assert len(losses) == 40 and losses[-1] < 0.5 * losses[0]
     moved = np.array(state["theta"][0]) - start
     assert moved[0] < -0.1 and moved[2] == 0.0            # threshold falls towards 0.4; the fixed one stays
-    assert state["adam"]["step"] == 40 and any(r["phase"] == "adam" for r in problem.history if r["kind"] == "real")
+    assert state["adam"]["step"] == 40 and any(r.phase == "adam" for r in problem.history if r.kind == "real")
 
 
 def test_proxy_method_finds_the_mask_and_scores_the_final_theta_for_real(target, perceptual, ticking_clock):
     r = _fit(target, perceptual, method="proxy", time_budget=20.0)
     assert r.iou == 1.0 and r.params["count"] == 3 and r.params["horizontal"] is True
     assert r.stopped == "steps"
-    phases = {(h["phase"], h["kind"]) for h in r.history}
+    phases = {(h.phase, h.kind) for h in r.history}
     assert {("init", "proxy"), ("init", "real"), ("adam", "proxy"), ("final", "real")} <= phases
     assert time_to_reach(r.history, r.loss) <= r.seconds and time_to_reach(r.history, -1.0) == float("inf")
 
@@ -167,10 +168,10 @@ def test_proxy_method_stops_at_the_budget(target, perceptual, ticking_clock):
 def test_gradient_free_methods_respect_the_budget(target, perceptual, method, ticking_clock):
     r = _fit(target, perceptual, method=method, time_budget=0.4)
     assert 0.4 - 20 * TICK <= r.seconds <= 0.4 + 20 * TICK or r.stopped == "converged"
-    assert r.history and all(h["kind"] == "real" for h in r.history)
-    assert all(a["best"] >= b["best"] for a, b in zip(r.history, r.history[1:]))   # best so far never rises
+    assert r.history and all(h.kind == "real" for h in r.history)
+    assert all(a.best >= b.best for a, b in zip(r.history, r.history[1:]))   # best so far never rises
     assert r.stopped == "budget" if method == "cmaes" else r.stopped in ("budget", "converged")
-    assert r.loss == min(h["loss"] for h in r.history) and r.evaluations == len(r.history)
+    assert r.loss == min(h.loss for h in r.history) and r.evaluations == len(r.history)
 
 
 def test_proxy_of_another_space_is_refused(target, perceptual):
@@ -237,8 +238,8 @@ def test_interrupted_fit_keeps_what_exists_and_resumes(tmp_path, target, percept
     assert (out / "params.json").is_file() and (out / "report.html").is_file()
     before = state["progress"]["history"]
     r = _fit(target, perceptual, method=method, out_dir=out, time_budget=1.0, resume=True)
-    assert r.status == "complete" and r.history[:len(before)] == before and len(r.history) > len(before)
-    assert all(a["seconds"] <= b["seconds"] for a, b in zip(r.history, r.history[1:]))
+    assert r.status == "complete" and records_to_json(r.history[:len(before)]) == before and len(r.history) > len(before)
+    assert all(a.seconds <= b.seconds for a, b in zip(r.history, r.history[1:]))
 
 
 class Killed(BaseException):
@@ -265,7 +266,7 @@ def test_killed_fit_resumes_from_its_last_checkpoint(tmp_path, target, perceptua
     assert state["status"] == "running" and state["progress"]["state"]    # a checkpoint, never a clean end
     before = state["progress"]["history"]
     r = _fit(target, perceptual, method=method, out_dir=out, time_budget=1.0, resume=True)
-    assert r.status == "complete" and r.history[:len(before)] == before and len(r.history) > len(before)
+    assert r.status == "complete" and records_to_json(r.history[:len(before)]) == before and len(r.history) > len(before)
 
 
 def test_cmaes_state_off_the_bounds_resumes(tmp_path, target, perceptual, monkeypatch, ticking_clock):

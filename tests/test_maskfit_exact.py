@@ -73,8 +73,8 @@ def test_screen_returns_the_best_draws_and_scores_each_new_leader_for_real():
     assert np.all(np.diff(scores) >= 0)
     everything = np.concatenate([problem.start[None], problem.sample(40, 0)])
     assert scores[0] == cheap(everything).min()
-    real = [h for h in problem.history if h["kind"] == "real"]
-    assert real and all(h["phase"] == "screen" for h in real)
+    real = [h for h in problem.history if h.kind == "real"]
+    assert real and all(h.phase == "screen" for h in real)
     assert problem.best.params["count"] == STRIPES_GOAL["count"]   # 41 prior draws find the right count
 
 
@@ -84,7 +84,7 @@ def test_cheap_sweep_moves_a_wrong_count_to_the_target():
     swept = cheap_sweep(problem, CheapScore(problem, 32), x, ExactOptions())
     params = problem.params(swept)
     assert params["count"] == 3 and params["horizontal"] is True
-    assert [h["phase"] for h in problem.history if h["kind"] == "real"] == ["sweep"]
+    assert [h.phase for h in problem.history if h.kind == "real"] == ["sweep"]
 
 
 def test_adam_on_batched_starts_lowers_each_loss_and_holds_discrete_and_stepwise_parameters():
@@ -92,9 +92,9 @@ def test_adam_on_batched_starts_lowers_each_loss_and_holds_discrete_and_stepwise
     starts = np.stack([PPTBF.space.normalize({**GOAL, "threshold": t}) for t in (0.3, 0.45)])
     before = problem.evaluate(starts, "start")
     best = adam_starts(problem, problem.loss, 32, starts, ExactOptions(steps=4, lr=0.1, real_every=2), "adam")
-    steps = [h["loss"] for h in problem.history if h["kind"] == "exact"]
+    steps = [h.loss for h in problem.history if h.kind == "exact"]
     assert len(steps) == 4 and all(math.isfinite(v) for v in steps) and min(steps[1:]) < steps[0]
-    assert sum(h["phase"] == "adam" and h["kind"] == "real" for h in problem.history) == 4   # 2 starts × 2
+    assert sum(h.phase == "adam" and h.kind == "real" for h in problem.history) == 4   # 2 starts × 2
     assert np.all(problem.evaluate(best, "after") < before)
     threshold = PPTBF.space.index("threshold")
     assert np.all(best[:, threshold] > starts[:, threshold])
@@ -114,7 +114,7 @@ def test_a_non_finite_step_is_skipped_and_reported():
     problem = _pptbf_problem(NonFiniteLoss)
     starts = PPTBF.space.normalize(GOAL)[None]
     best = adam_starts(problem, problem.loss, 32, starts, ExactOptions(steps=3, real_every=5), "adam")
-    assert np.array_equal(best, starts) and not [h for h in problem.history if h["kind"] == "exact"]
+    assert np.array_equal(best, starts) and not [h for h in problem.history if h.kind == "exact"]
     assert len(problem.notices) == 3 and all("skipped" in n for n in problem.notices)
 
 
@@ -129,7 +129,7 @@ def test_the_whole_method_runs_every_phase_within_the_budget(ticking_clock):
     except OutOfTime:
         pass
     assert problem.now() <= problem.budget + 20 * TICK
-    phases = {h["phase"] for h in problem.history}
+    phases = {h.phase for h in problem.history}
     assert {"screen", "adam_coarse", "adam"} <= phases   # the sweep adds a row only when it moves
     start = problem.loss.score(torch.from_numpy(problem.render([problem.params(problem.start)]))[:, None])
     assert problem.best.loss < float(start["loss"][0]) and len(problem.state["starts"]) == 2
@@ -153,5 +153,5 @@ def test_fit_mask_runs_exact_with_its_options_and_the_cpu_clock():
     r = fit_mask(stripes.render({"stripes": 5, "width": 0.3}, 64), method="exact", generator=stripes,
                  perceptual=StandInPerceptual(), progress=False, time_budget=2.0, clock="cpu",
                  exact_options=ExactOptions(samples=6, batch=3, starts=2, steps=2, real_every=1))
-    assert r.method == "exact" and r.history[0]["phase"] == "screen" and r.stopped in ("converged", "budget")
-    assert sum(h["kind"] == "exact" for h in r.history) % 2 == 0   # 2 Adam steps per phase and round
+    assert r.method == "exact" and r.history[0].phase == "screen" and r.stopped in ("converged", "budget")
+    assert sum(h.kind == "exact" for h in r.history) % 2 == 0   # 2 Adam steps per phase and round

@@ -17,7 +17,8 @@ from diffproxy.optimize.problem import Problem
 from diffproxy.optimize.summary import StageSummary
 from diffproxy.optimize.target import load_target
 from diffproxy.perceptual import load_backbone
-from diffproxy.search import run_adam
+from diffproxy.search import HistoryRecord, run_adam
+from diffproxy.search.history import records_to_json
 from graph_standins import standin_loader
 
 TINY = dataclasses.replace(get_preset("fast"), res=32, scales=(32,), stage1_steps=3, stage2_steps=4,
@@ -46,15 +47,15 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "stage3"]
     assert r.stages["init_search"].samples == TINY.init_samples
     stage2 = r.stages["stage2"]      # the best loss is the lowest step's, the first the start's
-    assert len(stage2.history) == TINY.stage2_steps + 1 and stage2.initial_loss == stage2.history[0]["total"]
-    assert stage2.best_loss == min(h["total"] for h in stage2.history)
+    assert len(stage2.history) == TINY.stage2_steps + 1 and stage2.initial_loss == stage2.history[0].loss
+    assert stage2.best_loss == min(h.loss for h in stage2.history)
     polish = r.stages["polish"]
     wide = polish.wide               # the hybrid polish's wide scans: the best start's loss kept
     assert wide["best_loss"] == min(wide["start_losses"])
     assert len(wide["start_losses"]) == 4  # from Stage II's result and Stage I's state, joint and single
     # then its local scan, best so far, from the lowest of the wide result and the starts: TINY's res is
     # below hybrid_scan_res, so both score one loss and the local scan starts at the wide scan's best
-    totals = [h["total"] for h in polish.history]
+    totals = [h.loss for h in polish.history]
     assert totals == sorted(totals, reverse=True) and totals[-1] == polish.best_loss
     assert polish.initial_loss == pytest.approx(wide["best_loss"], rel=1e-4)
     assert isinstance(r.final_params["bricks"]["bricks_x"], int)
@@ -179,14 +180,13 @@ def test_polish_restart_keeps_the_better_start(backbone):
     def search(_theta):   # a stand-in search that only scores where it starts: 6 columns is the optimum
         loss = float(abs(problem.graph.params("bricks")["bricks_x"] - 6))
         return StageSummary(best_loss=loss, initial_loss=loss, seconds=0.5,
-                            history=[{"step": 0, "seconds": 0.0, "total": loss + 1},
-                                     {"step": 1, "seconds": 0.5, "total": loss}])
+                            history=[HistoryRecord(0, 0.0, loss + 1), HistoryRecord(1, 0.5, loss)])
 
     out = best_of_starts(problem, [(start, search) for start in starts])
     assert problem.graph.params("bricks")["bricks_x"] == 6
     assert out.best_start == 1 and out.start_losses == [1.0, 0.0] and out.best_loss == 0.0
-    assert [h["total"] for h in out.history] == [2.0, 1.0, 1.0, 0.0]     # best so far over both starts
-    assert [h["step"] for h in out.history] == [0, 1, 2, 3] and out.seconds == 1.0
+    assert [h.loss for h in out.history] == [2.0, 1.0, 1.0, 0.0]     # best so far over both starts
+    assert [h.step for h in out.history] == [0, 1, 2, 3] and out.seconds == 1.0
 
 
 def test_ours_without_proxies_names_the_node_and_suggests_match(target_png, backbone):
@@ -279,7 +279,7 @@ def test_report_notes_the_skipped_nan_steps():
 
 def test_stage_summaries_round_trip_through_the_run_folder_json():
     polish = StageSummary(best_loss=0.5, initial_loss=1.0, steps=3, seconds=2.0, sweeps=2, start_losses=[0.5, 0.7],
-                          best_start=0, history=[{"step": 0, "seconds": 0.0, "total": 1.0}])
+                          best_start=0, history=[HistoryRecord(0, 0.0, 1.0, 1.0, terms={"feature": 0.5})])
     doc = json.loads(json.dumps({"stage": "polish", **polish.to_json()}))
     assert StageSummary.from_json(doc) == polish
     assert set(doc) == {"stage", "best_loss", "initial_loss", "steps", "seconds", "stopped", "history", "sweeps",
@@ -414,7 +414,7 @@ def test_interrupted_cmaes_resumes_its_strategy(tmp_path, target_png, backbone, 
     assert len(saved["cma"]["told"]) == len(saved["history"]) == 2
     r = run("red_brick", target_png, out_dir=out, resume=True, **kw)
     stage = r.stages["cmaes"]
-    assert stage.history[:2] == saved["history"] and stage.steps > 2 and stage.seconds >= 5.0
+    assert records_to_json(stage.history[:2]) == saved["history"] and stage.steps > 2 and stage.seconds >= 5.0
     assert stage.best_loss <= saved["best_f"]
 
 

@@ -19,6 +19,7 @@ from ..generators.base import MAX_RES
 from ..images import atomic_write_bytes, save_png
 from ..perceptual import fallback_note, is_fallback
 from ..report import Figure, Report, Table, plot_curves, write_report
+from ..search import HistoryRecord
 
 if TYPE_CHECKING:
     from .problem import MaskProblem
@@ -36,10 +37,11 @@ def overlay(target: np.ndarray, fitted: np.ndarray) -> np.ndarray:
     return out
 
 
-def _history_csv(rows: list[dict]) -> bytes:
+def _history_csv(history: list[HistoryRecord]) -> bytes:
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=HISTORY_FIELDS, extrasaction="ignore")
     writer.writeheader()
+    rows = (r.to_json() for r in history)
     writer.writerows({k: ("" if r.get(k) is None else r[k]) for k in HISTORY_FIELDS} for r in rows)
     return buf.getvalue().encode()
 
@@ -56,8 +58,8 @@ def write_outputs(result: "FitResult", problem: "MaskProblem") -> None:
     summary = result.to_json() | {"generator": problem.generator.name, "time_budget": problem.budget,
                                   "source": problem.target.source}
     atomic_write_bytes(out / "fit.json", (json.dumps(summary, indent=2) + "\n").encode())
-    real = [(r["seconds"], r["best"]) for r in result.history if r["kind"] == "real"]
-    proxied = [(r["seconds"], r["loss"]) for r in result.history if r["kind"] == "proxy"]
+    real = [(r.seconds, r.best) for r in result.history if r.kind == "real"]
+    proxied = [(r.seconds, r.loss) for r in result.history if r.kind == "proxy"]
     positive = all(y > 0 for _, y in real + proxied)
     plot_curves(out / "loss_curve.png", {"real, best so far": real, "proxy (its resolution)": proxied},
                 xlabel="seconds", ylabel="loss", logy=positive)

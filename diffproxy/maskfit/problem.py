@@ -20,6 +20,7 @@ from tqdm import tqdm
 
 from ..generators.base import Generator
 from ..search import RunDir
+from ..search.history import HistoryRecord, RecordKind, records_from_json, records_to_json
 from ..params import Params
 from .loss import MaskLoss
 from .target import MaskTarget
@@ -70,7 +71,7 @@ class MaskProblem:
         self._coverage = self._coverage_theta()
         self.start = self.with_coverage(self.space.normalize(self.space.defaults())[None])[0]
         saved = rundir.state.get("progress", {}) if rundir is not None else {}
-        self.history: list[dict[str, Any]] = saved.get("history", [])
+        self.history: list[HistoryRecord] = records_from_json(saved.get("history", []))
         self.best = Best(**saved["best"]) if saved.get("best") else None
         self.state: dict[str, Any] | None = saved.get("state")
         self.stopped: str = saved.get("stopped", "")
@@ -175,17 +176,16 @@ class MaskProblem:
         self._scored[self._key(params)] = score["loss"]
         if self.best is None or score["loss"] < self.best.loss:
             self.best = Best(params, score["loss"], score["iou"], score["coverage_error"], seconds)
-        self.history.append({"step": len(self.history), "seconds": seconds, "phase": phase, "kind": "real",
-                             "loss": score["loss"], "best": self.best.loss, "iou": score["iou"],
-                             "coverage_error": score["coverage_error"]})
+        self.history.append(HistoryRecord(len(self.history), seconds, score["loss"], self.best.loss, phase, "real",
+                                          {"iou": score["iou"], "coverage_error": score["coverage_error"]}))
         self._tick()
 
-    def log_proxy(self, phase: str, loss: float, kind: str = "proxy") -> None:
+    def log_proxy(self, phase: str, loss: float, kind: RecordKind = "proxy") -> None:
         """A step's loss row: `proxy` (proxy resolution, not comparable with real losses) or `exact` (a
         differentiable render at the working resolution); `best` stays the best real one."""
-        self.history.append({"step": len(self.history), "seconds": self.now(), "phase": phase, "kind": kind,
-                             "loss": float(loss), "best": self.best.loss if self.best else None,
-                             "iou": None, "coverage_error": None})
+        self.history.append(HistoryRecord(len(self.history), self.now(), float(loss),
+                                          self.best.loss if self.best else None, phase, kind,
+                                          {"iou": None, "coverage_error": None}))
         self._tick()
 
     def _tick(self) -> None:
@@ -206,7 +206,8 @@ class MaskProblem:
         if self.rundir is None:
             return
         best = asdict(self.best) if self.best is not None else None
-        self.rundir.set(status=status, progress={"elapsed": self.elapsed, "history": self.history, "best": best,
+        self.rundir.set(status=status, progress={"elapsed": self.elapsed, "history": records_to_json(self.history),
+                                                 "best": best,
                                                  "state": self.state, "stopped": self.stopped})
         self._saved_at = time.perf_counter()
 

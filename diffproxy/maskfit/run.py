@@ -22,7 +22,7 @@ from torch import nn
 from .. import generators
 from ..errors import CheckpointError, ParamError
 from ..generators.base import Generator
-from ..search import RunDir
+from ..search import HistoryRecord, RunDir
 from ..output_folder import check_folder_path
 from ..params import Params
 from ..validation import check_device, check_seed, check_time_budget
@@ -46,7 +46,7 @@ class FitResult:
     iou: float
     coverage_error: float
     seconds: float
-    history: list[dict[str, Any]]
+    history: list[HistoryRecord]
     stopped: str               # "budget", "steps", "converged", "nan", "interrupted"
     status: str                # "complete" or "interrupted"
     backbone: str
@@ -60,7 +60,7 @@ class FitResult:
     @property
     def evaluations(self) -> int:
         """Real-generator evaluations made."""
-        return sum(r["kind"] == "real" for r in self.history)
+        return sum(r.kind == "real" for r in self.history)
 
     def to_json(self) -> dict[str, Any]:
         """The summary (`fit.json`, `fit-mask --json`): every field but the history and the images."""

@@ -42,7 +42,8 @@ import torch
 from ..graph import Graph
 from ..graph.model import GeneratorMode
 from ..graph.placement import placement_candidates
-from ..search import ResumableCMA
+from ..search import HistoryRecord, ResumableCMA
+from ..search.history import records_from_json, records_to_json
 from .adam_stage import AdamStage
 from .init_search import init_search
 from .method import Method, Plan, PlannedStage, RunContext
@@ -265,7 +266,7 @@ def cmaes(ctx: RunContext) -> Plan:
         saved = run.state.get("cmaes_progress")
         if saved is not None:
             es, best_x, best_f = ResumableCMA.restore(saved["cma"]), np.array(saved["best_x"]), saved["best_f"]
-            history, spent = saved["history"], saved["seconds"]
+            history, spent = records_from_json(saved["history"]), saved["seconds"]
         else:
             x0 = torch.cat([theta.theta_g, theta.theta_f]).detach().cpu().double().numpy()
             es, best_x, best_f, history, spent = ResumableCMA(x0, ctx.seed + 1), x0, math.inf, [], 0.0
@@ -274,7 +275,7 @@ def cmaes(ctx: RunContext) -> Plan:
 
         def save() -> None:
             run.set(cmaes_progress={"cma": es.state(), "best_x": np.asarray(best_x).tolist(), "best_f": best_f,
-                                    "history": history, "seconds": time.perf_counter() - t0})
+                                    "history": records_to_json(history), "seconds": time.perf_counter() - t0})
 
         saved_at, shown = time.perf_counter(), spent
         try:
@@ -288,7 +289,7 @@ def cmaes(ctx: RunContext) -> Plan:
                 seconds = time.perf_counter() - t0
                 progress.update(seconds - shown, best=best_f)
                 shown = seconds
-                history.append({"step": len(history), "seconds": seconds, "total": best_f})
+                history.append(HistoryRecord(len(history), seconds, best_f, best_f, "cmaes"))
                 if time.perf_counter() - saved_at >= CMA_SAVE_SECONDS:
                     save()
                     saved_at = time.perf_counter()
@@ -297,7 +298,7 @@ def cmaes(ctx: RunContext) -> Plan:
             raise
         xb = torch.tensor(best_x, dtype=theta.theta_g.dtype)
         theta.replace(theta_g=xb[:pg], theta_f=xb[pg:]).write_to(problem.graph)
-        return StageSummary(best_loss=best_f, initial_loss=history[0]["total"] if history else math.nan,
+        return StageSummary(best_loss=best_f, initial_loss=history[0].loss if history else math.nan,
                             steps=len(history), seconds=time.perf_counter() - t0, evaluations=es.evaluations,
                             history=history)
 

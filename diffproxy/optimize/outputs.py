@@ -37,10 +37,9 @@ def _history_rows(result: "OptimizeResult") -> list[dict[str, Any]]:
     rows, offset = [], 0.0
     for stage, s in result.stages.items():
         for h in s.history:
-            rows.append({"method": result.method, "stage": stage, "step": h.get("step"),
-                         "seconds": offset + h.get("seconds", 0.0), "total": h.get("total"),
-                         "feature": h.get("feature", ""), "style": h.get("style", ""),
-                         "colour": h.get("colour", "")})
+            rows.append({"method": result.method, "stage": stage, "step": h.step, "seconds": offset + h.seconds,
+                         "total": h.loss, **{k: h.terms.get(k, "") for k in ("feature", "style", "colour")},
+                         "best": "" if h.best is None else h.best})
         offset += s.seconds
     return rows
 
@@ -67,11 +66,12 @@ def write_outputs(result: "OptimizeResult", problem: "Problem", target: "Target"
     rows = _history_rows(result)
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=["method", "stage", "step", "seconds", "total", "feature", "style",
-                                             "colour"])
+                                             "colour", "best"])
     writer.writeheader()
     writer.writerows(rows)
     atomic_write_bytes(out / "loss_history.csv", buf.getvalue().encode())
-    curves = {stage: [(r["seconds"], r["total"]) for r in rows if r["stage"] == stage and r["total"]]
+    curves = {stage: [(r["seconds"], r["best"] if r["best"] != "" else r["total"]) for r in rows
+                      if r["stage"] == stage and r["total"]]
               for stage in result.stages}
     plot_curves(out / "loss_curves.png", {k: v for k, v in curves.items() if v}, xlabel="seconds",
                 ylabel="stage loss")

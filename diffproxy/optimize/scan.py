@@ -15,7 +15,7 @@ import torch
 
 from ..graph import Graph, GraphParameters
 from ..progress import SILENT, RunProgress
-from ..search import coordinate_descent, joint_blocks, spec_values
+from ..search import HistoryRecord, coordinate_descent, joint_blocks, spec_values
 from .problem import Problem
 from .summary import StageSummary
 
@@ -73,10 +73,10 @@ def coordinate_scan(problem: Problem, theta: GraphParameters, radius: int | None
     x0 = like.cpu().double().numpy()
     t0 = time.perf_counter()
     initial = float(score(x0[None])[0])
-    history = [{"step": 0, "seconds": 0.0, "total": initial}]
+    history = [HistoryRecord(0, 0.0, initial, initial)]
 
-    def log(best: float) -> None:
-        history.append({"step": len(history), "seconds": time.perf_counter() - t0, "total": best})
+    def log(best: float) -> None:   # a scan's records are its best so far
+        history.append(HistoryRecord(len(history), time.perf_counter() - t0, best, best))
         progress.update(0, best=best)
 
     x, best, done = coordinate_descent(x0, blocks, candidates, score, initial, sweeps, log)
@@ -97,7 +97,7 @@ def best_of_starts(problem: Problem, starts: list[tuple[Graph, Callable[[GraphPa
     (in the polish: each start graph's joint scan, then its one-at-a-time scan).
     """
     best: tuple[StageSummary, dict] | None = None
-    history: list[dict[str, float]] = []
+    history: list[HistoryRecord] = []
     seconds, seen = 0.0, []
     for start, search in starts:
         problem.graph.set_params_from(start)
@@ -105,7 +105,8 @@ def best_of_starts(problem: Problem, starts: list[tuple[Graph, Callable[[GraphPa
         theta.project_()
         out = search(theta)
         floor = best[0].best_loss if best else math.inf
-        history += [{**h, "step": len(history) + i, "seconds": seconds + h["seconds"], "total": min(h["total"], floor)}
+        history += [dataclasses.replace(h, step=len(history) + i, seconds=seconds + h.seconds,
+                                        loss=min(h.loss, floor), best=min(h.loss, floor))
                     for i, h in enumerate(out.history)]
         seconds += out.seconds
         if best is None or out.best_loss < best[0].best_loss:
@@ -115,7 +116,7 @@ def best_of_starts(problem: Problem, starts: list[tuple[Graph, Callable[[GraphPa
     out, params = best
     for nid, values in params.items():
         problem.graph.set_params(nid, values)
-    return dataclasses.replace(out, initial_loss=history[0]["total"], seconds=seconds, steps=len(history) - 1,
+    return dataclasses.replace(out, initial_loss=history[0].loss, seconds=seconds, steps=len(history) - 1,
                                start_losses=seen, history=history)
 
 

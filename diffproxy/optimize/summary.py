@@ -7,6 +7,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..search.history import HistoryRecord, records_from_json, records_to_json
+
 # The fields written for every stage; the extras below them only by the stages that know them.
 CORE_FIELDS = ("best_loss", "initial_loss", "steps", "seconds", "stopped", "history")
 
@@ -15,7 +17,7 @@ CORE_FIELDS = ("best_loss", "initial_loss", "steps", "seconds", "stopped", "hist
 class StageSummary:
     """A stage's losses, length and timing, and the extras of its kind (None: not this kind of stage).
 
-    `history` is one record per step or improvement: step, seconds and the loss terms (total first).
+    `history` is one `HistoryRecord` per step, generation or improvement.
     """
 
     best_loss: float = math.nan
@@ -23,7 +25,7 @@ class StageSummary:
     steps: int = 0
     seconds: float = 0.0
     stopped: str = ""                       # why it ended early: "nan", "interrupted", "off in this preset", …
-    history: list[dict[str, float]] = field(default_factory=list)
+    history: list[HistoryRecord] = field(default_factory=list)
     # Adam stages
     skipped: bool | None = None             # an optional stage that found nothing better than its start
     nan_steps: list[int] | None = None      # steps whose loss or gradient was NaN/Inf
@@ -41,7 +43,7 @@ class StageSummary:
 
     def to_json(self) -> dict[str, Any]:
         """The core fields and the extras this stage set."""
-        out = {k: getattr(self, k) for k in CORE_FIELDS}
+        out = {k: getattr(self, k) for k in CORE_FIELDS} | {"history": records_to_json(self.history)}
         return out | {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
                       if f.name not in CORE_FIELDS and getattr(self, f.name) is not None}
 
@@ -49,7 +51,8 @@ class StageSummary:
     def from_json(cls, doc: dict[str, Any]) -> StageSummary:
         """A summary read back from the run folder (keys it does not know, like the stage's name, ignored)."""
         known = {f.name for f in dataclasses.fields(cls)}
-        return cls(**{k: v for k, v in doc.items() if k in known})
+        fields = {k: v for k, v in doc.items() if k in known}
+        return cls(**fields | {"history": records_from_json(fields.get("history", []))})
 
     def without_history(self) -> dict[str, Any]:
         """`to_json` less the per-step history (`loss_history.csv` holds that)."""

@@ -1,11 +1,11 @@
 """The search toolkit below the optimiser, the mask fitter and the proxy inversion: the run folder,
 the Adam loop, CMA-ES with an exactly restorable state, the coordinate-descent loop and the
-history's one reading."""
+one history record."""
 
 from .adam import AdamResult, run_adam
 from .cmaes import SIGMA0, ResumableCMA
 from .coordinate_descent import coordinate_descent, joint_blocks, spec_values
-from .history import time_to_reach
+from .history import HistoryRecord, RecordKind, time_to_reach
 from .run_dir import RunDir
 
-__all__ = ["AdamResult", "RunDir", "ResumableCMA", "SIGMA0", "coordinate_descent", "joint_blocks", "spec_values", "run_adam", "time_to_reach"]
+__all__ = ["AdamResult", "HistoryRecord", "RecordKind", "RunDir", "ResumableCMA", "SIGMA0", "coordinate_descent", "joint_blocks", "spec_values", "run_adam", "time_to_reach"]

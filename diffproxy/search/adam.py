@@ -16,6 +16,7 @@ from safetensors import safe_open
 from safetensors.torch import load_file, save as st_save
 from ..images import atomic_write_bytes
 from ..progress import SILENT, RunProgress
+from .history import HistoryRecord, records_from_json, records_to_json
 
 LossFn = Callable[[], dict[str, torch.Tensor]]
 
@@ -33,7 +34,7 @@ class AdamResult:
     best_loss: float
     initial_loss: float
     steps_run: int
-    history: list[dict[str, float]] = field(default_factory=list)
+    history: list[HistoryRecord] = field(default_factory=list)
     seconds: float = 0.0
     stopped: str = ""             # "", "nan", "interrupted"
     skipped: list[int] = field(default_factory=list)   # steps whose loss or gradient was NaN/Inf
@@ -97,7 +98,8 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
     start, history, best_loss, initial = 0, [], math.inf, math.nan
     if checkpoint is not None and checkpoint.exists():
         meta = _load_checkpoint(checkpoint, leaves, best, opt)
-        start, history, best_loss, initial = meta["step"], meta["history"], meta["best_loss"], meta["initial_loss"]
+        start, best_loss, initial = meta["step"], meta["best_loss"], meta["initial_loss"]
+        history = records_from_json(meta["history"])
     stopped = ""
     skipped: list[int] = []
     progress.update(start)
@@ -118,8 +120,8 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
                 continue
             if step == 0 or math.isnan(initial):
                 initial = value
-            history.append({"step": step, "seconds": time.perf_counter() - t0,
-                            **{k: float(v.detach()) for k, v in losses.items()}})
+            history.append(HistoryRecord(step, time.perf_counter() - t0, value, phase=name,
+                                         terms={k: float(v.detach()) for k, v in losses.items() if k != "total"}))
             if value < best_loss:
                 best_loss = value
                 for b, t in zip(best, leaves):
@@ -140,12 +142,12 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
             with torch.no_grad():
                 project()
             if checkpoint is not None and (step + 1) % checkpoint_every == 0:
-                _save_checkpoint(checkpoint, leaves, best, opt, {"step": step + 1, "history": history,
+                _save_checkpoint(checkpoint, leaves, best, opt, {"step": step + 1, "history": records_to_json(history),
                                                                  "best_loss": best_loss, "initial_loss": initial})
     except KeyboardInterrupt:
         stopped = "interrupted"
         if checkpoint is not None:
-            _save_checkpoint(checkpoint, leaves, best, opt, {"step": step, "history": history,
+            _save_checkpoint(checkpoint, leaves, best, opt, {"step": step, "history": records_to_json(history),
                                                              "best_loss": best_loss, "initial_loss": initial})
         raise
     finally:
