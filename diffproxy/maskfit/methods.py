@@ -25,7 +25,7 @@ import torch._dynamo  # noqa: F401  (torch.optim loads it on first use, seconds 
 from scipy.optimize import minimize
 from torch import nn
 
-from ..search import ResumableCMA, coordinate_descent
+from ..search import CMAProgress, coordinate_descent, run_cmaes
 from .exact import exact_search
 from .loss import MaskLoss
 from .problem import CONVERGED, MaskProblem, OutOfTime
@@ -143,25 +143,24 @@ def proxy_search(problem: MaskProblem, *, proxy: nn.Module, perceptual: nn.Modul
 
 
 def cmaes(problem: MaskProblem, *, seed: int = 0, **_: Any) -> str:
-    """CMA-ES on the real generator until the budget is spent (`OutOfTime` ends it).
+    """CMA-ES (`search.run_cmaes`) on the real generator until the budget is spent, restarted from a
+    prior sample whenever the strategy converges.
 
-    The strategy's state (`ResumableCMA.state`: numbers only) is checkpointed after every
-    generation, so a resumed fit continues the very strategy it left, covariance included.
+    The search's progress (`CMAProgress`: numbers only) is checkpointed after every generation, so
+    a resumed fit continues the very strategy it left, covariance included.
     """
     free = ~problem.fixed
     state = problem.state or {}
-    restarts = state.get("restarts", 0)
-    es = (ResumableCMA.restore(state["cma"]) if "cma" in state
-          else ResumableCMA(problem.start[free], seed + 1))
-    while True:
-        if es.stop():
-            restarts += 1
-            es = ResumableCMA(problem.sample(1, seed + restarts)[0, free], seed + 1 + restarts)
-        xs = es.ask()
+    search = CMAProgress.from_json(state) if "cma" in state else CMAProgress.start(problem.start[free], seed)
+
+    def evaluate(xs: np.ndarray) -> np.ndarray:
         thetas = np.tile(problem.start, (len(xs), 1))
         thetas[:, free] = xs
-        es.tell(xs, problem.evaluate(thetas, "cmaes").tolist())
-        problem.checkpoint({"cma": es.state(), "restarts": restarts})
+        return problem.evaluate(thetas, "cmaes")
+
+    run_cmaes(evaluate, search, problem.now, problem.budget, lambda p, now: problem.checkpoint(p.to_json(), now),
+              restart=lambda restarts: problem.sample(1, seed + restarts)[0, free])
+    return "budget"
 
 
 def _discrete_sweep(problem: MaskProblem, x: np.ndarray, fx: float) -> tuple[np.ndarray, float]:

@@ -42,8 +42,7 @@ import torch
 from ..graph import Graph
 from ..graph.model import GeneratorMode
 from ..graph.placement import placement_candidates
-from ..search import HistoryRecord, ResumableCMA
-from ..search.history import records_from_json, records_to_json
+from ..search import CMAProgress, run_cmaes
 from .adam_stage import AdamStage
 from .init_search import init_search
 from .method import Method, Plan, PlannedStage, RunContext
@@ -250,10 +249,11 @@ CMA_SAVE_SECONDS = 5.0   # the least time between two checkpoints of the CMA-ES 
 
 @method("cmaes", needs_proxies=False, description="gradient-free CMA-ES over every parameter on the real generators")
 def cmaes(ctx: RunContext) -> Plan:
-    """CMA-ES over every parameter with the real generators for the run's time budget in all.
+    """CMA-ES (`search.run_cmaes`) over every parameter with the real generators for the run's time
+    budget in all.
 
-    The strategy, the best point, the history and the seconds spent are saved in the run's state
-    every few seconds and on Ctrl-C, so `--resume` continues the same strategy with the budget left.
+    The search's progress (`CMAProgress`) and the seconds spent are saved in the run's state every
+    few seconds and on Ctrl-C, so `--resume` continues the same strategy with the budget left.
     """
     problem, run, progress = ctx.problem, ctx.run, ctx.progress
     budget = float(ctx.time_budget or problem.preset.cmaes_seconds)
@@ -265,41 +265,36 @@ def cmaes(ctx: RunContext) -> Plan:
         pg = theta.theta_g.shape[-1]
         saved = run.state.get("cmaes_progress")
         if saved is not None:
-            es, best_x, best_f = ResumableCMA.restore(saved["cma"]), np.array(saved["best_x"]), saved["best_f"]
-            history, spent = records_from_json(saved["history"]), saved["seconds"]
+            search, spent = CMAProgress.from_json(saved), saved["seconds"]
         else:
             x0 = torch.cat([theta.theta_g, theta.theta_f]).detach().cpu().double().numpy()
-            es, best_x, best_f, history, spent = ResumableCMA(x0, ctx.seed + 1), x0, math.inf, [], 0.0
+            search, spent = CMAProgress.start(x0, ctx.seed), 0.0
         t0 = time.perf_counter() - spent
         progress.update(spent)                  # a resumed stage's bar starts where it was left
+        shown, saved_at = [spent], [time.perf_counter()]
 
-        def save() -> None:
-            run.set(cmaes_progress={"cma": es.state(), "best_x": np.asarray(best_x).tolist(), "best_f": best_f,
-                                    "history": records_to_json(history), "seconds": time.perf_counter() - t0})
+        def clock() -> float:
+            return time.perf_counter() - t0
 
-        saved_at, shown = time.perf_counter(), spent
-        try:
-            while time.perf_counter() - t0 < budget and not es.stop():
-                xs = es.ask()
-                xt = torch.tensor(xs, dtype=theta.theta_g.dtype, device=theta.theta_g.device)
-                fs = problem.objective(theta.replace(theta_g=xt[:, :pg], theta_f=xt[:, pg:]))
-                es.tell(xs, fs.tolist())
-                if fs.min() < best_f:
-                    best_f, best_x = float(fs.min()), xs[int(fs.argmin())]
-                seconds = time.perf_counter() - t0
-                progress.update(seconds - shown, best=best_f)
-                shown = seconds
-                history.append(HistoryRecord(len(history), seconds, best_f, best_f, "cmaes"))
-                if time.perf_counter() - saved_at >= CMA_SAVE_SECONDS:
-                    save()
-                    saved_at = time.perf_counter()
-        except KeyboardInterrupt:
-            save()
-            raise
-        xb = torch.tensor(best_x, dtype=theta.theta_g.dtype)
+        def evaluate(xs: np.ndarray) -> torch.Tensor:
+            xt = torch.tensor(xs, dtype=theta.theta_g.dtype, device=theta.theta_g.device)
+            return problem.objective(theta.replace(theta_g=xt[:, :pg], theta_f=xt[:, pg:]))
+
+        def report(p: CMAProgress) -> None:
+            progress.update(p.history[-1].seconds - shown[0], best=p.best_f)
+            shown[0] = p.history[-1].seconds
+
+        def save(p: CMAProgress, now: bool) -> None:
+            if now or time.perf_counter() - saved_at[0] >= CMA_SAVE_SECONDS:
+                run.set(cmaes_progress={**p.to_json(), "seconds": clock()})
+                saved_at[0] = time.perf_counter()
+
+        search = run_cmaes(evaluate, search, clock, budget, save, after_generation=report)
+        xb = torch.tensor(search.best_x, dtype=theta.theta_g.dtype)
         theta.replace(theta_g=xb[:pg], theta_f=xb[pg:]).write_to(problem.graph)
-        return StageSummary(best_loss=best_f, initial_loss=history[0].loss if history else math.nan,
-                            steps=len(history), seconds=time.perf_counter() - t0, evaluations=es.evaluations,
+        history = search.history
+        return StageSummary(best_loss=search.best_f, initial_loss=history[0].loss if history else math.nan,
+                            steps=len(history), seconds=clock(), evaluations=search.strategy.evaluations,
                             history=history)
 
     return [PlannedStage("cmaes", budget, stage)]

@@ -3,9 +3,9 @@ the Adam loop, CMA-ES with an exactly restorable state, the coordinate-descent l
 one history record."""
 
 from .adam import AdamResult, run_adam
-from .cmaes import SIGMA0, ResumableCMA
+from .cmaes import SIGMA0, CMAProgress, ResumableCMA, run_cmaes
 from .coordinate_descent import coordinate_descent, joint_blocks, spec_values
 from .history import HistoryRecord, RecordKind, time_to_reach
 from .run_dir import RunDir
 
-__all__ = ["AdamResult", "HistoryRecord", "RecordKind", "RunDir", "ResumableCMA", "SIGMA0", "coordinate_descent", "joint_blocks", "spec_values", "run_adam", "time_to_reach"]
+__all__ = ["AdamResult", "HistoryRecord", "RecordKind", "CMAProgress", "RunDir", "ResumableCMA", "SIGMA0", "coordinate_descent", "joint_blocks", "spec_values", "run_adam", "run_cmaes", "time_to_reach"]
