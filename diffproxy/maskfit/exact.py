@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..search import coordinate_descent
+from ..search import coordinate_descent, score_samples
 from ..generators.pptbf import STEPWISE
 from .loss import MaskLoss
 from .problem import CONVERGED, MaskProblem, OutOfTime
@@ -84,18 +84,17 @@ def screen_prior(problem: MaskProblem, cheap: CheapScore, seed: int, o: ExactOpt
     result within the first batch and the history shows how quickly the screen gets there.
     """
     candidates = np.concatenate([problem.start[None], problem.sample(o.samples, seed)])
-    scores = np.full(len(candidates), np.inf)
-    lead = np.inf
-    for i in range(0, len(candidates), o.batch):
-        if i and problem.now() >= o.screen_share * problem.budget:
-            break
-        batch = cheap(candidates[i:i + o.batch])
-        scores[i:i + len(batch)] = batch
+    lead = [np.inf]
+
+    def confirm_leader(first: int, batch: np.ndarray) -> None:
         j = int(np.argmin(batch))
-        if batch[j] < lead:
-            lead = float(batch[j])
-            problem.evaluate(candidates[i + j], "screen")
-    top = candidates[np.argsort(scores)[:o.starts]]
+        if batch[j] < lead[0]:
+            lead[0] = float(batch[j])
+            problem.evaluate(candidates[first + j], "screen")
+
+    screened = score_samples(candidates, cheap, o.batch, lambda: problem.now() >= o.screen_share * problem.budget,
+                             confirm_leader)
+    top = candidates[screened.top(o.starts)]
     problem.evaluate(top, "screen")
     return top
 

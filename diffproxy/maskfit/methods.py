@@ -25,7 +25,7 @@ import torch._dynamo  # noqa: F401  (torch.optim loads it on first use, seconds 
 from scipy.optimize import minimize
 from torch import nn
 
-from ..search import CMAProgress, coordinate_descent, run_cmaes
+from ..search import CMAProgress, coordinate_descent, run_cmaes, score_samples
 from .exact import exact_search
 from .loss import MaskLoss
 from .problem import CONVERGED, MaskProblem, OutOfTime
@@ -65,15 +65,14 @@ def _init_search(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, seed: i
                  device: torch.device | str) -> np.ndarray:
     """The `restarts` best of the start θ and `samples` prior draws by proxy loss, also scored for real."""
     candidates = np.concatenate([problem.start[None], problem.sample(o.samples, seed)])
-    scores: list[float] = []
+
+    def score(chunk: np.ndarray) -> np.ndarray:
+        return loss(proxy(torch.tensor(chunk, dtype=torch.float32, device=device))).double().cpu().numpy()
+
     with torch.no_grad():
-        for i in range(0, len(candidates), o.batch):
-            if scores and problem.now() >= o.search_share * problem.budget:
-                break
-            s = loss(proxy(torch.tensor(candidates[i:i + o.batch], dtype=torch.float32, device=device)))
-            scores += s.double().cpu().tolist()
-            problem.log_proxy("init", float(s.min()))
-    top = candidates[np.argsort(scores)[:o.restarts]]
+        searched = score_samples(candidates, score, o.batch, lambda: problem.now() >= o.search_share * problem.budget,
+                                 lambda _, losses: problem.log_proxy("init", float(losses.min())))
+    top = candidates[searched.top(o.restarts)]
     try:
         problem.evaluate(top, "init")
     except OutOfTime:

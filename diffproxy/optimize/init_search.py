@@ -1,5 +1,6 @@
-"""Stage II initialisation: the best of K random generator parameter sets, scored through the
-proxies, under each candidate placement of the patterns (a quarter turn, a repeat)."""
+"""Stage II initialisation: the best of K random generator parameter sets (`search.score_samples`),
+scored through the proxies or the real generators, under each candidate placement of the patterns
+(a quarter turn, a repeat)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import torch
 
 from ..graph import GraphParameters, Placement
 from ..progress import SILENT, RunProgress
+from ..search import SampleScores, score_samples
 from .problem import Problem
 
 
@@ -43,22 +45,23 @@ def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: i
     start = original[nodes[0]] if nodes else Placement()
     tried = list(dict.fromkeys([start, *placements]))
     candidates = torch.cat([theta.theta_g.detach()[None], theta.sample_g(samples, seed=seed)])
-    scores: dict[Placement, list[float]] = {}
+    scored: dict[Placement, SampleScores] = {}
     loss, _ = problem.loss_at(res)
+
+    def score(chunk: torch.Tensor) -> list[float]:
+        trial = theta.replace(theta_g=chunk, theta_f=theta.theta_f.detach().expand(len(chunk), -1))
+        return loss.gray_feature(problem.render_scored_at(trial, res, supersample)).tolist()
+
     try:
         with torch.no_grad():
             for placement in tried:
                 for nid in nodes:
                     problem.graph.set_placement(nid, original[nid] if placement == start else placement)
-                scores[placement] = []
-                for i in range(0, len(candidates), batch):
-                    chunk = candidates[i:i + batch]
-                    trial = theta.replace(theta_g=chunk, theta_f=theta.theta_f.detach().expand(len(chunk), -1))
-                    scores[placement] += loss.gray_feature(problem.render_scored_at(trial, res, supersample)).tolist()
-                    progress.update(len(chunk))
+                scored[placement] = score_samples(candidates, score, batch,
+                                                  after_batch=lambda _, losses: progress.update(len(losses)))
     finally:
         for nid in nodes:
             problem.graph.set_placement(nid, original[nid])
-    placement, row = min(((p, min(range(len(s)), key=s.__getitem__)) for p, s in scores.items()),
-                         key=lambda pr: scores[pr[0]][pr[1]])
-    return InitResult(candidates[row].clone(), placement, scores)
+    placement = min(scored, key=lambda p: scored[p].losses[scored[p].best])   # the first of equals
+    return InitResult(candidates[scored[placement].best].clone(), placement,
+                      {p: s.losses.tolist() for p, s in scored.items()})

@@ -25,7 +25,7 @@ import torch
 from torch import Tensor, nn
 
 from .. import generators
-from ..search import coordinate_descent, run_adam
+from ..search import coordinate_descent, run_adam, score_samples
 from .evaluate import HELD_OUT_SEED, held_out_set
 
 RESTART_SEED = 2 ** 41 + 3  # also disjoint from training seeds, and from the held-out targets
@@ -76,11 +76,12 @@ def starting_points(proxy: nn.Module, target: Tensor, perceptual: nn.Module | No
     draws = torch.from_numpy(proxy.space.normalize(proxy.space.sample(max(restarts, search), seed=seed))).float()
     if search <= restarts:
         return draws[:restarts].to(device)
+    def score(chunk: Tensor) -> Tensor:
+        return matching_loss(proxy(chunk.to(device)), target, perceptual, target_features=target_features).cpu()
+
     with torch.no_grad():
-        scores = torch.cat([matching_loss(proxy(draws[i:i + batch].to(device)), target, perceptual,
-                                          target_features=target_features).cpu()
-                            for i in range(0, len(draws), batch)])
-    return draws[scores.argsort()[:restarts]].to(device)
+        searched = score_samples(draws, score, batch)
+    return draws[torch.from_numpy(searched.top(restarts))].to(device)
 
 
 def invert(proxy: nn.Module, target: Tensor, perceptual: nn.Module | None, restarts: int = 8, steps: int = 150,
