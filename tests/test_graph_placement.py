@@ -111,3 +111,46 @@ def test_init_search_finds_a_turned_and_repeated_pattern():
         if res is None:     # scored at 32² (drawn at 64², area-averaged), both images are rounded
             assert found.best_loss < 1e-6 < min(found.scores[Placement()])
         assert graph.placement("bricks") == Placement()          # the caller applies the winner
+
+
+class HalfSizeLooksBest:
+    """A coarse loss misled towards the pattern at half size (as the 32² one was on red_brick)."""
+
+    def __init__(self, loss, graph):
+        self.loss, self.graph = loss, graph
+
+    def gray_feature(self, render: torch.Tensor) -> torch.Tensor:
+        return self.loss.gray_feature(render) - (10.0 if self.graph.placement("bricks").repeat == 2 else 0.0)
+
+
+def test_a_placement_the_coarse_search_prefers_is_not_kept_when_full_resolution_says_otherwise(backbone):
+    from diffproxy.optimize.init_search import init_search
+    from diffproxy.optimize.presets import get_preset
+    from diffproxy.optimize.problem import Problem
+
+    preset = get_preset("quick")
+    graph = load_graph(GRAPH)
+    graph.set_params("bricks", {"bricks_x": 3, "bricks_y": 6})
+    target = Problem(graph, torch.zeros(1, 3, 64, 64), preset, backbone).render()
+    problem = Problem(graph, target, preset, backbone)
+    full_loss_at = problem.loss_at
+
+    def loss_at(res):
+        loss, r = full_loss_at(res)
+        return (HalfSizeLooksBest(loss, graph) if r < preset.res else loss), r
+
+    problem.loss_at = loss_at
+    theta = problem.evaluator.parameters()
+
+    def search(confirm: int):
+        return init_search(problem, theta, samples=2, batch=3, placements=placement_candidates((1, 2)), res=32,
+                           supersample=True, confirm=confirm)
+
+    misled = search(confirm=0)
+    assert misled.placement.repeat == 2 and not misled.confirmed
+    found = search(confirm=2)
+    assert found.placement == Placement()
+    assert set(found.confirmed) == set(found.scores) and all(len(c) == 2 for c in found.confirmed.values())
+    assert found.confirmed[Placement()][0] == pytest.approx(found.best_loss, abs=1e-6) and found.best_loss < 1e-6
+    torch.testing.assert_close(found.theta_g, theta.theta_g.detach())      # the graph's own θ_g, the truth
+    assert graph.placement("bricks") == Placement()

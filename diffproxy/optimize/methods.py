@@ -65,10 +65,12 @@ def method(name: str, *, needs_proxies: bool, description: str) -> Callable[[Cal
     return define
 
 
-def _search(ctx: RunContext, mode: GeneratorMode, res: int | None = None, supersample: bool = False) -> StageSummary:
+def _search(ctx: RunContext, mode: GeneratorMode, res: int | None = None, supersample: bool = False,
+            confirm: int = 0) -> StageSummary:
     """Stage II's init search, its samples scored through the proxies or the real generators (at
     `res`, None: the preset's; `supersample`: `Problem.render_scored_at`) under every placement of
-    the preset; the best θ_g and placement are written to the graph."""
+    the preset, each placement's best `confirm` re-scored at the preset's resolution; the best θ_g
+    and placement are written to the graph."""
     problem = ctx.problem
     p = problem.preset
     problem.set_generator_mode(mode)
@@ -78,13 +80,14 @@ def _search(ctx: RunContext, mode: GeneratorMode, res: int | None = None, supers
         return StageSummary(stopped="no generator parameters")
     t0 = time.perf_counter()
     found = init_search(problem, theta, p.init_samples, p.init_batch, ctx.seed, ctx.progress,
-                        placement_candidates(p.placement_repeats), res, supersample)
+                        placement_candidates(p.placement_repeats), res, supersample, confirm)
     theta.replace(theta_g=found.theta_g).write_to(problem.graph)
     for nid in problem.graph.generator_nodes():
         problem.graph.set_placement(nid, found.placement)
     first = next(iter(found.scores.values()))
     return StageSummary(best_loss=found.best_loss, initial_loss=first[0], samples=len(first) - 1,
                         placement=found.placement.to_json(), placements=len(found.scores),
+                        confirmed=sum(map(len, found.confirmed.values())) or None,
                         seconds=time.perf_counter() - t0)
 
 
@@ -93,18 +96,23 @@ def _init_search(ctx: RunContext, mode: GeneratorMode) -> PlannedStage:
     return PlannedStage("init_search", _search_units(p), lambda: _search(ctx, mode))
 
 
-def _search_units(p: OptimizePreset) -> int:
-    return (p.init_samples + 1) * max(1, len(placement_candidates(p.placement_repeats)))
+def _search_units(p: OptimizePreset, confirm: int = 0) -> int:
+    """The init search's renders: every sample under every placement, and the confirmed ones again."""
+    return (p.init_samples + 1 + confirm) * max(1, len(placement_candidates(p.placement_repeats)))
 
 
 def _hybrid_init_search(ctx: RunContext) -> PlannedStage:
     """The hybrid's init search: the real generators (exact, and cheaper than the proxies: per
     sample a sixth of a 64² proxy render's time here), drawn at the preset's resolution and scored
-    at `hybrid_search_res`. Measured risk: on red_brick's first recovery target this chose the
-    pattern repeated twice where the proxies' search at 64² kept it once (docs/RESULTS.md)."""
+    at `hybrid_search_res`, each placement's best `hybrid_confirm` re-scored at the preset's
+    resolution. Why the re-scoring: scored at 32² alone, on red_brick's first recovery target this
+    chose the pattern repeated twice where the proxies' search at 64² kept it once, and no later
+    stage changes a placement (docs/RESULTS.md)."""
     p = ctx.problem.preset
-    return PlannedStage("init_search", _search_units(p),
-                        lambda: _search(ctx, "real", p.hybrid_search_res, supersample=True))
+    coarse = p.hybrid_search_res is not None and p.hybrid_search_res < p.res
+    confirm = min(p.hybrid_confirm, p.init_samples + 1) if coarse else 0
+    return PlannedStage("init_search", _search_units(p, confirm),
+                        lambda: _search(ctx, "real", p.hybrid_search_res, supersample=True, confirm=confirm))
 
 
 def _polish(ctx: RunContext) -> PlannedStage:

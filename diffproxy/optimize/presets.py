@@ -50,6 +50,8 @@ class OptimizePreset:
     # this resolution (they are exact, and cheaper than the proxies: a 32² real render and its loss
     # cost a sixth of a 64² proxy one here) …
     hybrid_search_res: int | None = 32
+    hybrid_confirm: int = 4           # … and re-scores each placement's best this-many samples at the
+                                      # preset's resolution, the lowest there winning (0: off);
     hybrid_scan_res: int | None = 32  # … its polish's wide scans score at this resolution, whole-range
     hybrid_joint: tuple[int, ...] = (1024, 1)  # counts jointly up to each limit (one scan per limit),
     hybrid_floats: int = 11           # a grid on an exact node's continuous parameters,
