@@ -126,6 +126,30 @@ def test_integer_polish_corrects_counts_a_little_off(backbone):
     assert off.best_loss == off.initial_loss and off.sweeps == 1   # at the optimum: one sweep, no move
 
 
+def test_a_scan_renders_each_point_once_and_scans_sharing_a_memo_render_none_twice(backbone, monkeypatch):
+    from diffproxy.optimize.scan import coordinate_scan
+
+    truth = load_graph("red_brick")
+    truth.set_params("bricks", {"bricks_x": 6, "bricks_y": 16})
+    target = Problem(truth, torch.zeros(1, 3, 32, 32), TINY, backbone).render()
+    start = load_graph("red_brick")
+    start.set_params("bricks", {"bricks_x": 5, "bricks_y": 17})
+    problem = Problem(start, target, TINY, backbone)
+    rendered = []
+    objective = problem.objective
+    monkeypatch.setattr(problem, "objective", lambda theta, *a: rendered.append(theta.theta_g.clone()) or
+                        objective(theta, *a))
+    memo = {}
+    first = coordinate_scan(problem, problem.evaluator.parameters(), radius=1, floats=0, sweeps=3, memo=memo)
+    rows = torch.cat(rendered)
+    assert len(rows) == len(memo) == len(torch.unique(rows, dim=0))        # no point rendered twice …
+    assert first.sweeps == 2 and len(rows) < 1 + first.sweeps * 2 * 3      # … though the sweeps score more
+    assert (start.params("bricks")["bricks_x"], start.params("bricks")["bricks_y"]) == (6, 16)
+    start.set_params("bricks", {"bricks_x": 5, "bricks_y": 17})
+    again = coordinate_scan(problem, problem.evaluator.parameters(), radius=1, floats=0, sweeps=3, memo=memo)
+    assert len(torch.cat(rendered)) == len(rows) and again.best_loss == first.best_loss   # all from the memo
+
+
 def test_the_polish_can_score_at_a_coarser_resolution(backbone):
 
     truth = load_graph("red_brick")

@@ -47,7 +47,7 @@ from .adam_stage import AdamStage
 from .init_search import init_search
 from .method import Method, Plan, PlannedStage, RunContext
 from .presets import OptimizePreset
-from .scan import best_of_starts, coordinate_scan, keep_lowest, scan_renders
+from .scan import Memo, best_of_starts, coordinate_scan, keep_lowest, scan_renders
 from .summary import StageSummary
 
 METHODS: dict[str, Method] = {}
@@ -125,9 +125,10 @@ def _polish(ctx: RunContext) -> PlannedStage:
     def polish() -> StageSummary:
         if not on:
             return StageSummary(stopped="off in this preset")
+        memo: Memo = {}
         return best_of_starts(problem, [(start, functools.partial(
             coordinate_scan, problem, radius=p.polish_radius, floats=p.polish_floats, sweeps=p.polish_sweeps,
-            joint_limit=joint, progress=ctx.progress, res=p.polish_res))
+            joint_limit=joint, progress=ctx.progress, res=p.polish_res, memo=memo))
             for start in _polish_starts(ctx) for joint in p.polish_joint])
 
     units = (1 + p.polish_restart) * sum(scan_renders(problem, p.polish_radius, p.polish_floats, p.polish_sweeps,
@@ -170,11 +171,11 @@ def _hybrid_polish(ctx: RunContext) -> PlannedStage:
     def polish() -> StageSummary:
         if not on:
             return StageSummary(stopped="off in this preset")
-        starts = _polish_starts(ctx)
+        starts, memo = _polish_starts(ctx), {}
         wide = best_of_starts(problem, [(start, functools.partial(
             coordinate_scan, problem, radius=None, floats=p.polish_floats, sweeps=p.hybrid_scan_sweeps,
-            joint_limit=joint, progress=ctx.progress, res=p.hybrid_scan_res, node_floats=floats, supersample=True))
-            for start in starts for joint in p.hybrid_joint])
+            joint_limit=joint, progress=ctx.progress, res=p.hybrid_scan_res, node_floats=floats, supersample=True,
+            memo=memo)) for start in starts for joint in p.hybrid_joint])
         keep_lowest(problem, [problem.graph.copy(), *starts])
         theta = problem.evaluator.parameters()
         theta.project_()

@@ -50,25 +50,40 @@ def scan_renders(problem: Problem, radius: int | None, floats: int, sweeps: int,
     return 1 + sweeps * sum(math.prod(len(candidates(j, float(x0[j]))) for j in b) for b in blocks)
 
 
+Memo = dict[bytes, float]   # θ_f and θ_g (their bytes as rendered) → their loss, at one scoring resolution
+
+
 def coordinate_scan(problem: Problem, theta: GraphParameters, radius: int | None, floats: int, sweeps: int,
                     joint_limit: int = 1, progress: RunProgress = SILENT, res: int | None = None,
-                    node_floats: Mapping[str, int] | None = None, supersample: bool = False) -> StageSummary:
+                    node_floats: Mapping[str, int] | None = None, supersample: bool = False,
+                    memo: Memo | None = None) -> StageSummary:
     """Coordinate descent over θ_g with the real generators and the Stage II objective (at `res`,
     `supersample`d or not: `Problem.render_scored_at`), from θ's values: counts within `radius`
     (None: whole artist range; a node's counts jointly up to `joint_limit` combinations), `floats`
     values per continuous parameter (`node_floats[node]` on the nodes it names). Writes the best θ_g
-    to the graph."""
+    to the graph.
+
+    A θ already in `memo` (scored at the same `res` and `supersample`: the scans of one polish) is
+    not rendered again. Why: every block's candidates include the current
+    point, a sweep after the last move repeats the blocks the previous sweep scored at the same
+    point, and scans from one start share their first candidates."""
     problem.set_generator_mode("real")
     like = theta.theta_g.detach()
     blocks, candidates = scan_blocks(theta, radius, floats, joint_limit, node_floats)
+    memo = {} if memo is None else memo
+    filters = theta.theta_f.detach().cpu().numpy().tobytes()
 
     def score(trial: np.ndarray) -> np.ndarray:
-        t = torch.tensor(trial, dtype=like.dtype, device=like.device)
+        rows = torch.tensor(trial, dtype=like.dtype)           # the values rendered, and their keys
+        keys = [filters + row.tobytes() for row in rows.numpy()]
+        fresh = {k: i for i, k in enumerate(keys) if k not in memo}
+        t = rows[list(fresh.values())].to(like.device)
         b = problem.preset.init_batch
-        losses = np.concatenate([problem.objective(theta.replace(theta_g=t[i:i + b]), res, supersample)
-                                 for i in range(0, len(t), b)])
+        for i in range(0, len(t), b):
+            losses = problem.objective(theta.replace(theta_g=t[i:i + b]), res, supersample)
+            memo.update(zip(list(fresh)[i:i + b], losses.tolist()))
         progress.update(len(trial))
-        return losses
+        return np.array([memo[k] for k in keys])
 
     x0 = like.cpu().double().numpy()
     t0 = time.perf_counter()
