@@ -41,10 +41,12 @@ def target_png(tmp_path_factory):
 
 def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, backbone):
     out = tmp_path / "run"
-    r = run("red_brick", target_png, preset=TINY, method="ours", out_dir=out, backbone=backbone,
+    preset = dataclasses.replace(TINY, hybrid_search_res=16)   # below res: each placement's best re-scored at 32²
+    r = run("red_brick", target_png, preset=preset, method="ours", out_dir=out, backbone=backbone,
             proxy_loader=standin_loader(32), progress=False)
     assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "stage3"]
     assert r.stages["init_search"].samples == TINY.init_samples
+    assert r.stages["init_search"].confirmed == TINY.init_confirm * r.stages["init_search"].placements
     stage2 = r.stages["stage2"]      # the best loss is the lowest step's, the first the start's
     assert len(stage2.history) == TINY.stage2_steps + 1 and stage2.initial_loss == stage2.history[0]["total"]
     assert stage2.best_loss == min(h["total"] for h in stage2.history)

@@ -96,9 +96,12 @@ def test_exact_ablation_needs_no_proxy(wood_target, backbone):
 
 def test_paper_pipeline_keeps_generators_fixed_in_stage_iii(tmp_path, wood_target, backbone):
     out = tmp_path / "run"
-    r = run(WOOD, wood_target, preset=TINY, method="ours_paper", out_dir=out, backbone=backbone,
+    coarse = dataclasses.replace(TINY, init_search_res=16, init_confirm=2)   # the init search scored at 16²
+    r = run(WOOD, wood_target, preset=coarse, method="ours_paper", out_dir=out, backbone=backbone,
             proxy_loader=standin_loader(32), progress=False)
     assert list(r.stages) == ["stage1", "init_search", "stage2", "stage3"]
+    search = r.stages["init_search"]    # each placement's best two re-scored at 32², the lowest there won
+    assert search.placements == 4 and search.confirmed == 2 * 4
     assert planks(r.final_params) == load_graph(out / "stages" / "stage2.json").params("planks")
 
 

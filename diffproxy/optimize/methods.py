@@ -91,9 +91,13 @@ def _search(ctx: RunContext, mode: GeneratorMode, res: int | None = None, supers
                         seconds=time.perf_counter() - t0)
 
 
-def _init_search(ctx: RunContext, mode: GeneratorMode) -> PlannedStage:
+def _init_search(ctx: RunContext, mode: GeneratorMode, res: int | None) -> PlannedStage:
+    """The init search through `mode`, drawn at the preset's resolution and scored at `res` (None:
+    the preset's), each placement's best `init_confirm` samples re-scored at the preset's."""
     p = ctx.problem.preset
-    return PlannedStage("init_search", _search_units(p), lambda: _search(ctx, mode))
+    confirm = min(p.init_confirm, p.init_samples + 1) if res is not None and res < p.res else 0
+    return PlannedStage("init_search", _search_units(p, confirm),
+                        lambda: _search(ctx, mode, res, supersample=True, confirm=confirm))
 
 
 def _search_units(p: OptimizePreset, confirm: int = 0) -> int:
@@ -101,18 +105,18 @@ def _search_units(p: OptimizePreset, confirm: int = 0) -> int:
     return (p.init_samples + 1 + confirm) * max(1, len(placement_candidates(p.placement_repeats)))
 
 
+def _proxy_init_search(ctx: RunContext) -> PlannedStage:
+    """The paper's init search, through the proxies, scored at `init_search_res`."""
+    return _init_search(ctx, "proxy", ctx.problem.preset.init_search_res)
+
+
 def _hybrid_init_search(ctx: RunContext) -> PlannedStage:
     """The hybrid's init search: the real generators (exact, and cheaper than the proxies: per
-    sample a sixth of a 64² proxy render's time here), drawn at the preset's resolution and scored
-    at `hybrid_search_res`, each placement's best `hybrid_confirm` re-scored at the preset's
-    resolution. Why the re-scoring: scored at 32² alone, on red_brick's first recovery target this
-    chose the pattern repeated twice where the proxies' search at 64² kept it once, and no later
-    stage changes a placement (docs/RESULTS.md)."""
-    p = ctx.problem.preset
-    coarse = p.hybrid_search_res is not None and p.hybrid_search_res < p.res
-    confirm = min(p.hybrid_confirm, p.init_samples + 1) if coarse else 0
-    return PlannedStage("init_search", _search_units(p, confirm),
-                        lambda: _search(ctx, "real", p.hybrid_search_res, supersample=True, confirm=confirm))
+    sample a sixth of a 64² proxy render's time here), scored at `hybrid_search_res`. Why the
+    re-scoring at the preset's resolution: scored at 32² alone, on red_brick's first recovery target
+    this chose the pattern repeated twice where the proxies' search at 64² kept it once, and no
+    later stage changes a placement (docs/RESULTS.md)."""
+    return _init_search(ctx, "real", ctx.problem.preset.hybrid_search_res)
 
 
 def _polish(ctx: RunContext) -> PlannedStage:
@@ -231,13 +235,13 @@ def ours(ctx: RunContext) -> Plan:
 
 @method("ours_paper", needs_proxies=True, description="the paper's three stages through the proxies")
 def ours_paper(ctx: RunContext) -> Plan:
-    return [_stage1(ctx), _init_search(ctx, "proxy"), _stage2(ctx), _stage3_real(ctx)]
+    return [_stage1(ctx), _proxy_init_search(ctx), _stage2(ctx), _stage3_real(ctx)]
 
 
 @method("ours_polish", needs_proxies=True,
         description="the paper's three stages plus the real-generator polish between II and III")
 def ours_polish(ctx: RunContext) -> Plan:
-    return [_stage1(ctx), _init_search(ctx, "proxy"), _stage2(ctx), _polish(ctx), _stage3_real(ctx)]
+    return [_stage1(ctx), _proxy_init_search(ctx), _stage2(ctx), _polish(ctx), _stage3_real(ctx)]
 
 
 @method("exact", needs_proxies=False, description="the hybrid without proxies (search and scans with the real "

@@ -45,13 +45,15 @@ class OptimizePreset:
     polish_restart: bool = True       # every scan also from Stage I's state; the lowest result is kept;
     polish_res: int | None = None     # the polish scores at this resolution (None: the preset's)
     placement_repeats: tuple[int, ...] = (1, 2)  # the init search tries every generator pattern turned
-                                      # by 0° and 90° at each of these repeats (() = as the graph has it)
+                                      # by 0° and 90° at each of these repeats (() = as the graph has it),
+    init_search_res: int | None = None  # scores its samples at this resolution (drawn at the preset's;
+                                      # None: the preset's) through the proxies, and where that is coarser
+    init_confirm: int = 4             # re-scores each placement's best this-many there (0: off; also the
+                                      # hybrid's), the lowest winning: no later stage changes a placement
     # The hybrid (`ours`, `exact`; methods.py): its init search scores with the real generators at
     # this resolution (they are exact, and cheaper than the proxies: a 32² real render and its loss
     # cost a sixth of a 64² proxy one here) …
     hybrid_search_res: int | None = 32
-    hybrid_confirm: int = 4           # … and re-scores each placement's best this-many samples at the
-                                      # preset's resolution, the lowest there winning (0: off);
     hybrid_scan_res: int | None = 32  # … its polish's wide scans score at this resolution, whole-range
     hybrid_joint: tuple[int, ...] = (1024, 1)  # counts jointly up to each limit (one scan per limit),
     hybrid_floats: int = 11           # a grid on an exact node's continuous parameters,
@@ -80,12 +82,12 @@ PRESETS = {
                             stage3_steps=300, init_samples=500, init_batch=25, polish_res=128,
                             hybrid_search_res=128, hybrid_scan_res=128),
     # Fast: 128² and one fewer scale, 4–6× fewer steps and a 5× smaller init search, the polishes
-    # and the hybrid's init search scored at 64². Trades the finest detail and some robustness against local minima for minutes
+    # and both init searches scored at 64². Trades the finest detail and some robustness against local minima for minutes
     # on 2 CPU cores.
     "fast": OptimizePreset("fast", res=128, scales=(128, 64), stage1_steps=40, stage2_steps=150,
                            stage3_steps=40, init_samples=100, init_batch=25, halve_every=50,
                            checkpoint_every=10, cmaes_seconds=60.0, grid_sweeps=2, grid_values=11, polish_res=64,
-                           hybrid_search_res=64, hybrid_scan_res=64),
+                           init_search_res=64, hybrid_search_res=64, hybrid_scan_res=64),
     # Quick: the CPU proxies' own resolution (64²) at one scale, for benchmarks over many targets;
     # about 5× cheaper per step than fast, at the price of everything finer than 64² pixels. Stage III
     # runs until its style loss has levelled off (about 130 steps at lr 0.002 on the recovery targets).
