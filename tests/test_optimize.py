@@ -46,7 +46,8 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
             proxy_loader=standin_loader(32), progress=False)
     assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "stage3"]
     assert r.stages["init_search"].samples == TINY.init_samples
-    assert r.stages["init_search"].confirmed == TINY.init_confirm * r.stages["init_search"].placements
+    search = r.stages["init_search"]     # the start re-scored with them: never worse at 32² either
+    assert search.confirmed >= TINY.init_confirm * search.placements and search.best_loss <= search.initial_loss
     stage2 = r.stages["stage2"]      # the best loss is the lowest step's, the first the start's
     assert len(stage2.history) == TINY.stage2_steps + 1 and stage2.initial_loss == stage2.history[0]["total"]
     assert stage2.best_loss == min(h["total"] for h in stage2.history)

@@ -24,6 +24,12 @@ class InitResult:
     confirmed: dict[Placement, dict[int, float]] = field(default_factory=dict)
 
     @property
+    def initial_loss(self) -> float:
+        """The start's loss (the graph's own θ_g and placement), on the scale of `best_loss`."""
+        start = next(iter(self.scores))
+        return self.confirmed[start][0] if self.confirmed else self.scores[start][0]
+
+    @property
     def best_loss(self) -> float:
         """The winner's loss: at the preset's resolution where the search confirmed, else as scored."""
         if self.confirmed:
@@ -41,7 +47,7 @@ def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: i
     `supersample`: rendered at the preset's; see `Problem.render_scored_at`).
 
     With `confirm` and a `res` below the preset's, each placement's best `confirm` samples are
-    scored again at the preset's resolution and the lowest there wins. Why: no later stage changes
+    scored again at the preset's resolution (and the start with them) and the lowest there wins. Why: no later stage changes
     a placement, and the coarse ranking between placements can be wrong (on red_brick, scored at
     32², it chose the pattern at half size; docs/RESULTS.md), while a few full-resolution renders
     cost little next to the search.
@@ -76,6 +82,8 @@ def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: i
             if confirm > 0 and problem.loss_at(res)[1] < problem.preset.res:
                 for placement, row_scores in scores.items():
                     best = sorted(everyone, key=row_scores.__getitem__)[:confirm]
+                    if placement == start and 0 not in best:
+                        best.append(0)        # the start itself, so the search cannot make it worse there
                     confirmed[placement] = dict(zip(best, scored(placement, best, None)))
     finally:
         for nid in nodes:

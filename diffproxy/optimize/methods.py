@@ -85,7 +85,7 @@ def _search(ctx: RunContext, mode: GeneratorMode, res: int | None = None, supers
     for nid in problem.graph.generator_nodes():
         problem.graph.set_placement(nid, found.placement)
     first = next(iter(found.scores.values()))
-    return StageSummary(best_loss=found.best_loss, initial_loss=first[0], samples=len(first) - 1,
+    return StageSummary(best_loss=found.best_loss, initial_loss=found.initial_loss, samples=len(first) - 1,
                         placement=found.placement.to_json(), placements=len(found.scores),
                         confirmed=sum(map(len, found.confirmed.values())) or None,
                         seconds=time.perf_counter() - t0)
@@ -101,8 +101,9 @@ def _init_search(ctx: RunContext, mode: GeneratorMode, res: int | None) -> Plann
 
 
 def _search_units(p: OptimizePreset, confirm: int = 0) -> int:
-    """The init search's renders: every sample under every placement, and the confirmed ones again."""
-    return (p.init_samples + 1 + confirm) * max(1, len(placement_candidates(p.placement_repeats)))
+    """The init search's renders: every sample under every placement, and the confirmed ones (and
+    the start) again."""
+    return (p.init_samples + 1 + confirm) * max(1, len(placement_candidates(p.placement_repeats))) + (confirm > 0)
 
 
 def _proxy_init_search(ctx: RunContext) -> PlannedStage:

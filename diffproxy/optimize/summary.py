@@ -31,7 +31,7 @@ class StageSummary:
     samples: int | None = None              # prior samples scored per placement (the start not counted)
     placement: dict[str, int] | None = None  # the placement the best sample was scored under
     placements: int | None = None           # placements tried
-    confirmed: int | None = None            # samples re-scored at the preset's resolution (all placements)
+    confirmed: int | None = None            # samples (and the start) re-scored at the preset's resolution
     # coordinate descents (polish, grid)
     sweeps: int | None = None
     start_losses: list[float] | None = None  # each start's best, in the order the starts ran
