@@ -42,10 +42,13 @@ def target_png(tmp_path_factory):
 
 def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, backbone):
     out = tmp_path / "run"
-    r = run("red_brick", target_png, preset=TINY, method="ours", out_dir=out, backbone=backbone,
+    preset = dataclasses.replace(TINY, hybrid_search_res=16)   # below res: each placement's best re-scored at 32²
+    r = run("red_brick", target_png, preset=preset, method="ours", out_dir=out, backbone=backbone,
             proxy_loader=standin_loader(32), progress=False)
     assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "stage3"]
     assert r.stages["init_search"].samples == TINY.init_samples
+    search = r.stages["init_search"]     # the start re-scored with them: never worse at 32² either
+    assert search.confirmed >= TINY.init_confirm * search.placements and search.best_loss <= search.initial_loss
     stage2 = r.stages["stage2"]      # the best loss is the lowest step's, the first the start's
     assert len(stage2.history) == TINY.stage2_steps + 1 and stage2.initial_loss == stage2.history[0].loss
     assert stage2.best_loss == min(h.loss for h in stage2.history)
@@ -125,6 +128,30 @@ def test_integer_polish_corrects_counts_a_little_off(backbone):
     assert (start.params("bricks")["bricks_x"], start.params("bricks")["bricks_y"]) == (6, 16)
     off = coordinate_scan(problem, problem.evaluator.parameters(), radius=1, floats=0, sweeps=2)
     assert off.best_loss == off.initial_loss and off.sweeps == 1   # at the optimum: one sweep, no move
+
+
+def test_a_scan_renders_each_point_once_and_scans_sharing_a_memo_render_none_twice(backbone, monkeypatch):
+    from diffproxy.optimize.scan import coordinate_scan
+
+    truth = load_graph("red_brick")
+    truth.set_params("bricks", {"bricks_x": 6, "bricks_y": 16})
+    target = Problem(truth, torch.zeros(1, 3, 32, 32), TINY, backbone).render()
+    start = load_graph("red_brick")
+    start.set_params("bricks", {"bricks_x": 5, "bricks_y": 17})
+    problem = Problem(start, target, TINY, backbone)
+    rendered = []
+    objective = problem.objective
+    monkeypatch.setattr(problem, "objective", lambda theta, *a: rendered.append(theta.theta_g.clone()) or
+                        objective(theta, *a))
+    memo = {}
+    first = coordinate_scan(problem, problem.evaluator.parameters(), radius=1, floats=0, sweeps=3, memo=memo)
+    rows = torch.cat(rendered)
+    assert len(rows) == len(memo) == len(torch.unique(rows, dim=0))        # no point rendered twice …
+    assert first.sweeps == 2 and len(rows) < 1 + first.sweeps * 2 * 3      # … though the sweeps score more
+    assert (start.params("bricks")["bricks_x"], start.params("bricks")["bricks_y"]) == (6, 16)
+    start.set_params("bricks", {"bricks_x": 5, "bricks_y": 17})
+    again = coordinate_scan(problem, problem.evaluator.parameters(), radius=1, floats=0, sweeps=3, memo=memo)
+    assert len(torch.cat(rendered)) == len(rows) and again.best_loss == first.best_loss   # all from the memo
 
 
 def test_the_polish_can_score_at_a_coarser_resolution(backbone):

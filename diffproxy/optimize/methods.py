@@ -47,7 +47,7 @@ from .adam_stage import AdamStage
 from .init_search import init_search
 from .method import Method, Plan, PlannedStage, RunContext
 from .presets import OptimizePreset
-from .scan import best_of_starts, coordinate_scan, keep_lowest, scan_renders
+from .scan import Memo, best_of_starts, coordinate_scan, keep_lowest, scan_renders
 from .summary import StageSummary
 
 METHODS: dict[str, Method] = {}
@@ -65,10 +65,12 @@ def method(name: str, *, needs_proxies: bool, description: str) -> Callable[[Cal
     return define
 
 
-def _search(ctx: RunContext, mode: GeneratorMode, res: int | None = None, supersample: bool = False) -> StageSummary:
+def _search(ctx: RunContext, mode: GeneratorMode, res: int | None = None, supersample: bool = False,
+            confirm: int = 0) -> StageSummary:
     """Stage II's init search, its samples scored through the proxies or the real generators (at
     `res`, None: the preset's; `supersample`: `Problem.render_scored_at`) under every placement of
-    the preset; the best θ_g and placement are written to the graph."""
+    the preset, each placement's best `confirm` re-scored at the preset's resolution; the best θ_g
+    and placement are written to the graph."""
     problem = ctx.problem
     p = problem.preset
     problem.set_generator_mode(mode)
@@ -78,33 +80,44 @@ def _search(ctx: RunContext, mode: GeneratorMode, res: int | None = None, supers
         return StageSummary(stopped="no generator parameters")
     t0 = time.perf_counter()
     found = init_search(problem, theta, p.init_samples, p.init_batch, ctx.seed, ctx.progress,
-                        placement_candidates(p.placement_repeats), res, supersample)
+                        placement_candidates(p.placement_repeats), res, supersample, confirm)
     theta.replace(theta_g=found.theta_g).write_to(problem.graph)
     for nid in problem.graph.generator_nodes():
         problem.graph.set_placement(nid, found.placement)
     first = next(iter(found.scores.values()))
-    return StageSummary(best_loss=found.best_loss, initial_loss=first[0], samples=len(first) - 1,
+    return StageSummary(best_loss=found.best_loss, initial_loss=found.initial_loss, samples=len(first) - 1,
                         placement=found.placement.to_json(), placements=len(found.scores),
+                        confirmed=sum(map(len, found.confirmed.values())) or None,
                         seconds=time.perf_counter() - t0)
 
 
-def _init_search(ctx: RunContext, mode: GeneratorMode) -> PlannedStage:
+def _init_search(ctx: RunContext, mode: GeneratorMode, res: int | None) -> PlannedStage:
+    """The init search through `mode`, drawn at the preset's resolution and scored at `res` (None:
+    the preset's), each placement's best `init_confirm` samples re-scored at the preset's."""
     p = ctx.problem.preset
-    return PlannedStage("init_search", _search_units(p), lambda: _search(ctx, mode))
+    confirm = min(p.init_confirm, p.init_samples + 1) if res is not None and res < p.res else 0
+    return PlannedStage("init_search", _search_units(p, confirm),
+                        lambda: _search(ctx, mode, res, supersample=True, confirm=confirm))
 
 
-def _search_units(p: OptimizePreset) -> int:
-    return (p.init_samples + 1) * max(1, len(placement_candidates(p.placement_repeats)))
+def _search_units(p: OptimizePreset, confirm: int = 0) -> int:
+    """The init search's renders: every sample under every placement, and the confirmed ones (and
+    the start) again."""
+    return (p.init_samples + 1 + confirm) * max(1, len(placement_candidates(p.placement_repeats))) + (confirm > 0)
+
+
+def _proxy_init_search(ctx: RunContext) -> PlannedStage:
+    """The paper's init search, through the proxies, scored at `init_search_res`."""
+    return _init_search(ctx, "proxy", ctx.problem.preset.init_search_res)
 
 
 def _hybrid_init_search(ctx: RunContext) -> PlannedStage:
     """The hybrid's init search: the real generators (exact, and cheaper than the proxies: per
-    sample a sixth of a 64² proxy render's time here), drawn at the preset's resolution and scored
-    at `hybrid_search_res`. Measured risk: on red_brick's first recovery target this chose the
-    pattern repeated twice where the proxies' search at 64² kept it once (docs/RESULTS.md)."""
-    p = ctx.problem.preset
-    return PlannedStage("init_search", _search_units(p),
-                        lambda: _search(ctx, "real", p.hybrid_search_res, supersample=True))
+    sample a sixth of a 64² proxy render's time here), scored at `hybrid_search_res`. Why the
+    re-scoring at the preset's resolution: scored at 32² alone, on red_brick's first recovery target
+    this chose the pattern repeated twice where the proxies' search at 64² kept it once, and no
+    later stage changes a placement (docs/RESULTS.md)."""
+    return _init_search(ctx, "real", ctx.problem.preset.hybrid_search_res)
 
 
 def _polish(ctx: RunContext) -> PlannedStage:
@@ -117,9 +130,10 @@ def _polish(ctx: RunContext) -> PlannedStage:
     def polish() -> StageSummary:
         if not on:
             return StageSummary(stopped="off in this preset")
+        memo: Memo = {}
         return best_of_starts(problem, [(start, functools.partial(
             coordinate_scan, problem, radius=p.polish_radius, floats=p.polish_floats, sweeps=p.polish_sweeps,
-            joint_limit=joint, progress=ctx.progress, res=p.polish_res))
+            joint_limit=joint, progress=ctx.progress, res=p.polish_res, memo=memo))
             for start in _polish_starts(ctx) for joint in p.polish_joint])
 
     units = (1 + p.polish_restart) * sum(scan_renders(problem, p.polish_radius, p.polish_floats, p.polish_sweeps,
@@ -162,11 +176,11 @@ def _hybrid_polish(ctx: RunContext) -> PlannedStage:
     def polish() -> StageSummary:
         if not on:
             return StageSummary(stopped="off in this preset")
-        starts = _polish_starts(ctx)
+        starts, memo = _polish_starts(ctx), {}
         wide = best_of_starts(problem, [(start, functools.partial(
             coordinate_scan, problem, radius=None, floats=p.polish_floats, sweeps=p.hybrid_scan_sweeps,
-            joint_limit=joint, progress=ctx.progress, res=p.hybrid_scan_res, node_floats=floats, supersample=True))
-            for start in starts for joint in p.hybrid_joint])
+            joint_limit=joint, progress=ctx.progress, res=p.hybrid_scan_res, node_floats=floats, supersample=True,
+            memo=memo)) for start in starts for joint in p.hybrid_joint])
         keep_lowest(problem, [problem.graph.copy(), *starts])
         theta = problem.evaluator.parameters()
         theta.project_()
@@ -224,13 +238,13 @@ def ours(ctx: RunContext) -> Plan:
 
 @method("ours_paper", needs_proxies=True, description="the paper's three stages through the proxies")
 def ours_paper(ctx: RunContext) -> Plan:
-    return [_stage1(ctx), _init_search(ctx, "proxy"), _stage2(ctx), _stage3_real(ctx)]
+    return [_stage1(ctx), _proxy_init_search(ctx), _stage2(ctx), _stage3_real(ctx)]
 
 
 @method("ours_polish", needs_proxies=True,
         description="the paper's three stages plus the real-generator polish between II and III")
 def ours_polish(ctx: RunContext) -> Plan:
-    return [_stage1(ctx), _init_search(ctx, "proxy"), _stage2(ctx), _polish(ctx), _stage3_real(ctx)]
+    return [_stage1(ctx), _proxy_init_search(ctx), _stage2(ctx), _polish(ctx), _stage3_real(ctx)]
 
 
 @method("exact", needs_proxies=False, description="the hybrid without proxies (search and scans with the real "
