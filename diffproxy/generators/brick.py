@@ -262,11 +262,11 @@ def compose(pick: torch.Tensor, across: torch.Tensor, along: torch.Tensor,
     """The images from the wall's tables: each pixel row `pick`s its brick row of `across` (the
     profile across x), `base` and `tilt` (the shading) and has its own `along` (the profile
     along y) and `ramp`: min(across, along) · (base + tilt · ramp), then the `corners` rows
-    (indices, values) replace theirs. Pixel rows are taken RENDER_CHUNK_PIXELS at a time and
+    (indices, values) replace theirs. Images are taken RENDER_CHUNK_PIXELS at a time and
     written into one new tensor, so that the temporaries stay in cache and memory is touched
     afresh once (on this CPU a fresh 256² batch's page faults cost more than the arithmetic)."""
     grad = any(t.requires_grad for t in (across, along, base, tilt, ramp) + (corners or ()))
-    step = max(1, base_module.RENDER_CHUNK_PIXELS // res)  # pixel rows per chunk
+    step = res * max(1, base_module.RENDER_CHUNK_PIXELS // (res * res))  # pixel rows per chunk: whole images
     out = None if grad else across.new_empty(len(pick), res)
     pieces = []
     for start in range(0, len(pick), step):

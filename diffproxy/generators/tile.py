@@ -19,10 +19,11 @@ import torch
 
 from ..params import ParamSpace, ParamSpec, Params
 from . import register, shapes
+from . import base as base_module
 from .base import Generator
 from ..hashing import hash_uniform, random_factor
 from .shapes import array_module, lower_bound
-from .torch_params import tensors_by_counts
+from .torch_params import ParamGroup, tensors_by_counts, ungroup
 
 #: Salts of the per-tile random attributes (one independent uniform per attribute and tile).
 SALT_JITTER_X, SALT_JITTER_Y, SALT_SCALE, SALT_ROTATION, SALT_LUMINANCE, SALT_MASK = range(1, 7)
@@ -116,10 +117,12 @@ def tile_layout(p: Params, seed: int) -> TileLayout:
     return place_tiles(p, tile_uniforms(seed, nx, ny), np.arange(ny))
 
 
-def place_tiles(p: Mapping[str, Any], u: dict[int, Any], row_ids) -> TileLayout:
+def place_tiles(p: Mapping[str, Any], u: dict[int, Any], row_ids, counts: tuple[Any, Any] | None = None) -> TileLayout:
     """The tile attributes from the per-tile uniforms `u` (by salt) and the row indices: numpy
-    arrays and floats, or tensors that broadcast (the torch version's (b, 1, 1) parameters)."""
-    ny, nx = u[SALT_MASK].shape[-2:]
+    arrays and floats, or tensors that broadcast (the torch version's (b, 1, 1) parameters).
+    `counts` (nx, ny) default to the grid's shape; the torch version's grids are padded, so it
+    gives them as (b, 1, 1) tensors."""
+    nx, ny = counts if counts is not None else u[SALT_MASK].shape[-2:][::-1]
     size = p["scale"] * random_factor(u[SALT_SCALE], p["scale_random"])
     keep = ((u[SALT_MASK] - p["random_mask"]) / MASK_STEP + 1.0).clip(0.0, 1.0)
     return TileLayout(
@@ -156,11 +159,15 @@ class TilePattern:
     `frame(params, half_x, half_y, cos, sin, res)` gives the per-tile `PatternFrame`;
     `value(gx, gy, extras)` evaluates the shape; `extent(hx, hy, cos, sin)` is the axis-aligned
     half-extent of a rotated support of half-sizes (hx, hy), which bounds the gather.
+    `torch_frame` and `torch_value`, where given, are the same shape in a form that suits torch
+    better (per-tile constants folded into the frame): the torch version uses them instead.
     """
 
     frame: Callable[..., PatternFrame]
     value: Callable[[np.ndarray, np.ndarray, Arrays], np.ndarray]
     extent: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+    torch_frame: Callable[..., PatternFrame] | None = None
+    torch_value: Callable[[torch.Tensor, torch.Tensor, list[torch.Tensor]], torch.Tensor] | None = None
 
 
 def _ellipse_extent(hx, hy, c, s):
@@ -208,34 +215,56 @@ def _brick_frame(p: Params, hx, hy, c, s, res: int) -> PatternFrame:
     )
 
 
-def on_support(fn: Callable[..., np.ndarray], on, *arrays):
+def on_support(fn: Callable[..., np.ndarray], on: np.ndarray, *arrays: np.ndarray) -> np.ndarray:
     """fn(*arrays) where the boolean `on` holds and 0 elsewhere, evaluating `fn` on those elements
-    only (found once): numpy arrays or torch tensors, with gradients through the values."""
-    if isinstance(on, torch.Tensor):
-        # On the CPU numpy finds the elements: this torch build's nonzero is ~7× slower than numpy's.
-        index = (torch.from_numpy(np.flatnonzero(on.numpy())) if on.device.type == "cpu"
-                 else on.flatten().nonzero().squeeze(1))
-        values = fn(*(a.flatten().index_select(0, index) for a in arrays))
-        return values.new_zeros(on.numel()).index_put_((index,), values).view(on.shape)  # in place: one image less
+    only (found once)."""
     index = np.flatnonzero(on)
     out = np.zeros(on.shape, arrays[0].dtype)
     out.ravel()[index] = fn(*(a.ravel()[index] for a in arrays))
     return out
 
 
-def _brick_value(gx, gy, extras: Arrays):
+def _brick_value(gx: np.ndarray, gy: np.ndarray, extras: Arrays) -> np.ndarray:
     """`shapes.brick` on the tile's support only: it is 0 elsewhere and its cubic band costs far
-    more per pixel than selecting the few pixels one tile covers."""
+    more per pixel than selecting the few pixels one tile covers (numpy; the torch version
+    evaluates `_brick_torch_value` everywhere instead, which is cheaper there)."""
     shift_x, shift_y, var = extras
     ax, ay = abs(gx) + shift_x, abs(gy) + shift_y
     # The shifts are ≥ −½ (ρ ≤ 1, grow ≤ ½), so a ≥ −½ and the support |a| ≤ 1 is a ≤ 1: two
     # passes over the image fewer than `shapes.inside`.
-    on = array_module(ax).maximum(ax, ay) <= 1.0
+    on = np.maximum(ax, ay) <= 1.0
     return on_support(lambda a, b, v: shapes.brick(lower_bound(a, 0.0), lower_bound(b, 0.0), v), on, ax, ay, var)
 
 
+def _brick_torch_frame(p: Params, hx, hy, c, s, res: int) -> PatternFrame:
+    """`_brick_frame` with the cubic band's per-tile constants folded in: `shapes.brick`'s band
+    of a = |g| + shift is of t = (a − (1 − var))·2/var − 1 = |g·k| + 1 − (1 − shift)·k with
+    k = 2/var, so the frame scales g by k and the extras are the offsets 1 − (1 − shift)·k."""
+    frame = _brick_frame(p, hx, hy, c, s, res)
+    shift_x, shift_y, var = frame.extras
+    k = 2.0 / lower_bound(var, 1e-6)
+    return PatternFrame(scale_x=frame.scale_x * k, scale_y=frame.scale_y * k, support_x=frame.support_x,
+                        support_y=frame.support_y, extras=[1.0 - (1.0 - shift_x) * k, 1.0 - (1.0 - shift_y) * k])
+
+
+def _brick_torch_value(hx: torch.Tensor, hy: torch.Tensor, extras: list[torch.Tensor]) -> torch.Tensor:
+    """`shapes.brick` from `_brick_torch_frame`'s coordinates at every pixel, no support to find:
+    the band 0.25·t³ − 0.75·t + 0.5 = (t − 1)²·(t + 2)/4 with t clipped to [−1, 1] is 1 inside
+    the bevel and exactly 0 from the tile's edge (t = 1) outwards, where `shapes.brick` masks."""
+    in_place = not (hx.requires_grad or hy.requires_grad or any(e.requires_grad for e in extras))
+    bands = []
+    for h, offset in zip((hx, hy), extras):
+        if in_place:
+            t = h.abs_().add_(offset).clamp_(-1.0, 1.0)
+            bands.append((t - 1.0).square_().mul_(t.add_(2.0)))
+        else:
+            t = (h.abs() + offset).clamp(-1.0, 1.0)
+            bands.append((t - 1.0).square() * (t + 2.0))
+    return bands[0].mul_(bands[1]).mul_(1.0 / 16.0) if in_place else bands[0] * bands[1] * (1.0 / 16.0)
+
+
 PARABOLOID = TilePattern(_paraboloid_frame, _paraboloid_value, _ellipse_extent)
-BRICK = TilePattern(_brick_frame, _brick_value, _box_extent)
+BRICK = TilePattern(_brick_frame, _brick_value, _box_extent, _brick_torch_frame, _brick_torch_value)
 
 
 class TileGenerator(Generator):
@@ -297,62 +326,111 @@ class TileGenerator(Generator):
                 np.maximum(out, value * lum, out=out)
         return out
 
-    def _render_torch(self, discrete: dict[str, int], continuous: dict[str, torch.Tensor], res: int,
-                      seed: int) -> torch.Tensor:
-        """`_render`'s gather for a batch: the candidate tiles are those of the batch's widest reach,
-        a superset of each item's own, so every item keeps the exact maximum of its tiles."""
-        nx, ny = discrete["x_amount"], discrete["y_amount"]
-        p = {name: value[:, None, None] for name, value in continuous.items()}  # (b, 1, 1)
-        device = p["scale"].device
-        u = tile_uniforms_torch(seed, nx, ny, device)
-        layout = place_tiles(p, u, torch.arange(ny, dtype=torch.float32, device=device)[:, None])
+    def _render_torch_groups(self, parts: list[ParamGroup], res: int, seed: int) -> torch.Tensor:
+        """`_render`'s gather for a whole batch in one vectorised pass: the counts are per-item
+        tensors and the tile grids are padded to the batch's largest (`padded_uniforms`); the
+        candidate tiles are those of the batch's widest reach, a superset of each item's own, so
+        every item keeps the exact maximum of its tiles."""
+        batch = ungroup(parts)
+        p = {name: value[:, None, None] for name, value in batch.continuous.items()}  # (b, 1, 1)
+        nx, ny = batch.discrete["x_amount"][:, None, None], batch.discrete["y_amount"][:, None, None]
+        most_x, most_y = max(g.discrete["x_amount"] for g in parts), max(g.discrete["y_amount"] for g in parts)
+        device, dtype = p["scale"].device, p["scale"].dtype
+        u = padded_uniforms(parts, batch.group, seed, most_x, most_y, device)
+        layout = place_tiles(p, u, torch.arange(most_y, dtype=dtype, device=device)[:, None], (nx, ny))
         cos, sin = torch.cos(layout.angle), torch.sin(layout.angle)
         half_x, half_y = lower_bound(layout.half_x, 1e-9), lower_bound(layout.half_y, 1e-9)
-        frame = self.pattern.frame(p, half_x, half_y, cos, sin, res)
+        frame = (self.pattern.torch_frame or self.pattern.frame)(p, half_x, half_y, cos, sin, res)
 
-        with torch.no_grad():  # float32 bounds, widened by REACH_MARGIN cells against rounding
+        with torch.no_grad():  # each item's reach, widened by REACH_MARGIN cells against rounding
             ext_x, ext_y = self.pattern.extent(half_x * frame.support_x, half_y * frame.support_y, cos, sin)
             live = layout.luminance > 0
-            reach_x = float(torch.where(live, layout.jitter_x.abs() + ext_x * nx, 0.0).max()) + REACH_MARGIN
-            reach_y = float(torch.where(live, layout.jitter_y.abs() + ext_y * ny, 0.0).max()) + REACH_MARGIN
-        k_x, k_y = int(2 * reach_x) + 1, int(2 * reach_y) + 1
+            reach_x = torch.where(live, layout.jitter_x.abs() + ext_x * nx, 0.0).flatten(1).amax(1) + REACH_MARGIN
+            reach_y = torch.where(live, layout.jitter_y.abs() + ext_y * ny, 0.0).flatten(1).amax(1) + REACH_MARGIN
+            k_x, k_y = (2 * reach_x).long() + 1, (2 * reach_y).long() + 1  # candidates per axis, per item
+        most_k_y = int(k_y.max())
 
         m00, m01 = frame.scale_x * cos / half_x, frame.scale_x * sin / half_x
         m10, m11 = -frame.scale_y * sin / half_y, frame.scale_y * cos / half_y
         per_tile = [m00, m01, m10, m11, layout.luminance, *frame.extras]
         per_tile = torch.stack([t.expand_as(layout.luminance) for t in per_tile], dim=1).flatten(2)  # (b, T, ny·nx)
-        x = (torch.arange(res, dtype=torch.float32, device=device) + 0.5) / res
-        y = x[:, None]
-        base_row = torch.floor(x * ny + reach_y).long()  # per pixel row
-        first = int(base_row.min()) - k_y + 1
-        rows = torch.arange(first, int(base_row.max()) + 1, device=device)  # unwrapped tile rows
-        wrapped_rows = rows % ny
-        offset = layout.row_offset[:, wrapped_rows]  # (b, R, 1)
-        base_col = torch.floor(x * nx - offset.detach() + reach_x).long()  # (b, R, res)
-        centre_y = rows[:, None] / ny
+        x = (torch.arange(res, dtype=dtype, device=device) + 0.5) / res
+        # Per item, the unwrapped tile rows its pixel rows can see: `first` + 0..span−1 (room for
+        # the batch's most candidate rows, which a chunk of items may use).
+        base_row = torch.floor(x * ny[:, 0] + reach_y[:, None]).long()  # (b, res) per pixel row
+        first = base_row.min(dim=1, keepdim=True).values - (most_k_y - 1)
+        span = int((base_row.max(dim=1, keepdim=True).values - first).max()) + 1
+        rows = first + torch.arange(span, device=device)  # (b, R) unwrapped tile rows
+        wrapped_rows = rows % ny[:, 0].long()
+        offset = layout.row_offset.expand(-1, -1, 1).gather(1, wrapped_rows[:, :, None])  # (b, R, 1)
+        base_col = torch.floor(x * nx - offset.detach() + reach_x[:, None, None]).long()  # (b, R, res)
+        centre_y = rows[:, :, None] / ny
 
-        out: torch.Tensor | None = None
-        for dk in range(k_x):
+        tables = []  # per candidate column dk: (b·R, res) tables of g's affine coefficients and the extras
+        for dk in range(int(k_x.max())):
             cols = base_col - dk
-            tile = (wrapped_rows[:, None] * nx + cols % nx).flatten(1)  # (b, R·res) into the flat grid
+            tile = (wrapped_rows[:, :, None] * most_x + cols % nx.long()).flatten(1)  # (b, R·res) into the grid
             at = per_tile.gather(2, tile[:, None, :].expand(-1, per_tile.shape[1], -1)).unflatten(2, cols.shape[1:])
             jitter_x = layout.jitter_x.flatten(1).gather(1, tile).view_as(cols)
             jitter_y = layout.jitter_y.flatten(1).gather(1, tile).view_as(cols)
             dx = x - (cols + offset + jitter_x) / nx
             cy = centre_y + jitter_y / ny
             a00, a01, a10, a11, lum, *extras = at.unbind(1)
-            tables = [a00 * dx - a01 * cy, a01, a10 * dx - a11 * cy, a11, lum, *extras]
-            for dj in range(k_y):
-                pick = base_row - dj - first
-                gx0, gx_y, gy0, gy_y, lum_at, *rest = (t.index_select(1, pick) for t in tables)
-                value = self.pattern.value(torch.addcmul(gx0, gx_y, y), torch.addcmul(gy0, gy_y, y), rest) * lum_at
-                if out is None:  # values are ≥ 0: the first candidate is its max with the background
-                    out = value
-                elif out.requires_grad or value.requires_grad:
-                    out = torch.maximum(out, value)
-                else:  # nothing to differentiate: blend in place, one image less per candidate
-                    torch.maximum(out, value, out=out)
-        return out
+            tables.append([t.flatten(0, 1) for t in (a00 * dx - a01 * cy, a01, a10 * dx - a11 * cy, a11, lum, *extras)])
+        items = torch.arange(len(rows), device=device)[:, None] * span
+        picks = [(items + base_row - dj - first).flatten() for dj in range(most_k_y)]  # (b·res) into (b·R)
+        y = x.repeat(len(rows))[:, None]  # each pixel row's y, (b·res, 1)
+        return self._blend(tables, picks, y, k_x.tolist(), k_y.tolist(), res)
+
+    def _blend(self, tables: list[list[torch.Tensor]], picks: list[torch.Tensor], y: torch.Tensor,
+               k_x: list[int], k_y: list[int], res: int) -> torch.Tensor:
+        """The max over the candidate tiles (one table set per column, one pick per row) of the
+        pattern times the tile's luminance: (b, res, res). Images are taken
+        RENDER_CHUNK_PIXELS at a time, each chunk with the most candidates (`k_x`, `k_y` per
+        item) of its items, and written into one new tensor when no gradient is recorded, so that
+        the temporaries stay in cache and fresh memory is touched once."""
+        grad = any(t.requires_grad for columns in tables for t in columns)
+        step = res * max(1, base_module.RENDER_CHUNK_PIXELS // (res * res))  # pixel rows per chunk: whole images
+        out = None if grad else tables[0][0].new_empty(len(picks[0]), res)
+        pieces = []
+        for start in range(0, len(picks[0]), step):
+            within = slice(start, start + step)
+            items = slice(start // res, (start + step) // res)
+            columns_here, picks_here = tables[:max(k_x[items])], picks[:max(k_y[items])]
+            y_rows, blended = y[within], None
+            for columns in columns_here:
+                for pick in picks_here:
+                    blended = self._candidate(columns, pick[within], y_rows, blended, out, within, grad)
+            pieces.append(blended)
+        return (torch.cat(pieces) if grad else out).view(-1, res, res)
+
+    def _candidate(self, columns: list[torch.Tensor], rows: torch.Tensor, y: torch.Tensor, blended: torch.Tensor | None,
+               out: torch.Tensor | None, within: slice, grad: bool) -> torch.Tensor:
+        """`blended` with one candidate tile, the pattern evaluated at every pixel of the chunk."""
+        gx0, gx_y, gy0, gy_y, lum, *rest = (t.index_select(0, rows) for t in columns)
+        value = (self.pattern.torch_value or self.pattern.value)(gx0.addcmul_(gx_y, y), gy0.addcmul_(gy_y, y), rest)
+        value = value.mul_(lum) if not grad else value * lum
+        if blended is None:  # values are ≥ 0: the first candidate is its max with the background
+            return value if grad else out[within].copy_(value)
+        if grad:
+            return torch.maximum(blended, value)
+        return torch.maximum(blended, value, out=blended)  # nothing to differentiate: in place
+
+
+def padded_uniforms(parts: list[ParamGroup], group: torch.Tensor, seed: int, nx: int, ny: int,
+                    device: torch.device) -> dict[int, torch.Tensor]:
+    """Each item's `tile_uniforms`, (b, ny, nx) per salt, padded to the largest counts. The
+    padding is never gathered; its mask uniform is −1, so a padded tile is masked (luminance 0)
+    and never widens the reach."""
+    per_group = []
+    for g in parts:
+        own = tile_uniforms_torch(seed, g.discrete["x_amount"], g.discrete["y_amount"], device)
+        pad = (0, nx - g.discrete["x_amount"], 0, ny - g.discrete["y_amount"])
+        per_group.append({salt: torch.nn.functional.pad(a, pad, value=-1.0 if salt == SALT_MASK else 0.0)
+                          for salt, a in own.items()})
+    if len(parts) == 1:
+        return {salt: a.expand(len(group), *a.shape) for salt, a in per_group[0].items()}
+    return {salt: torch.stack([u[salt] for u in per_group]).index_select(0, group) for salt in per_group[0]}
 
 
 register(TileGenerator(
