@@ -23,7 +23,9 @@ one-at-a-time scans and `ours_ints` its first polish (each count alone, from Sta
 one start) instead of the joint and one-at-a-time scans from two starts; `ours_polish_res32` scores
 its polish at 32² (a quarter of the pixels, for a loaded machine); `ours_global` is the hybrid with
 its Stage III on Stage II's objective, `ours_filters3` with its Stage III moving the filters only
-(θ_g's rate 0); `ours_colour0.1` is ours with the colour term at γ = 0.1. (The hybrid's own polish
+(θ_g's rate 0); `ours_colour0.1` is ours with the colour term at γ = 0.1; `ours_polish_hold` and
+`ours_polish_hold_colour0.1` hold the nodes a noise source feeds in Stage II (`hold_noise_in_proxy_stages`),
+the second with γ = 0.1. (The hybrid's own polish
 scores its wide scans at `hybrid_scan_res`, half the preset's resolution in every preset (32² in
 quick), so the earlier `*_res32` variants of ours and exact are in effect its default now.)
 `--resume` continues each run from the stages its folder already holds (a stage's result does not
@@ -66,7 +68,9 @@ VARIANTS = {"ours_joint": ("ours_polish", {"polish_joint": (1024,)}),
             "ours_polish_res32": ("ours_polish", {"polish_res": 32}),
             "ours_global": ("ours", {"exact_loss": "global"}),
             "ours_filters3": ("ours", {"lr_exact": 0.0}),
-            "ours_colour0.1": ("ours", {"colour_weight": 0.1})}
+            "ours_colour0.1": ("ours", {"colour_weight": 0.1}),
+            "ours_polish_hold": ("ours_polish", {"hold_noise_in_proxy_stages": True}),
+            "ours_polish_hold_colour0.1": ("ours_polish", {"hold_noise_in_proxy_stages": True, "colour_weight": 0.1})}
 GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
           "flagstones")
 
