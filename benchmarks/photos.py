@@ -328,7 +328,7 @@ def main(argv=None) -> int:
     ap.add_argument("--merge", nargs="+", metavar="FILE", help="summarise earlier records (records.jsonl or JSON "
                     "outputs) instead of running; the sheet reads their renders from --out")
     ap.add_argument("--keep", nargs="+", metavar="COLUMN", help="with --merge: only these columns (e.g. ours "
-                    "ours+colour0.5 match), over the targets that all of them finished")
+                    "ours+colour0.5 match), in this order, over the targets that all of them finished")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args(argv)
     if args.list:
@@ -346,6 +346,7 @@ def main(argv=None) -> int:
         records = [r for f in args.merge for r in read_records(Path(f))]
         if args.keep:
             records = complete_targets([r for r in records if r["method"] in args.keep])
+            records.sort(key=lambda r: args.keep.index(r["method"]))     # stable: targets stay in run order
     else:
         records = run_jobs(args)
     if args.sheet and records:
