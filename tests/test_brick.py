@@ -107,3 +107,35 @@ def test_seed_changes_randomness_but_not_layout():
     b = render(height_variation=1.0, height_min=0.5, seed=2)
     np.testing.assert_array_equal(a > 0, b > 0)
     assert np.abs(a - b).mean() > 0.05
+
+
+@pytest.mark.parametrize("smoothness", [0.0, 0.7])
+def test_the_profile_away_from_corners_is_the_lower_of_the_two_sides(smoothness):
+    # What the torch version renders per brick row and per pixel row: outside the corner quadrant
+    # (both distances positive), the box profile equals min(side(dx), side(dy)).
+    from diffproxy.generators.brick import rounded_box_profile, side_profile
+
+    rng = np.random.default_rng(0)
+    pixel, mortar, bevel = 1 / 64, 0.02, 0.03
+    dx, dy = rng.uniform(-0.1, mortar / 2, (2, 4000))
+    away = (dx <= 0) | (dy <= 0)
+    whole = rounded_box_profile(dx, dy, 0.0, mortar, bevel, smoothness, pixel)
+    sides = np.minimum(side_profile(dx, mortar, bevel, smoothness, pixel),
+                       side_profile(dy, mortar, bevel, smoothness, pixel))
+    np.testing.assert_allclose(sides[away], whole[away], atol=1e-9)
+    assert (np.abs(sides - whole)[~away] > 1e-3).any()  # the corner rows do need the whole formula
+
+
+def test_torch_matches_numpy_with_rounded_corners_smooth_bevels_and_random_offsets():
+    # The artist prior keeps corner_rounding, bevel_smoothness and offset_random at 0; the torch
+    # version's corner rows and padded batches must match numpy over their whole ranges too.
+    import torch
+
+    g = generators.get("brick")
+    rng = np.random.default_rng(5)
+    samples = [{s.name: (float(rng.uniform(s.low, s.high)) if s.kind == "float" else int(rng.integers(1, 40)))
+                for s in g.space} for _ in range(4)]
+    batch = {s.name: torch.tensor([float(p[s.name]) for p in samples]) for s in g.space}
+    got = g.render_torch(batch, 128, seed=3).numpy()
+    for b, p in enumerate(samples):
+        assert np.abs(got[b] - g.render(p, 128, seed=3)).max() <= 1e-3, p

@@ -20,7 +20,7 @@ from . import base as base_module
 from .base import Generator
 from ..hashing import hash_uniform
 from .shapes import array_module, as_float, lower_bound, ramp_integral
-from .torch_params import ParamGroup, tensors_by_counts, ungroup
+from .torch_params import ParamGroup, by_item, tensors_by_counts, ungroup
 
 SALT_LUMINANCE = 1
 SALT_SLOPE = 2
@@ -304,9 +304,7 @@ def padded_hashes(parts: list[ParamGroup], group: torch.Tensor, seed: int, cols:
         pad = torch.nn.functional.pad
         tables.append((pad(lum_u, per_brick), pad(cos, per_brick, value=1.0), pad(sin, per_brick),
                        pad(row_u, (0, rows - len(row_u)))))
-    if len(parts) == 1:
-        return tuple(a.expand(len(group), *a.shape) for a in tables[0])
-    return tuple(torch.stack(per_group).index_select(0, group) for per_group in zip(*tables))
+    return tuple(by_item(list(per_group), group) for per_group in zip(*tables))
 
 
 def corner_rows(dx: torch.Tensor, dy: torch.Tensor, pick: torch.Tensor, p: dict[str, torch.Tensor],

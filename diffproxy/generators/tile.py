@@ -23,7 +23,7 @@ from . import base as base_module
 from .base import Generator
 from ..hashing import hash_uniform, random_factor
 from .shapes import array_module, lower_bound
-from .torch_params import ParamGroup, tensors_by_counts, ungroup
+from .torch_params import ParamGroup, by_item, tensors_by_counts, ungroup
 
 #: Salts of the per-tile random attributes (one independent uniform per attribute and tile).
 SALT_JITTER_X, SALT_JITTER_Y, SALT_SCALE, SALT_ROTATION, SALT_LUMINANCE, SALT_MASK = range(1, 7)
@@ -428,9 +428,7 @@ def padded_uniforms(parts: list[ParamGroup], group: torch.Tensor, seed: int, nx:
         pad = (0, nx - g.discrete["x_amount"], 0, ny - g.discrete["y_amount"])
         per_group.append({salt: torch.nn.functional.pad(a, pad, value=-1.0 if salt == SALT_MASK else 0.0)
                           for salt, a in own.items()})
-    if len(parts) == 1:
-        return {salt: a.expand(len(group), *a.shape) for salt, a in per_group[0].items()}
-    return {salt: torch.stack([u[salt] for u in per_group]).index_select(0, group) for salt in per_group[0]}
+    return {salt: by_item([u[salt] for u in per_group], group) for salt in per_group[0]}
 
 
 register(TileGenerator(

@@ -194,3 +194,11 @@ def ungroup(parts: list[ParamGroup]) -> Ungrouped:
     counts = {k: torch.tensor([float(g.discrete[k]) for g in parts], dtype=dtype, device=device).index_select(0, group)
               for k in parts[0].discrete}
     return Ungrouped(group, counts, continuous)
+
+
+def by_item(per_group: list[torch.Tensor], group: torch.Tensor) -> torch.Tensor:
+    """One table per group (padded to one shape) → each item's, (batch, *shape), by `group`
+    (`Ungrouped.group`): a view of the table when there is one group."""
+    if len(per_group) == 1:
+        return per_group[0].expand(len(group), *per_group[0].shape)
+    return torch.stack(per_group).index_select(0, group)
