@@ -279,7 +279,7 @@ def compose(pick: torch.Tensor, across: torch.Tensor, along: torch.Tensor,
             torch.minimum(profile, along[within], out=profile)
         if corners is not None:
             index, values = corners
-            first, last = torch.searchsorted(index, torch.tensor([start, start + len(rows)])).tolist()
+            first, last = torch.searchsorted(index, torch.tensor([start, start + len(rows)], device=index.device)).tolist()
             if last > first or grad:
                 where = index[first:last] - start
                 profile = (profile.index_copy(0, where, values[first:last]) if grad
