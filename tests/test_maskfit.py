@@ -140,14 +140,14 @@ def test_proxy_adam_reduces_the_proxy_loss_and_moves_free_parameters_only(target
     problem = MaskProblem(MASK_STRIPES, m, MaskLoss(perceptual, m.mask), budget=10.0, progress=False)
     proxy = AnalyticMaskProxy(32)
     start = MASK_STRIPES.space.normalize(dict(TRUE, threshold=0.75))
-    state = {"theta": [start.tolist()], "step": 0, "adam": None}
+    state = {"theta": [start.tolist()]}
     assert proxy_adam(problem, proxy, MaskLoss(perceptual, m.mask), state, ProxyOptions(steps=40, lr=0.02,
                                                                                     real_every=20), "cpu") == "steps"
     losses = [r.loss for r in problem.history if r.kind == "proxy"]
     assert len(losses) == 40 and losses[-1] < 0.5 * losses[0]
-    moved = np.array(state["theta"][0]) - start
+    moved = np.array(state["best"][0]) - start
     assert moved[0] < -0.1 and moved[2] == 0.0            # threshold falls towards 0.4; the fixed one stays
-    assert state["adam"]["step"] == 40 and any(r.phase == "adam" for r in problem.history if r.kind == "real")
+    assert state["step"] == 39 and any(r.phase == "adam" for r in problem.history if r.kind == "real")
 
 
 def test_proxy_method_finds_the_mask_and_scores_the_final_theta_for_real(target, perceptual, ticking_clock):

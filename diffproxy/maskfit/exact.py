@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..search import coordinate_descent, score_samples
+from ..search import coordinate_descent, run_adam, score_samples
 from ..generators.pptbf import STEPWISE
 from .loss import MaskLoss
 from .problem import CONVERGED, MaskProblem, OutOfTime
@@ -125,7 +125,8 @@ def _gradient_columns(problem: MaskProblem) -> list[int]:
 
 def adam_starts(problem: MaskProblem, loss: MaskLoss, res: int, starts: np.ndarray, o: ExactOptions,
                 phase: str) -> np.ndarray:
-    """Adam on the continuous θ of every start at once through one batched `render_torch` at `res`.
+    """Adam (`search.run_adam`, a best per start) on the continuous θ of every start at once through
+    one batched `render_torch` at `res`.
 
     Discrete and stepwise parameters are held. A step whose loss or gradient is not finite is
     skipped and reported. Every start is scored for real every `real_every` steps and at the end
@@ -140,31 +141,37 @@ def adam_starts(problem: MaskProblem, loss: MaskLoss, res: int, starts: np.ndarr
     rows, moved = [problem.params(x) for x in starts], {s.name for s in specs}
     held = {name: torch.tensor([r[name] for r in rows]) for name in problem.space.names if name not in moved}
     theta = torch.tensor(starts[:, free], dtype=torch.float32, requires_grad=True)
-    opt = torch.optim.Adam([theta], lr=o.lr)
-    best, best_loss = starts.copy(), np.full(len(starts), np.inf)
-    for step in range(1, o.steps + 1):
-        if problem.out_of_time():
-            raise OutOfTime
+
+    def losses() -> dict[str, torch.Tensor]:
         raw = lows + theta * spans
         params = {**held, **{s.name: raw[:, k] for k, s in enumerate(specs)}}
         images = problem.generator.render_torch(params, res, seed=problem.render_seed)
-        losses = loss(images[:, None].to(problem.device))
-        opt.zero_grad(set_to_none=True)
-        losses.sum().backward()
-        if not (torch.isfinite(losses).all() and torch.isfinite(theta.grad).all()):
-            problem.notices.append(f"exact: Adam step {step} at {res}² was skipped (non-finite loss or gradient)")
-            continue
-        values = losses.detach().double().cpu().numpy()
-        better = values < best_loss
-        best[np.ix_(better, free)] = theta.detach().double().numpy()[better]
-        best_loss[better] = values[better]
-        opt.step()
-        with torch.no_grad():
-            theta.clamp_(0.0, 1.0)
-        problem.log_proxy(phase, float(values.min()), kind="exact")
-        if step % o.real_every == 0 or step == o.steps:
-            problem.evaluate(best, phase)
-    return best
+        rows = loss(images[:, None].to(problem.device))
+        return {"total": rows.sum(), "rows": rows}
+
+    def with_best(best: list[torch.Tensor]) -> np.ndarray:
+        thetas = starts.copy()
+        thetas[:, free] = best[0].detach().double().cpu().numpy()
+        return thetas
+
+    def check_budget(_step: int) -> None:
+        if problem.out_of_time():
+            raise OutOfTime
+
+    def after_evaluation(step: int, best: list[torch.Tensor], values: dict[str, torch.Tensor]) -> None:
+        problem.log_proxy(phase, float(values["rows"].detach().double().min()), kind="exact")
+        if (step + 1) % o.real_every == 0 or step + 1 == o.steps:
+            problem.evaluate(with_best(best), phase)
+
+    # run_adam's step k is this method's step k + 1: `o.steps` evaluations, each but the last followed
+    # by an update (θ after the last one would never be scored)
+    result = run_adam(phase, [theta], losses, lambda: theta.clamp_(0.0, 1.0), o.steps - 1, o.lr, keep_best=True,
+                      best_per_row=True, before_step=check_budget, after_evaluation=after_evaluation)
+    for step in result.skipped:
+        problem.notices.append(f"exact: Adam step {step + 1} at {res}² was skipped (non-finite loss or gradient)")
+    if not np.isfinite(result.best_rows).any():
+        return starts
+    return with_best([theta])
 
 
 def exact_search(problem: MaskProblem, *, seed: int = 0, exact_options: ExactOptions = ExactOptions(),

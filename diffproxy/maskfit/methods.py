@@ -25,7 +25,8 @@ import torch._dynamo  # noqa: F401  (torch.optim loads it on first use, seconds 
 from scipy.optimize import minimize
 from torch import nn
 
-from ..search import CMAProgress, coordinate_descent, run_cmaes, score_samples
+from ..errors import CheckpointError
+from ..search import CMAProgress, coordinate_descent, run_adam, run_cmaes, score_samples
 from .exact import exact_search
 from .loss import MaskLoss
 from .problem import CONVERGED, MaskProblem, OutOfTime
@@ -48,19 +49,6 @@ class ProxyOptions:
     real_every: int = 50     # Adam steps between real evaluations of the current θ
 
 
-def _adam_state(opt: torch.optim.Adam) -> dict[str, Any] | None:
-    s = opt.state_dict()["state"].get(0)
-    return None if s is None else {k: (v.tolist() if v.ndim else float(v)) for k, v in s.items()}
-
-
-def _load_adam_state(opt: torch.optim.Adam, saved: dict[str, Any] | None, like: torch.Tensor) -> None:
-    if saved:
-        sd = opt.state_dict()
-        sd["state"] = {0: {k: torch.tensor(v, dtype=torch.float32 if k == "step" else like.dtype,
-                                           device="cpu" if k == "step" else like.device) for k, v in saved.items()}}
-        opt.load_state_dict(sd)
-
-
 def _init_search(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, seed: int, o: ProxyOptions,
                  device: torch.device | str) -> np.ndarray:
     """The `restarts` best of the start θ and `samples` prior draws by proxy loss, also scored for real."""
@@ -81,43 +69,49 @@ def _init_search(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, seed: i
 
 
 def proxy_adam(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, state: dict[str, Any], o: ProxyOptions,
-          device: torch.device | str) -> str:
-    """Adam on the relaxed θ of every restart at once; fixed parameters never move. Updates `state`.
+               device: torch.device | str) -> str:
+    """Adam (`search.run_adam`, a best per restart) on the relaxed θ of every restart at once; fixed
+    parameters never move. Updates `state`: `best` is each restart's θ of lowest proxy loss (what the
+    final evaluation renders).
 
-    `state["best"]` keeps each restart's θ of lowest proxy loss (what the final evaluation renders).
-    Adam stops in time for that final real evaluation of every restart to fit in the budget.
+    `o.steps` proxy evaluations, each but the last followed by an update (θ after the last one would
+    never be scored); the best are scored for real every `real_every` steps. Adam stops in time for
+    the final real evaluation of every restart to fit in the budget. With a run folder it resumes
+    from its checkpoint there (`checkpoints/proxy_adam.safetensors`, removed when Adam ends).
     """
     theta = torch.tensor(state["theta"], dtype=torch.float32, device=device, requires_grad=True)
-    opt = torch.optim.Adam([theta], lr=o.lr)
-    _load_adam_state(opt, state.get("adam"), theta)
     fixed = torch.from_numpy(problem.fixed).to(device)
-    best = np.array(state.get("best", state["theta"]))
-    best_loss = np.array(state.get("best_loss", [np.inf] * len(best)))
-    for step in range(state["step"], o.steps):
-        if problem.out_of_time(reserve=len(theta) * problem.seconds_per_evaluation):
+    ended: list[str] = []   # "budget" once a periodic real evaluation found the budget spent
+
+    def losses() -> dict[str, torch.Tensor]:
+        rows = loss(proxy(theta))
+        return {"total": rows.sum(), "rows": rows}
+
+    def before_step(_step: int) -> str | None:
+        if ended or problem.out_of_time(reserve=len(theta) * problem.seconds_per_evaluation):
             return "budget"
-        opt.zero_grad(set_to_none=True)
-        losses = loss(proxy(theta))
-        if not torch.isfinite(losses).all():
-            return "nan"
-        values = losses.detach().double().cpu().numpy()
-        better = values < best_loss
-        best[better], best_loss[better] = theta.detach().cpu().numpy()[better], values[better]
-        losses.sum().backward()
-        theta.grad[:, fixed] = 0
-        opt.step()
-        with torch.no_grad():
-            theta.clamp_(0.0, 1.0)
-        problem.log_proxy("adam", float(values.min()))
-        state.update(step=step + 1, theta=theta.detach().cpu().tolist(), adam=_adam_state(opt),
-                     best=best.tolist(), best_loss=best_loss.tolist())
+        return None
+
+    def after_evaluation(step: int, best: list[torch.Tensor], values: dict[str, torch.Tensor]) -> None:
+        problem.log_proxy("adam", float(values["rows"].detach().double().min()))
         problem.checkpoint(state)
         if (step + 1) % o.real_every == 0 and step + 1 < o.steps:
             try:
-                problem.evaluate(best, "adam")
+                problem.evaluate(best[0].detach().double().cpu().numpy(), "adam")
             except OutOfTime:
-                return "budget"
-    return "steps"
+                ended.append("budget")
+
+    def hold_fixed() -> None:
+        theta.grad[:, fixed] = 0
+
+    checkpoint = problem.rundir.checkpoint("proxy_adam") if problem.rundir is not None else None
+    result = run_adam("adam", [theta], losses, lambda: theta.clamp_(0.0, 1.0), o.steps - 1, o.lr,
+                      checkpoint=checkpoint, checkpoint_every=1, keep_best=True, mask_gradients=hold_fixed,
+                      best_per_row=True, before_step=before_step, after_evaluation=after_evaluation)
+    state.update(step=result.steps_run, best=theta.detach().double().cpu().tolist(), best_loss=result.best_rows)
+    if checkpoint is not None:
+        checkpoint.unlink(missing_ok=True)
+    return result.stopped or "steps"
 
 
 def proxy_search(problem: MaskProblem, *, proxy: nn.Module, perceptual: nn.Module, seed: int = 0,
@@ -128,9 +122,11 @@ def proxy_search(problem: MaskProblem, *, proxy: nn.Module, perceptual: nn.Modul
     state = dict(problem.state or {"phase": "search"})
     if state["phase"] == "done":
         return state["stopped"]
+    if state["phase"] == "adam" and "adam" in state:
+        raise CheckpointError("the fit's saved Adam state was written by an earlier version of diffproxy (its "
+                              "moments in run.json); use --force to start over")
     if state["phase"] == "search":
-        state = {"phase": "adam", "theta": _init_search(problem, proxy, loss, seed, options, device).tolist(),
-                 "step": 0, "adam": None}
+        state = {"phase": "adam", "theta": _init_search(problem, proxy, loss, seed, options, device).tolist()}
         problem.checkpoint(state, force=True)
     stopped = state.get("stopped") or proxy_adam(problem, proxy, loss, state, options, device)
     state.update(phase="final", stopped=stopped)

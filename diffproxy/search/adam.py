@@ -1,6 +1,6 @@
-"""The one Adam loop of the searches: normalised leaves with projection, best-so-far tracking,
-NaN/Inf safety, step halving, atomic checkpoints and resume (the optimiser's stages and the proxy
-inversion run it)."""
+"""The one Adam loop of the searches: normalised leaves with projection, best-so-far tracking (of the
+whole, or per row of batched starts), NaN/Inf safety, step halving, atomic checkpoints and resume
+(the optimiser's stages, the proxy inversion and the mask fitter's exact method run it)."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ from ..progress import SILENT, RunProgress
 from .history import HistoryRecord, records_from_json, records_to_json
 
 LossFn = Callable[[], dict[str, torch.Tensor]]
+AfterEvaluation = Callable[[int, list[torch.Tensor], dict[str, torch.Tensor]], None]
 
 # Non-finite steps in a row that end a stage. A skipped step leaves the state as it was, so a
 # deterministic loss gives the same NaN again; a few in a row tell a lasting one from a passing one.
@@ -36,8 +37,9 @@ class AdamResult:
     steps_run: int
     history: list[HistoryRecord] = field(default_factory=list)
     seconds: float = 0.0
-    stopped: str = ""             # "", "nan", "interrupted"
+    stopped: str = ""             # "", "nan", "interrupted", or what `before_step` returned
     skipped: list[int] = field(default_factory=list)   # steps whose loss or gradient was NaN/Inf
+    best_rows: list[float] | None = None   # with `best_per_row`: each row's lowest loss
 
 
 def _save_checkpoint(path: Path, leaves: Sequence[torch.Tensor], best: Sequence[torch.Tensor],
@@ -75,7 +77,9 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
              steps: int, lr: float | Sequence[float], halve_every: int | None = None,
              checkpoint: Path | None = None, checkpoint_every: int = 25,
              progress: RunProgress = SILENT, keep_best: bool = True,
-             mask_gradients: Callable[[], None] | None = None) -> AdamResult:
+             mask_gradients: Callable[[], None] | None = None, best_per_row: bool = False,
+             before_step: Callable[[int], str | None] | None = None,
+             after_evaluation: AfterEvaluation | None = None) -> AdamResult:
     """Minimise `loss_fn()["total"]` over `leaves` with Adam (β = 0.9, 0.999).
 
     `lr` is one rate for every leaf or one per leaf. `project` clamps the leaves back into [0, 1]
@@ -87,6 +91,12 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
     If `checkpoint` exists the stage resumes from it; it is rewritten atomically every
     `checkpoint_every` steps, and on Ctrl-C before the interrupt is re-raised. Each evaluation
     is one unit of `progress`.
+
+    Batched starts (`best_per_row`): every leaf's first dimension is a start, `loss_fn()["rows"]`
+    their losses ([B], summing to "total"), and the best is kept per row (`best_rows`). Why: the
+    mask fitter refines several starts at once and keeps each one's best, not the best sum.
+    `before_step(step)` may end the run before an evaluation by returning why (a time budget);
+    `after_evaluation(step, best, losses)` sees every finite evaluation with the best leaves so far.
     """
     leaves = [t for t in leaves]
     groups = ([{"params": leaves, "lr": float(lr)}] if isinstance(lr, (int, float))
@@ -96,10 +106,18 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
     opt = torch.optim.Adam(groups, betas=(0.9, 0.999))
     best = [t.detach().clone() for t in leaves]
     start, history, best_loss, initial = 0, [], math.inf, math.nan
+    best_rows = torch.full((len(leaves[0]),), math.inf, dtype=torch.float64) if best_per_row else None
+
+    def meta(at: int) -> dict:
+        return {"step": at, "history": records_to_json(history), "best_loss": best_loss, "initial_loss": initial,
+                **({} if best_rows is None else {"best_rows": best_rows.tolist()})}
+
     if checkpoint is not None and checkpoint.exists():
-        meta = _load_checkpoint(checkpoint, leaves, best, opt)
-        start, best_loss, initial = meta["step"], meta["best_loss"], meta["initial_loss"]
-        history = records_from_json(meta["history"])
+        saved = _load_checkpoint(checkpoint, leaves, best, opt)
+        start, best_loss, initial = saved["step"], saved["best_loss"], saved["initial_loss"]
+        history = records_from_json(saved["history"])
+        if best_rows is not None:
+            best_rows = torch.tensor(saved["best_rows"], dtype=torch.float64)
     stopped = ""
     skipped: list[int] = []
     progress.update(start)
@@ -109,6 +127,9 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
             if halve_every:
                 for g, r in zip(opt.param_groups, rates):
                     g["lr"] = r * 0.5 ** (step // halve_every)
+            if before_step is not None and (reason := before_step(step)):
+                stopped = reason
+                break
             opt.zero_grad(set_to_none=True)
             losses = loss_fn()
             total = losses["total"]
@@ -120,13 +141,22 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
                 continue
             if step == 0 or math.isnan(initial):
                 initial = value
-            history.append(HistoryRecord(step, time.perf_counter() - t0, value, phase=name,
-                                         terms={k: float(v.detach()) for k, v in losses.items() if k != "total"}))
-            if value < best_loss:
+            terms = {k: float(v.detach()) for k, v in losses.items() if k != "total" and v.ndim == 0}
+            history.append(HistoryRecord(step, time.perf_counter() - t0, value, phase=name, terms=terms))
+            if best_rows is not None:
+                rows = losses["rows"].detach().double().cpu()
+                better = rows < best_rows
+                best_rows[better] = rows[better]
+                best_loss = min(best_loss, value)
+                for b, t in zip(best, leaves):
+                    b[better.to(b.device)] = t.detach()[better.to(t.device)]
+            elif value < best_loss:
                 best_loss = value
                 for b, t in zip(best, leaves):
                     b.copy_(t.detach())
             progress.update(1, loss=value, best=best_loss)
+            if after_evaluation is not None:
+                after_evaluation(step, best, losses)
             if step == steps:          # the last evaluation scores the final state; no more update
                 break
             total.backward()
@@ -142,20 +172,19 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
             with torch.no_grad():
                 project()
             if checkpoint is not None and (step + 1) % checkpoint_every == 0:
-                _save_checkpoint(checkpoint, leaves, best, opt, {"step": step + 1, "history": records_to_json(history),
-                                                                 "best_loss": best_loss, "initial_loss": initial})
+                _save_checkpoint(checkpoint, leaves, best, opt, meta(step + 1))
     except KeyboardInterrupt:
         stopped = "interrupted"
         if checkpoint is not None:
-            _save_checkpoint(checkpoint, leaves, best, opt, {"step": step, "history": records_to_json(history),
-                                                             "best_loss": best_loss, "initial_loss": initial})
+            _save_checkpoint(checkpoint, leaves, best, opt, meta(step))
         raise
     finally:
         if keep_best and best_loss < math.inf:
             with torch.no_grad():
                 for b, t in zip(best, leaves):
                     t.copy_(b)
-    return AdamResult(name, best_loss, initial, step, history, time.perf_counter() - t0, stopped, skipped)
+    return AdamResult(name, best_loss, initial, step, history, time.perf_counter() - t0, stopped, skipped,
+                      None if best_rows is None else best_rows.tolist())
 
 
 def _skip(skipped: list[int], step: int) -> bool:
