@@ -269,6 +269,18 @@ def test_killed_fit_resumes_from_its_last_checkpoint(tmp_path, target, perceptua
     assert r.status == "complete" and records_to_json(r.history[:len(before)]) == before and len(r.history) > len(before)
 
 
+def test_a_fit_holding_the_old_proxy_adam_state_is_refused_with_one_line(tmp_path, target, perceptual, ticking_clock):
+    out = tmp_path / "fit"
+    with pytest.raises(KeyboardInterrupt):
+        _fit(target, perceptual, method="proxy", out_dir=out, time_budget=1.0, generator=InterruptOnce(4))
+    state = json.loads((out / "run.json").read_text())
+    theta = state["progress"]["state"]["theta"]
+    state["progress"]["state"] = {"phase": "adam", "theta": theta, "step": 5, "adam": {"step": 5.0}}   # as before
+    (out / "run.json").write_text(json.dumps(state))
+    with pytest.raises(CheckpointError, match="saved Adam state was written by an earlier version"):
+        _fit(target, perceptual, method="proxy", out_dir=out, time_budget=1.0, resume=True)
+
+
 def test_cmaes_state_off_the_bounds_resumes(tmp_path, target, perceptual, monkeypatch, ticking_clock):
     """The saved strategy's mean lies outside [0, 1] (its own coordinates): resuming must accept it."""
     from diffproxy.search import ResumableCMA
