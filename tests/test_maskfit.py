@@ -135,7 +135,7 @@ def test_evaluate_scores_each_parameter_set_once_and_stops_at_the_budget(target,
     assert len(problem.history) == 1
 
 
-def test_proxy_adam_reduces_the_proxy_loss_and_moves_free_parameters_only(target, perceptual):
+def test_proxy_adam_reduces_the_proxy_loss_and_moves_free_parameters_only(target, perceptual, ticking_clock):
     m = mask_target(target, "t")
     problem = MaskProblem(MASK_STRIPES, m, MaskLoss(perceptual, m.mask), budget=10.0, progress=False)
     proxy = AnalyticMaskProxy(32)
