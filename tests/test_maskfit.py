@@ -135,19 +135,19 @@ def test_evaluate_scores_each_parameter_set_once_and_stops_at_the_budget(target,
     assert len(problem.history) == 1
 
 
-def test_proxy_adam_reduces_the_proxy_loss_and_moves_free_parameters_only(target, perceptual):
+def test_proxy_adam_reduces_the_proxy_loss_and_moves_free_parameters_only(target, perceptual, ticking_clock):
     m = mask_target(target, "t")
     problem = MaskProblem(MASK_STRIPES, m, MaskLoss(perceptual, m.mask), budget=10.0, progress=False)
     proxy = AnalyticMaskProxy(32)
     start = MASK_STRIPES.space.normalize(dict(TRUE, threshold=0.75))
-    state = {"theta": [start.tolist()], "step": 0, "adam": None}
+    state = {"theta": [start.tolist()]}
     assert proxy_adam(problem, proxy, MaskLoss(perceptual, m.mask), state, ProxyOptions(steps=40, lr=0.02,
                                                                                     real_every=20), "cpu") == "steps"
     losses = [r.loss for r in problem.history if r.kind == "proxy"]
     assert len(losses) == 40 and losses[-1] < 0.5 * losses[0]
-    moved = np.array(state["theta"][0]) - start
+    moved = np.array(state["best"][0]) - start
     assert moved[0] < -0.1 and moved[2] == 0.0            # threshold falls towards 0.4; the fixed one stays
-    assert state["adam"]["step"] == 40 and any(r.phase == "adam" for r in problem.history if r.kind == "real")
+    assert state["step"] == 39 and any(r.phase == "adam" for r in problem.history if r.kind == "real")
 
 
 def test_proxy_method_finds_the_mask_and_scores_the_final_theta_for_real(target, perceptual, ticking_clock):
@@ -267,6 +267,18 @@ def test_killed_fit_resumes_from_its_last_checkpoint(tmp_path, target, perceptua
     before = state["progress"]["history"]
     r = _fit(target, perceptual, method=method, out_dir=out, time_budget=1.0, resume=True)
     assert r.status == "complete" and records_to_json(r.history[:len(before)]) == before and len(r.history) > len(before)
+
+
+def test_a_fit_holding_the_old_proxy_adam_state_is_refused_with_one_line(tmp_path, target, perceptual, ticking_clock):
+    out = tmp_path / "fit"
+    with pytest.raises(KeyboardInterrupt):
+        _fit(target, perceptual, method="proxy", out_dir=out, time_budget=1.0, generator=InterruptOnce(4))
+    state = json.loads((out / "run.json").read_text())
+    theta = state["progress"]["state"]["theta"]
+    state["progress"]["state"] = {"phase": "adam", "theta": theta, "step": 5, "adam": {"step": 5.0}}   # as before
+    (out / "run.json").write_text(json.dumps(state))
+    with pytest.raises(CheckpointError, match="saved Adam state was written by an earlier version"):
+        _fit(target, perceptual, method="proxy", out_dir=out, time_budget=1.0, resume=True)
 
 
 def test_cmaes_state_off_the_bounds_resumes(tmp_path, target, perceptual, monkeypatch, ticking_clock):
