@@ -62,6 +62,7 @@ def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: i
     start = original[nodes[0]] if nodes else Placement()
     tried = list(dict.fromkeys([start, *placements]))
     candidates = torch.cat([theta.theta_g.detach()[None], theta.sample_g(samples, seed=seed)])
+
     def scored(placement: Placement, rows: Sequence[int], at: int | None) -> list[float]:
         """The gray feature loss at `at` of the candidates `rows` under `placement`."""
         loss, _ = problem.loss_at(at)
