@@ -105,9 +105,14 @@ class Writer:
     def is_this_process(self) -> bool:
         return self == Writer.this_process()
 
+    @property
+    def local(self) -> bool:
+        """Whether the writer runs (or ran) on this host."""
+        return self.host == socket.gethostname()
+
     def gone(self) -> bool:
         """Whether the writer no longer runs: only a process of this host can be known to be gone."""
-        return self.host == socket.gethostname() and not process_alive(self.pid)
+        return self.local and not process_alive(self.pid)
 
 
 class OutputFolder:
@@ -253,7 +258,7 @@ class OutputFolder:
             except FileExistsError:
                 holder = Writer.read(lock)
                 if holder is not None and not holder.is_this_process() and not holder.gone():
-                    remote = holder.host != socket.gethostname()
+                    remote = not holder.local
                     where = f" on host {holder.host}" if remote else ""
                     advice = f", or remove '{lock}' if that process no longer runs," if remote else ""
                     raise OutputFolderError(f"output folder '{self.path}' is in use by another diffproxy "

@@ -94,7 +94,7 @@ def item_state(item: BatchItem, method: str, preset: str | OptimizePreset, seed:
     """DONE only when the folder's run finished with the same method, preset (name and settings,
     e.g. `--colour-weight`) and seed; a folder holding another run counts as PARTIAL, so resuming it
     fails with the run folder's own error."""
-    preset = get_preset(preset) if isinstance(preset, str) else preset
+    preset = get_preset(preset)
     state = item.folder / STATE_FILE
     if not state.exists():
         return ItemState.NEW

@@ -114,7 +114,7 @@ def run_batch(items: Sequence[BatchItem], all_items: Sequence[BatchItem], out: s
               preset: str | OptimizePreset, seed: int = 0, device: str = "cpu", jobs: int = 1,
               progress: bool = True, backbone: Backbone | None = None) -> list[ItemOutcome]:
     """Run `items` (this shard's) and keep `out/index.html` showing `all_items` (the whole batch's)."""
-    preset = get_preset(preset) if isinstance(preset, str) else preset
+    preset = get_preset(preset)
     if jobs < 1:
         raise DiffproxyError(f"--jobs must be ≥ 1, got {jobs}")
     gallery = Gallery(out, all_items)

@@ -11,7 +11,7 @@ from ..optimize.presets import OptimizePreset
 def add_colour_weight_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument("--colour-weight", type=float, default=None, metavar="GAMMA",
                    help="weight γ of the colour term (Lab mean and spread) in every stage's loss (default: the "
-                   "preset's, 0 in every preset); 0.1 measured best in ΔE on the photo benchmark's photos "
+                   "preset's own); 0.1 measured best in ΔE on the photo benchmark's photos "
                    "(docs/RESULTS.md)")
 
 

@@ -9,9 +9,9 @@ from ..validation import available_devices
 
 
 class DeviceChoices:
-    """`validation.available_devices()`, probed (torch imported, CUDA asked) only when argparse
-    checks a `--device` given on the command line or prints the choices: building the parser of
-    every sub-command, as each `diffproxy` call does, probes nothing."""
+    """`validation.available_devices()`, probed (CUDA and the other backends asked) only when
+    argparse checks a `--device` given on the command line or prints the choices: building the
+    parser of every sub-command, as each `diffproxy` call does, asks no device."""
 
     def __contains__(self, name: object) -> bool:
         return name in available_devices()

@@ -25,8 +25,8 @@ def open_dataset_folder(root: str | Path) -> OutputFolder:
     caller against the dataset spec before any is used)."""
     folder = open_folder(root, KIND)
     try:
-        if folder.other_owner():
-            raise DatasetError(f"dataset folder '{folder.path}' holds the output of `diffproxy {folder.owner}`; "
+        if theirs := folder.other_owner():
+            raise DatasetError(f"dataset folder '{folder.path}' holds the output of `diffproxy {theirs}`; "
                                f"choose another folder")
         unrecorded = [n for n in folder.foreign() if not DATASET_TEMPORARY.fullmatch(n)]
         foreign = [n for n in unrecorded if not DATASET_FILE.fullmatch(n)]

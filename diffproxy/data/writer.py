@@ -111,10 +111,10 @@ def _complete_shards(root: Path, spec: DatasetSpec) -> dict[int, ShardRecord]:
     if (root / MANIFEST).exists():
         theirs, listed, _ = read_manifest(root)
         spec.check_same(theirs, root / MANIFEST)
-    done = {}
+    done, listed_set = {}, set(listed)
     for index, (theirs, record) in scan_records(root).items():
         spec.check_same(theirs, root / record.record_name)
-        open_shard(root, spec, record, verify=record not in listed)
+        open_shard(root, spec, record, verify=record not in listed_set)
         done[index] = record
     return done
 

@@ -269,7 +269,12 @@ def compose(pick: torch.Tensor, across: torch.Tensor, along: torch.Tensor,
     step = res * max(1, base_module.RENDER_CHUNK_PIXELS // (res * res))  # pixel rows per chunk: whole images
     out = None if grad else across.new_empty(len(pick), res)
     pieces = []
-    for start in range(0, len(pick), step):
+    starts = range(0, len(pick), step)
+    if corners is not None:   # each chunk's slice of the corner rows, found in one search (one host sync)
+        index, values = corners
+        edges = torch.tensor([*starts, len(pick)], device=index.device)
+        bounds = torch.searchsorted(index, edges).tolist()
+    for k, start in enumerate(starts):
         rows = pick[start:start + step]
         within = slice(start, start + len(rows))
         if grad:
@@ -278,8 +283,7 @@ def compose(pick: torch.Tensor, across: torch.Tensor, along: torch.Tensor,
             profile = torch.index_select(across, 0, rows, out=out[within])
             torch.minimum(profile, along[within], out=profile)
         if corners is not None:
-            index, values = corners
-            first, last = torch.searchsorted(index, torch.tensor([start, start + len(rows)], device=index.device)).tolist()
+            first, last = bounds[k], bounds[k + 1]
             if last > first or grad:
                 where = index[first:last] - start
                 profile = (profile.index_copy(0, where, values[first:last]) if grad

@@ -129,8 +129,10 @@ def adam_starts(problem: MaskProblem, loss: MaskLoss, res: int, starts: np.ndarr
     one batched `render_torch` at `res`.
 
     Discrete and stepwise parameters are held. A step whose loss or gradient is not finite is
-    skipped and reported. Every start is scored for real every `real_every` steps and at the end
-    (the problem keeps the best); returns each start's θ of lowest differentiable loss.
+    skipped and reported; `search.MAX_SKIPPED_IN_A_ROW` of them in a row end the phase early, and
+    then the caller's real evaluation of the returned θ is the phase's last one.
+    Every start is scored for real every `real_every` steps and at the end (the problem keeps the
+    best); returns each start's θ of lowest differentiable loss.
     """
     free = _gradient_columns(problem)
     if not free:
@@ -188,7 +190,7 @@ def exact_search(problem: MaskProblem, *, seed: int = 0, exact_options: ExactOpt
         before = problem.best.loss
         if cheap.res < problem.target.res:
             starts = adam_starts(problem, cheap.loss, cheap.res, starts, o, "adam_coarse")
-        starts = starts[np.argsort(problem.evaluate(starts, "adam_coarse"))]   # scored already: no renders
+        starts = starts[np.argsort(problem.evaluate(starts, "adam_coarse"))]   # scored already, unless Adam ended early
         starts[0] = cheap_sweep(problem, cheap, starts[0], o)
         starts = adam_starts(problem, problem.loss, problem.target.res, starts, o, "adam")
         starts = starts[np.argsort(problem.evaluate(starts, "adam"))]

@@ -108,7 +108,7 @@ def proxy_adam(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, state: di
     result = run_adam("adam", [theta], losses, lambda: theta.clamp_(0.0, 1.0), o.steps - 1, o.lr,
                       checkpoint=checkpoint, checkpoint_every=1, keep_best=True, mask_gradients=hold_fixed,
                       best_per_row=True, before_step=before_step, after_evaluation=after_evaluation)
-    state.update(step=result.steps_run, best=theta.detach().double().cpu().tolist(), best_loss=result.best_rows)
+    state.update(step=result.steps_run, best=theta.detach().double().cpu().tolist())
     if checkpoint is not None:
         checkpoint.unlink(missing_ok=True)
     return result.stopped or "steps"
@@ -141,8 +141,8 @@ def cmaes(problem: MaskProblem, *, seed: int = 0, **_: Any) -> str:
     """CMA-ES (`search.run_cmaes`) on the real generator until the budget is spent, restarted from a
     prior sample whenever the strategy converges.
 
-    The search's progress (`CMAProgress`: numbers only) is checkpointed after every generation, so
-    a resumed fit continues the very strategy it left, covariance included.
+    The strategy and its restarts are checkpointed after every generation (the problem keeps the
+    history and the best), so a resumed fit continues the very strategy it left, covariance included.
     """
     free = ~problem.fixed
     state = problem.state or {}
@@ -153,7 +153,10 @@ def cmaes(problem: MaskProblem, *, seed: int = 0, **_: Any) -> str:
         thetas[:, free] = xs
         return problem.evaluate(thetas, "cmaes")
 
-    run_cmaes(evaluate, search, problem.now, problem.budget, lambda p, now: problem.checkpoint(p.to_json(), now),
+    def save(p: CMAProgress, force: bool) -> None:   # the strategy only: the problem keeps history and best
+        problem.checkpoint({"cma": p.strategy.state(), "restarts": p.restarts}, force)
+
+    run_cmaes(evaluate, search, problem.now, problem.budget, save,
               restart=lambda restarts: problem.sample(1, seed + restarts)[0, free])
     return "budget"
 

@@ -127,7 +127,7 @@ def optimize_auto(target: str | Path, out_dir: str | Path, graphs: Sequence[str 
 
     if isinstance(top, bool) or not isinstance(top, int) or top < 1:
         raise DiffproxyError(f"--top must be a positive integer, got {top!r}")
-    preset = get_preset(preset) if isinstance(preset, str) else preset
+    preset = get_preset(preset)
     out = Path(out_dir)
     backbone = backbone or load_backbone("auto", device=device)
     ranking = ranked(out / RANKING_FILE, target, graphs, preset, backbone, seed, device, progress, proxy_loader,

@@ -11,7 +11,7 @@ import torch
 
 from ..graph import GraphParameters, Placement
 from ..progress import SILENT, RunProgress
-from ..search import score_samples
+from ..search import SampleScores, score_samples
 from .problem import Problem
 
 
@@ -63,7 +63,7 @@ def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: i
     tried = list(dict.fromkeys([start, *placements]))
     candidates = torch.cat([theta.theta_g.detach()[None], theta.sample_g(samples, seed=seed)])
 
-    def scored(placement: Placement, rows: Sequence[int], at: int | None) -> list[float]:
+    def scored(placement: Placement, rows: Sequence[int], at: int | None) -> SampleScores:
         """The gray feature loss at `at` of the candidates `rows` under `placement`."""
         loss, _ = problem.loss_at(at)
         for nid in nodes:
@@ -73,7 +73,7 @@ def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: i
             trial = theta.replace(theta_g=chunk, theta_f=theta.theta_f.detach().expand(len(chunk), -1))
             return loss.gray_feature(problem.render_scored_at(trial, at, supersample)).tolist()
         return score_samples(candidates[list(rows)], score, batch,
-                             after_batch=lambda _, losses: progress.update(len(losses))).losses.tolist()
+                             after_batch=lambda _, losses: progress.update(len(losses)))
 
     everyone = range(len(candidates))
     confirmed: dict[Placement, dict[int, float]] = {}
@@ -82,14 +82,15 @@ def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: i
             scores = {placement: scored(placement, everyone, res) for placement in tried}
             if confirm > 0 and problem.loss_at(res)[1] < problem.preset.res:
                 for placement, row_scores in scores.items():
-                    best = sorted(everyone, key=row_scores.__getitem__)[:confirm]
+                    best = row_scores.top(confirm).tolist()
                     if placement == start and 0 not in best:
                         best.append(0)        # the start itself, so the search cannot make it worse there
-                    confirmed[placement] = dict(zip(best, scored(placement, best, None)))
+                    confirmed[placement] = dict(zip(best, scored(placement, best, None).losses.tolist()))
     finally:
         for nid in nodes:
             problem.graph.set_placement(nid, original[nid])
-    final = confirmed or {p: dict(enumerate(s)) for p, s in scores.items()}
+    losses = {p: s.losses.tolist() for p, s in scores.items()}
+    final = confirmed or {p: dict(enumerate(s)) for p, s in losses.items()}
     placement, row = min(((p, min(s, key=s.__getitem__)) for p, s in final.items()),
                          key=lambda pr: final[pr[0]][pr[1]])
-    return InitResult(candidates[row].clone(), placement, scores, confirmed)
+    return InitResult(candidates[row].clone(), placement, losses, confirmed)

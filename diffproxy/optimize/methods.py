@@ -65,10 +65,9 @@ def method(name: str, *, needs_proxies: bool, description: str) -> Callable[[Cal
     return define
 
 
-def _search(ctx: RunContext, mode: GeneratorMode, res: int | None = None, supersample: bool = False,
-            confirm: int = 0) -> StageSummary:
-    """Stage II's init search, its samples scored through the proxies or the real generators (at
-    `res`, None: the preset's; `supersample`: `Problem.render_scored_at`) under every placement of
+def _search(ctx: RunContext, mode: GeneratorMode, res: int | None, confirm: int) -> StageSummary:
+    """Stage II's init search, its samples scored through the proxies or the real generators (drawn
+    at the preset's resolution and scored at `res`, None: the preset's) under every placement of
     the preset, each placement's best `confirm` re-scored at the preset's resolution; the best θ_g
     and placement are written to the graph."""
     problem = ctx.problem
@@ -80,7 +79,7 @@ def _search(ctx: RunContext, mode: GeneratorMode, res: int | None = None, supers
         return StageSummary(stopped="no generator parameters")
     t0 = time.perf_counter()
     found = init_search(problem, theta, p.init_samples, p.init_batch, ctx.seed, ctx.progress,
-                        placement_candidates(p.placement_repeats), res, supersample, confirm)
+                        placement_candidates(p.placement_repeats), res, True, confirm)
     theta.replace(theta_g=found.theta_g).write_to(problem.graph)
     for nid in problem.graph.generator_nodes():
         problem.graph.set_placement(nid, found.placement)
@@ -97,10 +96,10 @@ def _init_search(ctx: RunContext, mode: GeneratorMode, res: int | None) -> Plann
     p = ctx.problem.preset
     confirm = min(p.init_confirm, p.init_samples + 1) if res is not None and res < p.res else 0
     return PlannedStage("init_search", _search_units(p, confirm),
-                        lambda: _search(ctx, mode, res, supersample=True, confirm=confirm))
+                        lambda: _search(ctx, mode, res, confirm))
 
 
-def _search_units(p: OptimizePreset, confirm: int = 0) -> int:
+def _search_units(p: OptimizePreset, confirm: int) -> int:
     """The init search's renders: every sample under every placement, and the confirmed ones (and
     the start) again."""
     return (p.init_samples + 1 + confirm) * max(1, len(placement_candidates(p.placement_repeats))) + (confirm > 0)

@@ -125,7 +125,10 @@ def preset_changes(preset: OptimizePreset) -> dict:
     return {k: v for k, v in mine.items() if v != theirs[k]}
 
 
-def get_preset(name: str) -> OptimizePreset:
+def get_preset(name: str | OptimizePreset) -> OptimizePreset:
+    """The bundled preset `name`; a preset object is returned as it is (callers take either)."""
+    if isinstance(name, OptimizePreset):
+        return name
     try:
         return PRESETS[name]
     except KeyError:

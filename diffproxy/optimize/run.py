@@ -99,7 +99,7 @@ def run(graph: Graph | str | Path, target: Target | str | Path, preset: str | Op
         check_folder_path(out_dir)
     if time_budget is not None:
         time_budget = check_time_budget(time_budget)
-    preset = get_preset(preset) if isinstance(preset, str) else preset
+    preset = get_preset(preset)
     graph = (load_graph(graph) if not isinstance(graph, Graph) else graph).copy()
     target = target if isinstance(target, Target) else load_target(target, preset.res, graph.normal_convention)
     torch.manual_seed(seed)

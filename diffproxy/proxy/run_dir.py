@@ -84,8 +84,8 @@ class RunDirectory:
             self.folder = None
 
     def _claim(self, folder: OutputFolder, identity: Mapping[str, Any], resume: bool) -> bool:
-        if folder.other_owner():
-            raise CheckpointError(f"run folder '{self.root}' holds the output of `diffproxy {folder.owner}`; "
+        if theirs := folder.other_owner():
+            raise CheckpointError(f"run folder '{self.root}' holds the output of `diffproxy {theirs}`; "
                                   "choose another folder")
         stored = self.identity()
         if stored is None:

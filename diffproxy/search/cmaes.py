@@ -114,7 +114,7 @@ class CMAProgress:
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> CMAProgress:
         """The search `doc` describes (`CheckpointError` if its strategy cannot be rebuilt exactly); the
-        mask fitter's earlier states kept only the strategy and the restarts."""
+        mask fitter keeps only the strategy and the restarts (its problem holds the history and the best)."""
         strategy = ResumableCMA.restore(doc.get("cma", {}))
         try:
             return cls(strategy, np.asarray(doc.get("best_x", strategy.x0), dtype=np.float64),

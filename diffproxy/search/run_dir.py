@@ -41,9 +41,9 @@ class RunDir:
     def _previous(self, resume: bool, force: bool) -> dict[str, Any] | None:
         """The state of the run to continue, or None after making the folder this run's."""
         folder, state_file = self.folder, self.path / STATE_FILE
-        if folder.other_owner():
+        if theirs := folder.other_owner():
             if not force:
-                raise DiffproxyError(f"output folder '{self.path}' holds the output of `diffproxy {folder.owner}`; "
+                raise DiffproxyError(f"output folder '{self.path}' holds the output of `diffproxy {theirs}`; "
                                      f"choose another folder or use --force to replace it")
             folder.clear()
         old = None
