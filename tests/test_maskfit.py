@@ -269,7 +269,43 @@ def test_killed_fit_resumes_from_its_last_checkpoint(tmp_path, target, perceptua
     assert r.status == "complete" and records_to_json(r.history[:len(before)]) == before and len(r.history) > len(before)
 
 
-def test_a_fit_holding_the_old_proxy_adam_state_is_refused_with_one_line(tmp_path, target, perceptual, ticking_clock):
+class ProxyKilledOnce(AnalyticMaskProxy):
+    """The analytic proxy, with the process killed during its `after`-th forward pass."""
+
+    def __init__(self, after):
+        super().__init__(16)
+        self.calls, self.after = 0, after
+
+    def forward(self, theta):
+        self.calls += 1
+        if self.calls == self.after:
+            raise Killed
+        return super().forward(theta)
+
+
+def test_proxy_adam_killed_mid_run_resumes_to_the_uninterrupted_fit(tmp_path, target, perceptual, monkeypatch,
+                                                                     ticking_clock):
+    """Adam's snapshot leaves with the history rows: resuming after a kill between two saves repeats
+    no step and skips none, so the fit ends as one that was never killed."""
+    import diffproxy.maskfit.problem as problem_module
+
+    monkeypatch.setattr(problem_module, "CHECKPOINT_SECONDS", 40 * TICK)   # a save every few Adam steps
+    whole = _fit(target, perceptual, method="proxy", out_dir=tmp_path / "whole", time_budget=100.0)
+    out = tmp_path / "fit"
+    with pytest.raises(Killed):     # the init search takes two forward passes; Adam step 17 is killed
+        _fit(target, perceptual, method="proxy", out_dir=out, time_budget=100.0, proxy=ProxyKilledOnce(2 + 17))
+    saved = json.loads((out / "run.json").read_text())["progress"]
+    assert 0 < saved["state"]["optimiser"]["meta"]["step"] < 17       # the kill came after a save, mid-Adam
+    r = _fit(target, perceptual, method="proxy", out_dir=out, time_budget=100.0, resume=True)
+
+    def rows(history):
+        return [(h.step, h.phase, h.kind, h.loss, h.best, dict(h.terms)) for h in history]
+
+    assert r.params == whole.params and rows(r.history) == rows(whole.history)
+    assert not (out / "checkpoints").exists()    # one save path: run.json
+
+
+def test_a_fit_holding_an_old_proxy_adam_state_is_refused_with_one_line(tmp_path, target, perceptual, ticking_clock):
     out = tmp_path / "fit"
     with pytest.raises(KeyboardInterrupt):
         _fit(target, perceptual, method="proxy", out_dir=out, time_budget=1.0, generator=InterruptOnce(4))
@@ -277,6 +313,12 @@ def test_a_fit_holding_the_old_proxy_adam_state_is_refused_with_one_line(tmp_pat
     theta = state["progress"]["state"]["theta"]
     state["progress"]["state"] = {"phase": "adam", "theta": theta, "step": 5, "adam": {"step": 5.0}}   # as before
     (out / "run.json").write_text(json.dumps(state))
+    with pytest.raises(CheckpointError, match="saved Adam state was written by an earlier version"):
+        _fit(target, perceptual, method="proxy", out_dir=out, time_budget=1.0, resume=True)
+    state["progress"]["state"] = {"phase": "adam", "theta": theta}      # the moments in a file of their own
+    (out / "run.json").write_text(json.dumps(state))
+    (out / "checkpoints").mkdir()
+    (out / "checkpoints" / "proxy_adam.safetensors").write_bytes(b"")
     with pytest.raises(CheckpointError, match="saved Adam state was written by an earlier version"):
         _fit(target, perceptual, method="proxy", out_dir=out, time_budget=1.0, resume=True)
 

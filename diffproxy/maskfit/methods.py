@@ -26,7 +26,7 @@ from scipy.optimize import minimize
 from torch import nn
 
 from ..errors import CheckpointError
-from ..search import CMAProgress, coordinate_descent, run_adam, run_cmaes, score_samples
+from ..search import AdamSnapshot, CMAProgress, coordinate_descent, run_adam, run_cmaes, score_samples
 from .exact import exact_search
 from .loss import MaskLoss
 from .problem import CONVERGED, MaskProblem, OutOfTime
@@ -68,6 +68,25 @@ def _init_search(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, seed: i
     return top
 
 
+class _RunStateStore:
+    """Adam's snapshot kept in the fit's method state (`run.json`), written when the problem's own
+    checkpoint is due: the moments, the step and the history rows always leave together, so a
+    killed fit resumes at the very step its history ends with."""
+
+    def __init__(self, problem: MaskProblem, state: dict[str, Any]) -> None:
+        self.problem, self.state = problem, state
+
+    def load(self) -> AdamSnapshot | None:
+        return AdamSnapshot.from_json(self.state["optimiser"]) if "optimiser" in self.state else None
+
+    def due(self, _step: int) -> bool:
+        return self.problem.checkpoint_due()
+
+    def save(self, snapshot: AdamSnapshot) -> None:
+        self.state["optimiser"] = snapshot.to_json()
+        self.problem.checkpoint(self.state, force=True)
+
+
 def proxy_adam(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, state: dict[str, Any], o: ProxyOptions,
                device: torch.device | str) -> str:
     """Adam (`search.run_adam`, a best per restart) on the relaxed θ of every restart at once; fixed
@@ -76,8 +95,8 @@ def proxy_adam(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, state: di
 
     `o.steps` proxy evaluations, each but the last followed by an update (θ after the last one would
     never be scored); the best are scored for real every `real_every` steps. Adam stops in time for
-    the final real evaluation of every restart to fit in the budget. With a run folder it resumes
-    from its checkpoint there (`checkpoints/proxy_adam.safetensors`, removed when Adam ends).
+    the final real evaluation of every restart to fit in the budget. Adam's snapshot is saved with
+    the fit's progress (`_RunStateStore`), and a resumed fit continues from it.
     """
     theta = torch.tensor(state["theta"], dtype=torch.float32, device=device, requires_grad=True)
     fixed = torch.from_numpy(problem.fixed).to(device)
@@ -94,7 +113,6 @@ def proxy_adam(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, state: di
 
     def after_evaluation(step: int, best: list[torch.Tensor], values: dict[str, torch.Tensor]) -> None:
         problem.log_proxy("adam", float(values["rows"].detach().double().min()))
-        problem.checkpoint(state)
         if (step + 1) % o.real_every == 0 and step + 1 < o.steps:
             try:
                 problem.evaluate(best[0].detach().double().cpu().numpy(), "adam")
@@ -104,14 +122,18 @@ def proxy_adam(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, state: di
     def hold_fixed() -> None:
         theta.grad[:, fixed] = 0
 
-    checkpoint = problem.rundir.checkpoint("proxy_adam") if problem.rundir is not None else None
-    result = run_adam("adam", [theta], losses, lambda: theta.clamp_(0.0, 1.0), o.steps - 1, o.lr,
-                      checkpoint=checkpoint, checkpoint_every=1, keep_best=True, mask_gradients=hold_fixed,
-                      best_per_row=True, before_step=before_step, after_evaluation=after_evaluation)
+    store = _RunStateStore(problem, state) if problem.rundir is not None else None
+    result = run_adam("adam", [theta], losses, lambda: theta.clamp_(0.0, 1.0), o.steps - 1, o.lr, checkpoint=store,
+                      keep_best=True, mask_gradients=hold_fixed, best_per_row=True, before_step=before_step,
+                      after_evaluation=after_evaluation)
+    state.pop("optimiser", None)
     state.update(step=result.steps_run, best=theta.detach().double().cpu().tolist())
-    if checkpoint is not None:
-        checkpoint.unlink(missing_ok=True)
     return result.stopped or "steps"
+
+
+def _old_adam_file(problem: MaskProblem) -> bool:
+    """Whether the run folder holds the proxy Adam checkpoint file of the version before `_RunStateStore`."""
+    return problem.rundir is not None and (problem.rundir.path / "checkpoints" / "proxy_adam.safetensors").exists()
 
 
 def proxy_search(problem: MaskProblem, *, proxy: nn.Module, perceptual: nn.Module, seed: int = 0,
@@ -122,9 +144,9 @@ def proxy_search(problem: MaskProblem, *, proxy: nn.Module, perceptual: nn.Modul
     state = dict(problem.state or {"phase": "search"})
     if state["phase"] == "done":
         return state["stopped"]
-    if state["phase"] == "adam" and "adam" in state:
+    if state["phase"] == "adam" and "optimiser" not in state and ("adam" in state or _old_adam_file(problem)):
         raise CheckpointError("the fit's saved Adam state was written by an earlier version of diffproxy (its "
-                              "moments in run.json); use --force to start over")
+                              "moments in another format); use --force to start over")
     if state["phase"] == "search":
         state = {"phase": "adam", "theta": _init_search(problem, proxy, loss, seed, options, device).tolist()}
         problem.checkpoint(state, force=True)

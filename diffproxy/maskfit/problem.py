@@ -194,10 +194,14 @@ class MaskProblem:
         self._bar.update(min(round(self.now()), self._bar.total) - self._bar.n)   # redraws at most every 0.1 s
 
     # -- persistence --------------------------------------------------------------------------
+    def checkpoint_due(self) -> bool:
+        """Whether `CHECKPOINT_SECONDS` have passed since the fit was last written out."""
+        return time.perf_counter() - self._saved_at >= CHECKPOINT_SECONDS
+
     def checkpoint(self, state: dict[str, Any], force: bool = False) -> None:
         """Keep the method's resumable `state` (JSON-able); write it out every `CHECKPOINT_SECONDS`."""
         self.state = state
-        if force or time.perf_counter() - self._saved_at >= CHECKPOINT_SECONDS:
+        if force or self.checkpoint_due():
             self.save("running")
 
     def save(self, status: str) -> None:

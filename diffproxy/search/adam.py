@@ -1,6 +1,6 @@
 """The one Adam loop of the searches: normalised leaves with projection, best-so-far tracking (of the
 whole, or per row of batched starts), NaN/Inf safety, step halving, atomic checkpoints and resume
-(the optimiser's stages, the proxy inversion and the mask fitter's exact method run it)."""
+(the optimiser's stages, the proxy inversion and both of the mask fitter's Adam rounds run it)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any, Callable, Protocol, Sequence
 
 import torch
 from safetensors import safe_open
@@ -42,8 +42,61 @@ class AdamResult:
     best_rows: list[float] | None = None   # with `best_per_row`: each row's lowest loss
 
 
-def _save_checkpoint(path: Path, leaves: Sequence[torch.Tensor], best: Sequence[torch.Tensor],
-                     opt: torch.optim.Optimizer, meta: dict) -> None:
+@dataclass(frozen=True)
+class AdamSnapshot:
+    """`run_adam`'s resumable state: the leaves, the best leaves and Adam's moments (`tensors`), the
+    step, losses and history (`meta`, JSON-able)."""
+
+    tensors: dict[str, torch.Tensor]
+    meta: dict[str, Any]
+
+    def to_json(self) -> dict[str, Any]:
+        """Exact in JSON: a float32 or float64 value survives the round trip through a Python float."""
+        return {"meta": self.meta, "tensors": {k: {"dtype": str(t.dtype).removeprefix("torch."),
+                                                   "shape": list(t.shape), "values": t.reshape(-1).tolist()}
+                                               for k, t in self.tensors.items()}}
+
+    @classmethod
+    def from_json(cls, doc: dict[str, Any]) -> AdamSnapshot:
+        tensors = {k: torch.tensor(v["values"], dtype=getattr(torch, v["dtype"])).reshape(v["shape"])
+                   for k, v in doc["tensors"].items()}
+        return cls(tensors, doc["meta"])
+
+
+class AdamStore(Protocol):
+    """Where `run_adam` keeps its snapshot, and when: `due(step)` is asked after each update (before
+    the snapshot is built, so a store that is rarely due costs nothing in between)."""
+
+    def load(self) -> AdamSnapshot | None: ...
+
+    def due(self, step: int) -> bool: ...
+
+    def save(self, snapshot: AdamSnapshot) -> None: ...
+
+
+@dataclass(frozen=True)
+class FileStore:
+    """A safetensors file of its own, rewritten atomically every `every` steps (the optimiser's stages)."""
+
+    path: Path
+    every: int = 25
+
+    def load(self) -> AdamSnapshot | None:
+        if not self.path.exists():
+            return None
+        with safe_open(str(self.path), framework="pt") as f:
+            meta = json.loads(f.metadata()["meta"])
+        return AdamSnapshot(load_file(str(self.path)), meta)
+
+    def due(self, step: int) -> bool:
+        return step % self.every == 0
+
+    def save(self, snapshot: AdamSnapshot) -> None:
+        atomic_write_bytes(self.path, st_save(snapshot.tensors, metadata={"meta": json.dumps(snapshot.meta)}))
+
+
+def _snapshot(leaves: Sequence[torch.Tensor], best: Sequence[torch.Tensor], opt: torch.optim.Optimizer,
+              meta: dict) -> AdamSnapshot:
     tensors = {f"leaf{i}": t.detach().cpu().contiguous() for i, t in enumerate(leaves)}
     tensors |= {f"best{i}": t.detach().cpu().contiguous() for i, t in enumerate(best)}
     state = opt.state_dict()
@@ -51,15 +104,12 @@ def _save_checkpoint(path: Path, leaves: Sequence[torch.Tensor], best: Sequence[
         for k, v in s.items():
             if torch.is_tensor(v):
                 tensors[f"opt.{i}.{k}"] = v.detach().cpu().reshape(-1).clone() if v.ndim == 0 else v.detach().cpu().contiguous()
-    meta = {**meta, "param_groups": state["param_groups"]}
-    atomic_write_bytes(path, st_save(tensors, metadata={"meta": json.dumps(meta)}))
+    return AdamSnapshot(tensors, {**meta, "param_groups": state["param_groups"]})
 
 
-def _load_checkpoint(path: Path, leaves: Sequence[torch.Tensor], best: list[torch.Tensor],
-                     opt: torch.optim.Optimizer) -> dict:
-    tensors = load_file(str(path))
-    with safe_open(str(path), framework="pt") as f:
-        meta = json.loads(f.metadata()["meta"])
+def _restore(snapshot: AdamSnapshot, leaves: Sequence[torch.Tensor], best: list[torch.Tensor],
+             opt: torch.optim.Optimizer) -> dict:
+    tensors, meta = snapshot.tensors, snapshot.meta
     with torch.no_grad():
         for i, t in enumerate(leaves):
             t.copy_(tensors[f"leaf{i}"].to(t))
@@ -75,7 +125,7 @@ def _load_checkpoint(path: Path, leaves: Sequence[torch.Tensor], best: list[torc
 
 def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project: Callable[[], None],
              steps: int, lr: float | Sequence[float], halve_every: int | None = None,
-             checkpoint: Path | None = None, checkpoint_every: int = 25,
+             checkpoint: Path | AdamStore | None = None, checkpoint_every: int = 25,
              progress: RunProgress = SILENT, keep_best: bool = True,
              mask_gradients: Callable[[], None] | None = None, best_per_row: bool = False,
              before_step: Callable[[int], str | None] | None = None,
@@ -88,9 +138,10 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
     each backward pass (the inversion zeroes the columns its space fixes). A step whose loss or
     gradient holds NaN/Inf is skipped (neither the leaves nor Adam's moments see it) and listed in
     `skipped`; `MAX_SKIPPED_IN_A_ROW` of them in a row stop the stage ("nan") with the best state.
-    If `checkpoint` exists the stage resumes from it; it is rewritten atomically every
-    `checkpoint_every` steps, and on Ctrl-C before the interrupt is re-raised. Each evaluation
-    is one unit of `progress`.
+    If `checkpoint` (a file, `FileStore`, written every `checkpoint_every` steps; or an `AdamStore`
+    that decides when) holds a snapshot the stage resumes from it; the snapshot is saved when due
+    after an update, and on Ctrl-C before the interrupt is re-raised. Each evaluation is one unit
+    of `progress`.
 
     Batched starts (`best_per_row`): every leaf's first dimension is a start, `loss_fn()["rows"]`
     their losses ([B], summing to "total"), and the best is kept per row (`best_rows`). Why: the
@@ -112,8 +163,9 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
         return {"step": at, "history": records_to_json(history), "best_loss": best_loss, "initial_loss": initial,
                 **({} if best_rows is None else {"best_rows": best_rows.tolist()})}
 
-    if checkpoint is not None and checkpoint.exists():
-        saved = _load_checkpoint(checkpoint, leaves, best, opt)
+    store = FileStore(checkpoint, checkpoint_every) if isinstance(checkpoint, Path) else checkpoint
+    if store is not None and (snapshot := store.load()) is not None:
+        saved = _restore(snapshot, leaves, best, opt)
         start, best_loss, initial = saved["step"], saved["best_loss"], saved["initial_loss"]
         history = records_from_json(saved["history"])
         if best_rows is not None:
@@ -171,12 +223,12 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
             opt.step()
             with torch.no_grad():
                 project()
-            if checkpoint is not None and (step + 1) % checkpoint_every == 0:
-                _save_checkpoint(checkpoint, leaves, best, opt, meta(step + 1))
+            if store is not None and store.due(step + 1):
+                store.save(_snapshot(leaves, best, opt, meta(step + 1)))
     except KeyboardInterrupt:
         stopped = "interrupted"
-        if checkpoint is not None:
-            _save_checkpoint(checkpoint, leaves, best, opt, meta(step))
+        if store is not None:
+            store.save(_snapshot(leaves, best, opt, meta(step)))
         raise
     finally:
         if keep_best and best_loss < math.inf:
