@@ -145,7 +145,15 @@ def test_auto_items_rank_the_examples_once_and_keep_their_choice(photos, tmp_pat
     assert [o["state"] for o in json.loads(capsys.readouterr().out)["items"]] == ["skipped"]
 
 
-def test_the_gallery_rereads_only_the_item_that_changed(photos, tmp_path, monkeypatch):
+def _finish(item, status="complete", seconds=3.0):
+    """A result file as a finished run leaves it (the gallery reads nothing else of a run)."""
+    item.folder.mkdir(parents=True, exist_ok=True)
+    (item.folder / RESULT_FILE).write_text(json.dumps(
+        {"status": status, "initial_loss": {"style": 2.0}, "final_loss": {"style": 1.0}, "seconds": seconds,
+         "method": "match", "preset": "quick"}))
+
+
+def test_the_gallery_rereads_only_the_items_whose_result_changed(photos, tmp_path, monkeypatch):
     out = tmp_path / "out"
     items = batch_items([photos], ["red_brick"], out)
     reads = []
@@ -153,13 +161,33 @@ def test_the_gallery_rereads_only_the_item_that_changed(photos, tmp_path, monkey
     page = Gallery(out, items)
     assert sorted(reads) == sorted(item.name for item in items)
     reads.clear()
-    items[0].folder.mkdir(parents=True)
-    (items[0].folder / RESULT_FILE).write_text(json.dumps(
-        {"status": "complete", "initial_loss": {"style": 2.0}, "final_loss": {"style": 1.0}, "seconds": 3.0,
-         "method": "match", "preset": "quick"}))
-    html = page.update(items[0].name).read_text()
+    _finish(items[0])
+    html = page.refresh().read_text()
     assert reads == [items[0].name]
     assert "1 of 2 items finished" in html and "style: 2.0000 → 1.0000" in html and html.count("pending") == 1
+    reads.clear()
+    page.refresh()
+    assert reads == []                                                   # nothing changed: nothing read
+    _finish(items[0], status="interrupted", seconds=12345.0)             # rewritten: another size
+    assert "0 of 2 items finished" in page.refresh().read_text() and reads == [items[0].name]
+
+
+def test_each_shard_s_gallery_shows_the_other_shard_s_finished_items(photos, tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    items = batch_items([photos], ["red_brick", "wood_planks"], out)
+    mine, theirs = shard(items, 1, 2), shard(items, 0, 2)
+    pages = []
+
+    def run_item(item, *args):
+        pages.append((out / "index.html").read_text())    # the page as this item starts
+        _finish(theirs[len(pages) - 1])                   # meanwhile the other machine finishes one of its own
+        _finish(item)
+        return batch_run.ItemOutcome(item.name, str(item.photo), item.graph, "finished")
+
+    monkeypatch.setattr(batch_run, "run_item", run_item)
+    run_batch(mine, items, out, method="match", preset="quick", progress=False)
+    assert "0 of 4 items finished" in pages[0] and "2 of 4 items finished" in pages[1]
+    assert "4 of 4 items finished" in (out / "index.html").read_text()
 
 
 def test_batch_rejects_bad_jobs_and_a_foreign_index(photos, tmp_path, capsys):

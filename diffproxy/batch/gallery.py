@@ -1,8 +1,9 @@
 """`index.html` of a batch: one row per item (target | result render | losses), each linking to the
 item's own report. Built from the item folders alone, so any machine of a sharded batch can write
-it and it shows every shard's finished items. A `Gallery` keeps each item's row and rebuilds only
-the rows of items that changed: rewritten after every item, it reads each result once, not every
-item's result each time."""
+it and it shows every shard's finished items. A `Gallery` keeps each item's row with a stamp of
+the files it was built from, and on each `refresh` rebuilds the rows whose files changed, this
+shard's and the other shards' alike: rewritten after every item, it stats every item's files but
+reads a result only when it changed."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from typing import Any, Sequence
 
 from ..errors import DiffproxyError
 from ..images import atomic_write_bytes
-from ..optimize.outputs import read_result
+from ..optimize.outputs import RESULT_FILE, read_result
 from .items import BatchItem
 
 MARK = "<meta name='generator' content='diffproxy batch'>"   # an index.html without it is the user's: kept
@@ -40,15 +41,30 @@ def _losses_cell(result: dict[str, Any] | None) -> str:
     return "<td class='losses'>" + "<br>".join(lines) + "</td>"
 
 
+REPORT, TARGET_RENDER, RESULT_RENDER = "report.html", "renders/target.png", "renders/final.png"   # in an item's folder
+Stamp = tuple[tuple[int, int] | None, bool, bool, bool]
+
+
+def _stamp(item: BatchItem) -> Stamp:
+    """What a row is built from: the result file's modification time and size (None while there is
+    none), and whether the report and the two renders exist."""
+    try:
+        st = (item.folder / RESULT_FILE).stat()
+        result = (st.st_mtime_ns, st.st_size)
+    except OSError:
+        result = None
+    return (result, *((item.folder / f).is_file() for f in (REPORT, TARGET_RENDER, RESULT_RENDER)))
+
+
 def _row(item: BatchItem, out: Path) -> tuple[str, bool]:
     """An item's table row, and whether its run is complete, from its folder."""
     result = read_result(item.folder)
-    report = item.folder / "report.html"
+    report = item.folder / REPORT
     link = (f"<a href='{html.escape(report.relative_to(out).as_posix())}'>{html.escape(item.name)}</a>"
             if report.is_file() else html.escape(item.name))
     row = (f"<tr><td>{link}<br><small>{html.escape(item.photo.name)} × {html.escape(item.graph)}"
-           f"</small></td>{_image_cell(item, out, 'renders/target.png', 'target')}"
-           f"{_image_cell(item, out, 'renders/final.png', 'result')}{_losses_cell(result)}</tr>")
+           f"</small></td>{_image_cell(item, out, TARGET_RENDER, 'target')}"
+           f"{_image_cell(item, out, RESULT_RENDER, 'result')}{_losses_cell(result)}</tr>")
     return row, result is not None and result.get("status") == "complete"
 
 
@@ -63,11 +79,14 @@ class Gallery:
             raise DiffproxyError(f"'{self.path}' exists and was not written by diffproxy batch; choose another "
                                  f"output folder")
         self.items = {item.name: item for item in items}
+        self.stamps = {name: _stamp(item) for name, item in self.items.items()}
         self.rows = {name: _row(item, self.out) for name, item in self.items.items()}
 
-    def update(self, name: str) -> Path:
-        """Rebuild item `name`'s row from its folder, and write the page."""
-        self.rows[name] = _row(self.items[name], self.out)
+    def refresh(self) -> Path:
+        """Rebuild the row of every item whose files changed since its row was built, and write the page."""
+        for name, item in self.items.items():
+            if (stamp := _stamp(item)) != self.stamps[name]:
+                self.stamps[name], self.rows[name] = stamp, _row(item, self.out)
         return self.write()
 
     def write(self) -> Path:

@@ -21,7 +21,7 @@ from tqdm import tqdm
 from ..errors import DiffproxyError
 from ..optimize.presets import OptimizePreset, get_preset
 from ..perceptual import Backbone
-from .gallery import Gallery, write_gallery
+from .gallery import Gallery
 from .items import AUTO, BatchItem, ItemState, item_state
 
 
@@ -124,7 +124,7 @@ def run_batch(items: Sequence[BatchItem], all_items: Sequence[BatchItem], out: s
 
     def record(outcome: ItemOutcome) -> None:
         outcomes.append(outcome)
-        gallery.update(outcome.item)
+        gallery.refresh()
         bar.set_postfix_str(f"{outcome.item}: {outcome.state}", refresh=False)
         bar.update()
 
@@ -143,6 +143,6 @@ def run_batch(items: Sequence[BatchItem], all_items: Sequence[BatchItem], out: s
                     raise
     finally:
         bar.close()
-        write_gallery(out, all_items)    # every row again: other shards' items finished meanwhile
+        gallery.refresh()
     order = {item.name: i for i, item in enumerate(items)}
     return sorted(outcomes, key=lambda o: order[o.item])
