@@ -52,6 +52,8 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     stage2 = r.stages["stage2"]      # the best loss is the lowest step's, the first the start's
     assert len(stage2.history) == TINY.stage2_steps + 1 and stage2.initial_loss == stage2.history[0].loss
     assert stage2.best_loss == min(h.loss for h in stage2.history)
+    assert {h.kind for h in stage2.history} == {"proxy"}                # rendered through the proxies
+    assert {h.kind for h in r.stages["stage1"].history} == {"real"}
     polish = r.stages["polish"]
     wide = polish.wide               # the hybrid polish's wide scans: the best start's loss kept
     assert wide["best_loss"] == min(wide["start_losses"])
@@ -240,7 +242,7 @@ def _quadratic():
 
 def test_stage_resume_matches_uninterrupted_run(tmp_path):
     x, loss, proj = _quadratic()
-    run_adam("s", [x], loss, proj, steps=10, lr=0.05)
+    run_adam("s", [x], loss, proj, steps=10, lr=0.05, kind="real")
     y, loss_y, proj_y = _quadratic()
     ckpt = tmp_path / "c.safetensors"
     calls = {"n": 0}
@@ -252,10 +254,11 @@ def test_stage_resume_matches_uninterrupted_run(tmp_path):
         return loss_y()
 
     with pytest.raises(KeyboardInterrupt):
-        run_adam("s", [y], interrupting, proj_y, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2)
+        run_adam("s", [y], interrupting, proj_y, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2,
+                 kind="real")
     assert ckpt.exists()
     z, loss_z, proj_z = _quadratic()
-    run_adam("s", [z], loss_z, proj_z, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2)
+    run_adam("s", [z], loss_z, proj_z, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2, kind="real")
     torch.testing.assert_close(z, x)
 
 
@@ -268,7 +271,7 @@ def test_nan_stops_the_stage_and_keeps_the_best(tmp_path):
         out = loss()
         return {"total": out["total"] * (math.nan if calls["n"] > 4 else 1.0)}
 
-    r = run_adam("s", [x], flaky, proj, steps=20, lr=0.05)
+    r = run_adam("s", [x], flaky, proj, steps=20, lr=0.05, kind="real")
     assert r.stopped == "nan" and math.isfinite(r.best_loss)
     assert torch.isfinite(x).all()
 
@@ -285,11 +288,11 @@ def test_a_nan_gradient_step_is_skipped_reported_and_never_reaches_adam():
             out = out + _nan_grad(x)
         return {"total": out}
 
-    r = run_adam("s", [x], poisoned, proj, steps=12, lr=0.05)
+    r = run_adam("s", [x], poisoned, proj, steps=12, lr=0.05, kind="real")
     assert r.skipped == [2] and r.stopped == "" and r.steps_run == 12
     assert torch.isfinite(x).all()
     # the skipped step changed nothing: the run is the clean one, one step behind
-    run_adam("s", [clean], loss_clean, proj_clean, steps=11, lr=0.05)
+    run_adam("s", [clean], loss_clean, proj_clean, steps=11, lr=0.05, kind="real")
     torch.testing.assert_close(x, clean)
 
 
@@ -318,7 +321,7 @@ def test_stage_takes_one_learning_rate_per_leaf():
     a = torch.tensor([0.9], requires_grad=True)
     b = torch.tensor([0.9], requires_grad=True)
     run_adam("s", [a, b], lambda: {"total": (a - 0.2).square().sum() + (b - 0.2).square().sum()},
-              lambda: None, steps=5, lr=[0.05, 0.0])
+              lambda: None, steps=5, lr=[0.05, 0.0], kind="real")
     assert a.item() < 0.9 - 0.1 and b.item() == pytest.approx(0.9)
 
 

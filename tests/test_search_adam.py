@@ -30,7 +30,8 @@ def test_each_row_keeps_its_own_best_not_the_best_sum():
         return losses()
 
     out = run_adam("rows", [theta], tracked, lambda: theta.clamp_(0, 1), 12, 0.3, best_per_row=True,
-                   after_evaluation=lambda step, best, values: seen.append((step, values["rows"].detach().clone())))
+                   after_evaluation=lambda step, best, values: seen.append((step, values["rows"].detach().clone())),
+                   kind="real")
     assert [s for s, _ in seen] == list(range(13))
     rows = torch.stack([v for _, v in seen]).double()
     assert out.best_rows == rows.min(dim=0).values.tolist()
@@ -41,23 +42,32 @@ def test_each_row_keeps_its_own_best_not_the_best_sum():
     assert out.best_loss == pytest.approx(float(rows.sum(dim=1).min()), rel=1e-6)   # summed in float32
 
 
+def test_every_record_says_what_the_caller_rendered_through():
+    theta, losses = _problem([[0.5], [0.5]])
+    out = run_adam("kinds", [theta], losses, lambda: theta.clamp_(0, 1), 3, 0.05, best_per_row=True, kind="exact")
+    assert [h.kind for h in out.history] == ["exact"] * 4
+
+
 def test_before_step_ends_the_run_with_its_reason():
     theta, losses = _problem([[0.5], [0.5]])
     out = run_adam("stop", [theta], losses, lambda: theta.clamp_(0, 1), 50, 0.05, best_per_row=True,
-                   before_step=lambda step: "budget" if step == 4 else None)
+                   before_step=lambda step: "budget" if step == 4 else None, kind="real")
     assert out.stopped == "budget" and len(out.history) == 4 and out.steps_run == 4
     assert all(math.isfinite(v) for v in out.best_rows)
 
 
 def test_a_checkpointed_batched_run_resumes_to_the_uninterrupted_result(tmp_path):
     whole_theta, losses = _problem([[0.6], [0.3]])
-    whole = run_adam("whole", [whole_theta], losses, lambda: whole_theta.clamp_(0, 1), 12, 0.05, best_per_row=True)
+    whole = run_adam("whole", [whole_theta], losses, lambda: whole_theta.clamp_(0, 1), 12, 0.05, best_per_row=True,
+                     kind="real")
     ckpt = tmp_path / "adam.safetensors"
     theta, losses = _problem([[0.6], [0.3]])
     first = run_adam("part", [theta], losses, lambda: theta.clamp_(0, 1), 12, 0.05, best_per_row=True,
-                     checkpoint=ckpt, checkpoint_every=1, keep_best=False, before_step=lambda s: "cut" if s == 6 else None)
+                     checkpoint=ckpt, checkpoint_every=1, keep_best=False, before_step=lambda s: "cut" if s == 6 else None,
+                     kind="real")
     assert first.stopped == "cut" and ckpt.exists()
     theta, losses = _problem([[0.6], [0.3]])         # a fresh process: the leaves as they started
-    again = run_adam("part", [theta], losses, lambda: theta.clamp_(0, 1), 12, 0.05, best_per_row=True, checkpoint=ckpt)
+    again = run_adam("part", [theta], losses, lambda: theta.clamp_(0, 1), 12, 0.05, best_per_row=True, checkpoint=ckpt,
+                     kind="real")
     assert again.best_rows == whole.best_rows and torch.equal(theta, whole_theta)
     assert [h.loss for h in again.history] == [h.loss for h in whole.history]

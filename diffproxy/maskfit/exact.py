@@ -168,7 +168,7 @@ def adam_starts(problem: MaskProblem, loss: MaskLoss, res: int, starts: np.ndarr
     # run_adam's step k is this method's step k + 1: `o.steps` evaluations, each but the last followed
     # by an update (θ after the last one would never be scored)
     result = run_adam(phase, [theta], losses, lambda: theta.clamp_(0.0, 1.0), o.steps - 1, o.lr, keep_best=True,
-                      best_per_row=True, before_step=check_budget, after_evaluation=after_evaluation)
+                      best_per_row=True, before_step=check_budget, after_evaluation=after_evaluation, kind="exact")
     for step in result.skipped:
         problem.notices.append(f"exact: Adam step {step + 1} at {res}² was skipped (non-finite loss or gradient)")
     if not np.isfinite(result.best_rows).any():

@@ -125,7 +125,7 @@ def proxy_adam(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, state: di
     store = _RunStateStore(problem, state) if problem.rundir is not None else None
     result = run_adam("adam", [theta], losses, lambda: theta.clamp_(0.0, 1.0), o.steps - 1, o.lr, checkpoint=store,
                       keep_best=True, mask_gradients=hold_fixed, best_per_row=True, before_step=before_step,
-                      after_evaluation=after_evaluation)
+                      after_evaluation=after_evaluation, kind="proxy")
     state.pop("optimiser", None)
     state.update(step=result.steps_run, best=theta.detach().double().cpu().tolist())
     return result.stopped or "steps"

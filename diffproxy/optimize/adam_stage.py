@@ -63,7 +63,7 @@ def run_adam_stage(ctx: RunContext, stage: AdamStage) -> StageSummary:
     hold = hold_gradients(theta, noise_fed_nodes(problem.graph)) if stage.hold_noise else None
     result = run_adam(stage.name, [t for t, _ in pairs], lambda: fn(theta), theta.project_, stage.steps, rates,
                       stage.halve_every, ctx.run.checkpoint(stage.name), problem.preset.checkpoint_every,
-                      ctx.progress, mask_gradients=hold)
+                      ctx.progress, mask_gradients=hold, kind=stage.mode)
     _write_back(problem, theta, stage.moves)
     return StageSummary(best_loss=result.best_loss, initial_loss=result.initial_loss, steps=result.steps_run,
                         seconds=result.seconds, stopped=result.stopped, history=result.history,

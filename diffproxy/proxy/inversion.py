@@ -101,7 +101,7 @@ def invert(proxy: nn.Module, target: Tensor, perceptual: nn.Module | None, resta
 
     # every restart's last θ goes on to the real comparison, not the step of lowest summed proxy loss
     run_adam("invert", [theta], loss, lambda: theta.clamp_(0.0, 1.0), steps, lr, keep_best=False,
-             mask_gradients=hold_fixed)
+             mask_gradients=hold_fixed, kind="proxy")
     theta = theta.detach().cpu()
     return theta[int(_real_losses(proxy, theta.double().numpy(), target, perceptual, features).argmin())]
 

@@ -16,7 +16,7 @@ from safetensors import safe_open
 from safetensors.torch import load_file, save as st_save
 from ..images import atomic_write_bytes
 from ..progress import SILENT, RunProgress
-from .history import HistoryRecord, records_from_json, records_to_json
+from .history import HistoryRecord, RecordKind, records_from_json, records_to_json
 
 LossFn = Callable[[], dict[str, torch.Tensor]]
 AfterEvaluation = Callable[[int, list[torch.Tensor], dict[str, torch.Tensor]], None]
@@ -129,7 +129,7 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
              progress: RunProgress = SILENT, keep_best: bool = True,
              mask_gradients: Callable[[], None] | None = None, best_per_row: bool = False,
              before_step: Callable[[int], str | None] | None = None,
-             after_evaluation: AfterEvaluation | None = None) -> AdamResult:
+             after_evaluation: AfterEvaluation | None = None, *, kind: RecordKind) -> AdamResult:
     """Minimise `loss_fn()["total"]` over `leaves` with Adam (β = 0.9, 0.999).
 
     `lr` is one rate for every leaf or one per leaf. `project` clamps the leaves back into [0, 1]
@@ -148,6 +148,8 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
     mask fitter refines several starts at once and keeps each one's best, not the best sum.
     `before_step(step)` may end the run before an evaluation by returning why (a time budget);
     `after_evaluation(step, best, losses)` sees every finite evaluation with the best leaves so far.
+    `kind` is what `loss_fn` renders through (the caller knows: a proxy, an exact torch generator or
+    the real ones), written into every history record.
     """
     leaves = [t for t in leaves]
     groups = ([{"params": leaves, "lr": float(lr)}] if isinstance(lr, (int, float))
@@ -194,7 +196,7 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
             if step == 0 or math.isnan(initial):
                 initial = value
             terms = {k: float(v.detach()) for k, v in losses.items() if k != "total" and v.ndim == 0}
-            history.append(HistoryRecord(step, time.perf_counter() - t0, value, phase=name, terms=terms))
+            history.append(HistoryRecord(step, time.perf_counter() - t0, value, phase=name, kind=kind, terms=terms))
             if best_rows is not None:
                 rows = losses["rows"].detach().double().cpu()
                 better = rows < best_rows
