@@ -110,12 +110,31 @@ class NonFiniteLoss(MaskLoss):
         return super().__call__(images) * float("nan")
 
 
-def test_a_non_finite_step_is_skipped_and_reported():
+def test_non_finite_steps_end_the_phase_early_with_one_notice():
     problem = _pptbf_problem(NonFiniteLoss)
     starts = PPTBF.space.normalize(GOAL)[None]
-    best = adam_starts(problem, problem.loss, 32, starts, ExactOptions(steps=3, real_every=5), "adam")
+    best = adam_starts(problem, problem.loss, 32, starts, ExactOptions(steps=8, real_every=5), "adam")
     assert np.array_equal(best, starts) and not [h for h in problem.history if h.kind == "exact"]
-    assert len(problem.notices) == 3 and all("skipped" in n for n in problem.notices)
+    assert problem.notices == ["exact: Adam at 32² (adam) ended early at step 3 of 8: 3 non-finite losses or "
+                               "gradients in a row (skipped: 1, 2, 3); its best θ so far goes on"]
+
+
+class OneNonFiniteLoss(MaskLoss):
+    """NaN at its second call only: a passing non-finite step."""
+
+    calls = 0
+
+    def __call__(self, images):
+        self.calls += 1
+        return super().__call__(images) * (float("nan") if self.calls == 2 else 1.0)
+
+
+def test_a_passing_non_finite_step_is_skipped_with_one_notice():
+    problem = _pptbf_problem(OneNonFiniteLoss)
+    starts = PPTBF.space.normalize(GOAL)[None]
+    adam_starts(problem, problem.loss, 32, starts, ExactOptions(steps=4, real_every=5), "adam")
+    assert len([h for h in problem.history if h.kind == "exact"]) == 3
+    assert problem.notices == ["exact: Adam at 32² (adam) skipped step(s) 2 (non-finite loss or gradient)"]
 
 
 def test_the_whole_method_runs_every_phase_within_the_budget(ticking_clock):

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..search import coordinate_descent, run_adam, score_samples
+from ..search import MAX_SKIPPED_IN_A_ROW, coordinate_descent, run_adam, score_samples
 from ..generators.pptbf import STEPWISE
 from .loss import MaskLoss
 from .problem import CONVERGED, MaskProblem, OutOfTime
@@ -129,8 +129,9 @@ def adam_starts(problem: MaskProblem, loss: MaskLoss, res: int, starts: np.ndarr
     one batched `render_torch` at `res`.
 
     Discrete and stepwise parameters are held. A step whose loss or gradient is not finite is
-    skipped and reported; `search.MAX_SKIPPED_IN_A_ROW` of them in a row end the phase early, and
-    then the caller's real evaluation of the returned θ is the phase's last one.
+    skipped; `search.MAX_SKIPPED_IN_A_ROW` of them in a row end the phase early, and then the
+    caller's real evaluation of the returned θ is the phase's last one. Either is one notice per
+    phase, naming the skipped steps.
     Every start is scored for real every `real_every` steps and at the end (the problem keeps the
     best); returns each start's θ of lowest differentiable loss.
     """
@@ -169,8 +170,13 @@ def adam_starts(problem: MaskProblem, loss: MaskLoss, res: int, starts: np.ndarr
     # by an update (θ after the last one would never be scored)
     result = run_adam(phase, [theta], losses, lambda: theta.clamp_(0.0, 1.0), o.steps - 1, o.lr, keep_best=True,
                       best_per_row=True, before_step=check_budget, after_evaluation=after_evaluation, kind="exact")
-    for step in result.skipped:
-        problem.notices.append(f"exact: Adam step {step + 1} at {res}² was skipped (non-finite loss or gradient)")
+    if result.skipped:
+        skipped = ", ".join(str(step + 1) for step in result.skipped)
+        problem.notices.append(
+            f"exact: Adam at {res}² ({phase}) ended early at step {result.skipped[-1] + 1} of {o.steps}: "
+            f"{MAX_SKIPPED_IN_A_ROW} non-finite losses or gradients in a row (skipped: {skipped}); its best θ "
+            f"so far goes on" if result.stopped == "nan" else
+            f"exact: Adam at {res}² ({phase}) skipped step(s) {skipped} (non-finite loss or gradient)")
     if not np.isfinite(result.best_rows).any():
         return starts
     return with_best([theta])
