@@ -9,10 +9,12 @@ method in the benchmarks, so numbers are comparable.
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import torch
 
 from ..colour import lab_moments
-from ..perceptual import Backbone, PerceptualLoss
+from ..perceptual import Backbone, PerceptualFeatures, PerceptualLoss
 
 # Lab units per unit of the colour term: a ΔE of 25 in the mean (a clearly different colour) weighs
 # as much as the feature or style distance between unrelated textures (≈ 1 by calibration).
@@ -38,22 +40,36 @@ def colour_distance(render: torch.Tensor, target_mean: torch.Tensor, target_std:
 
 
 class MaterialLoss:
-    """Feature and style distances of renders to one target, with target features cached."""
+    """Feature and style distances of renders to one target, with target features cached.
+
+    Why cached: a gradient step scores one render, so passing the target image would run the
+    backbone on it as often as on the render (a third of a step's backbone work)."""
 
     def __init__(self, backbone: Backbone, target: torch.Tensor, res: int, scales: tuple[int, ...]):
         factors = tuple(s / res for s in scales)
         self.loss = PerceptualLoss(backbone, scales=factors)
+        # The init search's score needs the feature layers only: the backbone stops at relu4_2
+        # instead of relu5_1 (a quarter of its work), with the same weights and the same values.
+        self.feature_loss = PerceptualLoss(backbone, style_layers=(), scales=factors)
         self.target = target
         self.target_gray = grayscale(target)
         self.target_lab_mean, self.target_lab_std = lab_moments(target)
         self.backbone_name = self.loss.backbone_name
 
+    @cached_property
+    def target_features(self) -> PerceptualFeatures:
+        return self.loss.features(self.target)
+
+    @cached_property
+    def target_gray_features(self) -> PerceptualFeatures:
+        return self.feature_loss.features(self.target_gray)
+
     def terms(self, render: torch.Tensor, reduction: str = "mean") -> dict[str, torch.Tensor]:
         """{"feature", "style", "colour"} of `render` [B,3,R,R] against the target."""
-        terms = self.loss(render, self.target, reduction=reduction)
+        terms = self.loss(render, self.target_features, reduction=reduction)
         colour = colour_distance(render, self.target_lab_mean, self.target_lab_std)
         return {**terms, "colour": colour.mean() if reduction == "mean" else colour}
 
     def gray_feature(self, render: torch.Tensor) -> torch.Tensor:
         """Per-sample feature loss on grayscale images [B] (the Stage II init search score)."""
-        return self.loss(grayscale(render), self.target_gray, reduction="none")["feature"]
+        return self.feature_loss(grayscale(render), self.target_gray_features, reduction="none")["feature"]
