@@ -105,6 +105,31 @@ def test_real_renders_are_cached_per_theta(monkeypatch):
     assert calls == [1, 1]
 
 
+
+def test_the_render_cache_keeps_the_newest_within_its_bytes(monkeypatch):
+    gen = generators.get("brick")
+    calls = []
+    original = gen.render_batch
+    monkeypatch.setattr(gen, "render_batch", lambda ps, res, seed: calls.extend(p["bricks_y"] for p in ps)
+                        or original(ps, res, seed))
+    image = RES * RES * 4                       # one float32 render; the clouds source takes one too
+    ev = Evaluator(graph_from_json(doc()), cache_bytes=4 * image)
+    theta = ev.parameters()
+    rows = theta.refs_g.index(next(r for r in theta.refs_g if r.name == "bricks_y"))
+
+    def render(count: int) -> None:
+        with torch.no_grad():
+            theta.theta_g[rows] = (count - theta.refs_g[rows].spec.artist_low) / theta.refs_g[rows].spec.span
+        ev.maps(theta)
+
+    for count in (5, 6, 7, 8, 9):
+        render(count)
+    calls.clear()
+    for count in (9, 8, 7):                     # the newest three fit beside the clouds
+        render(count)
+    assert calls == []
+    render(5)                                   # the oldest was dropped
+    assert calls == [5]
 def test_switching_modes_changes_the_source_and_switching_back_restores_it():
     g = graph_from_json(doc())
     ev = Evaluator(g, proxy_loader=standin_loader(res=16))

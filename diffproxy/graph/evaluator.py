@@ -60,6 +60,8 @@ class Evaluator:
         self._proxies: dict[str, nn.Module] = {}
         self._cache: OrderedDict[tuple, torch.Tensor] = OrderedDict()
         self._cache_bytes = cache_bytes
+        self._cached_bytes = 0   # what `_cache` holds: kept as it changes, not summed per image (a scan
+                                 # caches thousands of renders, and summing them each time was quadratic)
 
     def proxy(self, node_id: str) -> nn.Module:
         """The node's proxy, loaded and checked now (a `GraphError` naming the node if it cannot be)."""
@@ -200,11 +202,13 @@ class Evaluator:
         return torch.stack([self._cache[k] for k in keys]).unsqueeze(1)
 
     def _remember(self, key: tuple, img: torch.Tensor) -> None:
+        if key in self._cache:
+            self._cached_bytes -= _bytes(self._cache.pop(key))
         self._cache[key] = img
-        total = sum(t.numel() * t.element_size() for t in self._cache.values())
-        while total > self._cache_bytes and len(self._cache) > 1:
+        self._cached_bytes += _bytes(img)
+        while self._cached_bytes > self._cache_bytes and len(self._cache) > 1:
             _, old = self._cache.popitem(last=False)
-            total -= old.numel() * old.element_size()
+            self._cached_bytes -= _bytes(old)
 
     def _proxy(self, node: Node) -> nn.Module:
         if node.id not in self._proxies:
@@ -290,6 +294,10 @@ class Evaluator:
             uses[src] -= 1
             if uses[src] == 0 and src not in keep:
                 values.pop(src, None)
+
+
+def _bytes(img: torch.Tensor) -> int:
+    return img.numel() * img.element_size()
 
 
 def _is_fixed_source(node: Node) -> bool:
