@@ -47,7 +47,7 @@ from .adam_stage import AdamStage
 from .init_search import init_search
 from .method import Method, Plan, PlannedStage, RunContext
 from .presets import OptimizePreset
-from .scan import Memo, best_of_starts, coordinate_scan, keep_lowest, scan_renders
+from .scan import CoarseFirst, Memo, best_of_starts, coordinate_scan, keep_lowest, scan_renders
 from .summary import StageSummary
 
 METHODS: dict[str, Method] = {}
@@ -130,9 +130,10 @@ def _polish(ctx: RunContext) -> PlannedStage:
         if not on:
             return StageSummary(stopped="off in this preset")
         memo: Memo = {}
+        coarse = CoarseFirst(p.polish_coarse_res, p.polish_confirm) if p.polish_coarse_res else None
         return best_of_starts(problem, [(start, functools.partial(
             coordinate_scan, problem, radius=p.polish_radius, floats=p.polish_floats, sweeps=p.polish_sweeps,
-            joint_limit=joint, progress=ctx.progress, res=p.polish_res, memo=memo))
+            joint_limit=joint, progress=ctx.progress, res=p.polish_res, memo=memo, coarse=coarse))
             for start in _polish_starts(ctx) for joint in p.polish_joint])
 
     units = (1 + p.polish_restart) * sum(scan_renders(problem, p.polish_radius, p.polish_floats, p.polish_sweeps,

@@ -50,7 +50,9 @@ class OptimizePreset:
     polish_joint: tuple[int, ...] = (1024, 1)  # one scan per limit: a node's counts jointly up to that
                                       # many combinations (1: one count at a time);
     polish_restart: bool = True       # every scan also from Stage I's state; the lowest result is kept;
-    polish_res: int | None = None     # the polish scores at this resolution (None: the preset's)
+    polish_res: int | None = None     # the polish scores at this resolution (None: the preset's); a block of
+    polish_coarse_res: int | None = None  # many candidates ranks them at this one first (None: off) and
+    polish_confirm: int = 8           # scores this many best at `polish_res` (scan.CoarseFirst)
     placement_repeats: tuple[int, ...] = (1, 2)  # the init search tries every generator pattern turned
                                       # by 0° and 90° at each of these repeats (() = as the graph has it),
     init_search_res: int | None = None  # scores its samples at this resolution (drawn at the preset's;

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import dataclass
 import time
 from typing import Callable, Mapping
 
@@ -50,40 +51,64 @@ def scan_renders(problem: Problem, radius: int | None, floats: int, sweeps: int,
     return 1 + sweeps * sum(math.prod(len(candidates(j, float(x0[j]))) for j in b) for b in blocks)
 
 
-Memo = dict[bytes, float]   # θ_f and θ_g (their bytes as rendered) → their loss, at one scoring resolution
+Memo = dict[bytes, float]   # a scoring (resolution, supersampled), θ_f and θ_g (their bytes as rendered) → loss
+
+
+@dataclass(frozen=True)
+class CoarseFirst:
+    """A scan block with more than twice `confirm` candidates left to score ranks them at `res`
+    (supersampled, `Problem.render_scored_at`) and scores only its best `confirm` at the scan's
+    resolution; the others cannot be chosen. Why: a joint count scan scores hundreds of
+    combinations for one move, while a coarser loss (drawn at the preset's resolution and
+    area-averaged) costs about half as much and ranks the scan's best among its first few
+    (docs/RESULTS.md); below twice `confirm`, re-scoring would cost as much as it saves."""
+
+    res: int
+    confirm: int
 
 
 def coordinate_scan(problem: Problem, theta: GraphParameters, radius: int | None, floats: int, sweeps: int,
                     joint_limit: int = 1, progress: RunProgress = SILENT, res: int | None = None,
                     node_floats: Mapping[str, int] | None = None, supersample: bool = False,
-                    memo: Memo | None = None) -> StageSummary:
+                    memo: Memo | None = None, coarse: CoarseFirst | None = None) -> StageSummary:
     """Coordinate descent over θ_g with the real generators and the Stage II objective (at `res`,
     `supersample`d or not: `Problem.render_scored_at`), from θ's values: counts within `radius`
     (None: whole artist range; a node's counts jointly up to `joint_limit` combinations), `floats`
-    values per continuous parameter (`node_floats[node]` on the nodes it names). Writes the best θ_g
-    to the graph.
+    values per continuous parameter (`node_floats[node]` on the nodes it names), large blocks
+    ranked `coarse`ly first. Writes the best θ_g to the graph.
 
-    A θ already in `memo` (scored at the same `res` and `supersample`: the scans of one polish) is
-    not rendered again. Why: every block's candidates include the current
-    point, a sweep after the last move repeats the blocks the previous sweep scored at the same
-    point, and scans from one start share their first candidates."""
+    A θ already in `memo` (scored the same way: the scans of one polish) is not rendered again. Why:
+    every block's candidates include the current point, a sweep after the last move repeats the
+    blocks the previous sweep scored at the same point, and scans from one start share their first
+    candidates."""
     problem.set_generator_mode("real")
     like = theta.theta_g.detach()
     blocks, candidates = scan_blocks(theta, radius, floats, joint_limit, node_floats)
     memo = {} if memo is None else memo
     filters = theta.theta_f.detach().cpu().numpy().tobytes()
 
-    def score(trial: np.ndarray) -> np.ndarray:
-        rows = torch.tensor(trial, dtype=like.dtype)           # the values rendered, and their keys
-        keys = [filters + row.tobytes() for row in rows.numpy()]
+    def fill(rows: torch.Tensor, keys: list[bytes], at: int | None, drawn_finer: bool) -> None:
+        """Score into `memo` the rows whose keys it lacks, in batches."""
         fresh = {k: i for i, k in enumerate(keys) if k not in memo}
         t = rows[list(fresh.values())].to(like.device)
         b = problem.preset.init_batch
         for i in range(0, len(t), b):
-            losses = problem.objective(theta.replace(theta_g=t[i:i + b]), res, supersample)
+            losses = problem.objective(theta.replace(theta_g=t[i:i + b]), at, drawn_finer)
             memo.update(zip(list(fresh)[i:i + b], losses.tolist()))
+
+    def score(trial: np.ndarray) -> np.ndarray:
+        rows = torch.tensor(trial, dtype=like.dtype)           # the values rendered, and their keys
+        points = [filters + row.tobytes() for row in rows.numpy()]
+        keys = [f"{res}/{supersample}:".encode() + k for k in points]
+        if coarse is not None and sum(k not in memo for k in keys) > 2 * coarse.confirm:
+            ranked = [f"{coarse.res}/True:".encode() + k for k in points]
+            fill(rows, ranked, coarse.res, True)
+            best = np.argsort([memo[k] for k in ranked], kind="stable")[:coarse.confirm].tolist()
+            fill(rows[best], [keys[i] for i in best], res, supersample)
+        else:
+            fill(rows, keys, res, supersample)
         progress.update(len(trial))
-        return np.array([memo[k] for k in keys])
+        return np.array([memo.get(k, math.inf) for k in keys])
 
     x0 = like.cpu().double().numpy()
     t0 = time.perf_counter()
