@@ -130,7 +130,8 @@ def _polish(ctx: RunContext) -> PlannedStage:
         if not on:
             return StageSummary(stopped="off in this preset")
         memo: Memo = {}
-        coarse = CoarseFirst(p.polish_coarse_res, p.polish_confirm) if p.polish_coarse_res else None
+        coarser = p.polish_coarse_res and problem.loss_at(p.polish_coarse_res)[1] < problem.loss_at(p.polish_res)[1]
+        coarse = CoarseFirst(p.polish_coarse_res, p.polish_confirm) if coarser else None
         return best_of_starts(problem, [(start, functools.partial(
             coordinate_scan, problem, radius=p.polish_radius, floats=p.polish_floats, sweeps=p.polish_sweeps,
             joint_limit=joint, progress=ctx.progress, res=p.polish_res, memo=memo, coarse=coarse))

@@ -100,12 +100,12 @@ PRESETS = {
                             stage3_steps=300, init_samples=500, init_batch=25, polish_res=128,
                             hybrid_search_res=128, hybrid_scan_res=128),
     # Fast: 128² and one fewer scale, 4–6× fewer steps and a 5× smaller init search, the polishes
-    # and both init searches scored at 64². Trades the finest detail and some robustness against local minima for minutes
-    # on 2 CPU cores.
+    # and both init searches scored at 64² (the polish's large blocks ranked at 32² first). Trades the
+    # finest detail and some robustness against local minima for minutes on 2 CPU cores.
     "fast": OptimizePreset("fast", res=128, scales=(128, 64), stage1_steps=40, stage2_steps=150,
                            stage3_steps=40, init_samples=100, init_batch=25, halve_every=50,
                            checkpoint_every=10, cmaes_seconds=60.0, grid_sweeps=2, grid_values=11, polish_res=64,
-                           init_search_res=64, hybrid_search_res=64, hybrid_scan_res=64),
+                           polish_coarse_res=32, init_search_res=64, hybrid_search_res=64, hybrid_scan_res=64),
     # Quick: the CPU proxies' own resolution (64²) at one scale, for benchmarks over many targets;
     # about 5× cheaper per step than fast, at the price of everything finer than 64² pixels. Stage III
     # runs until its style loss has levelled off (about 130 steps at lr 0.002 on the recovery targets).
