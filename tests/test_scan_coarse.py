@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from diffproxy.errors import DiffproxyError
 from diffproxy.graph import load_graph
 from diffproxy.optimize import get_preset
 from diffproxy.optimize.problem import Problem
@@ -70,3 +71,10 @@ def test_a_candidate_the_coarse_ranking_leaves_out_is_never_chosen(problem):
 def test_a_block_of_few_candidates_is_scored_at_the_scans_resolution_only(problem):
     _scan(problem, CoarseFirst(16, 13))              # 25 candidates are not more than twice 13
     assert _counts(problem) == TRUTH and all(res is None for res, _ in problem.calls)
+
+
+@pytest.mark.parametrize("field, bad, says", [("polish_confirm", 0, "≥ 1"), ("polish_confirm", 2.0, "≥ 1"),
+                                              ("polish_coarse_res", True, "≥ 1 or None")])
+def test_a_bad_coarse_setting_is_one_clear_error(field, bad, says):
+    with pytest.raises(DiffproxyError, match=f"preset 'fast': {field} must be a whole number {says}, not {bad!r}"):
+        dataclasses.replace(PRESET, **{field: bad})

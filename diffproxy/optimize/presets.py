@@ -76,9 +76,12 @@ class OptimizePreset:
         if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
             raise DiffproxyError(f"preset '{self.name}': colour weight (--colour-weight) must be a finite "
                                  f"number ≥ 0, not {w!r}")
-        if isinstance(self.supersample, bool) or not isinstance(self.supersample, int) or self.supersample < 1:
-            raise DiffproxyError(f"preset '{self.name}': supersample must be a whole number ≥ 1, not "
-                                 f"{self.supersample!r}")
+        for setting, value, none_ok in (("supersample", self.supersample, False),
+                                        ("polish_confirm", self.polish_confirm, False),
+                                        ("polish_coarse_res", self.polish_coarse_res, True)):
+            if not (none_ok and value is None) and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+                raise DiffproxyError(f"preset '{self.name}': {setting} must be a whole number ≥ 1"
+                                     f"{' or None' if none_ok else ''}, not {value!r}")
 
     @property
     def polish_on(self) -> bool:
