@@ -184,6 +184,9 @@ def test_a_supersampled_render_is_the_area_average_of_the_finer_render(backbone)
         assert torch.allclose(fine.render(), torch.nn.functional.avg_pool2d(finer, 2), atol=1e-6)
         assert not torch.allclose(fine.render(), plain.render(), atol=1e-3)   # the white-noise speckle averages
         assert fine.render(res=8).shape == (1, 3, 8, 8)                       # scans at a coarser res too
+        coarse = plain.render_scored_at(None, 4, True, drawn_at=8)           # drawn at 8², scored at 4²
+        assert torch.allclose(coarse, torch.nn.functional.avg_pool2d(plain.render(res=8), 2), atol=1e-6)
+        assert not torch.allclose(coarse, plain.render_scored_at(None, 4, True), atol=1e-3)    # not from 16²
     theta = fine.evaluator.parameters()
     theta.theta_f.requires_grad_(True)
     fine.render(theta).mean().backward()

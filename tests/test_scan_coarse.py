@@ -29,10 +29,11 @@ def problem(backbone, monkeypatch):
     cols = [next(j for j, r in enumerate(refs) if r.name == n) for n in ("bricks_x", "bricks_y")]
     prob.calls = []
 
-    def objective(theta, res=None, supersample=False):
+    def objective(theta, res=None, supersample=False, drawn_at=None):
         g = theta.theta_g.detach().double().numpy()
         counts = [tuple(round(refs[j].spec.artist_low + row[j] * refs[j].spec.span) for j in cols) for row in g]
         prob.calls.append((res, len(counts)))
+        assert drawn_at == (32 if res == 16 else None)         # the coarse ranking draws at the scan's 32²
         fine = np.array([float(np.square(np.subtract(c, TRUTH)).sum()) for c in counts])
         return fine - 100.0 * np.array([c in DECOYS for c in counts]) if res == 16 else fine
 

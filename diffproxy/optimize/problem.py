@@ -50,11 +50,11 @@ class Problem:
             self._coarse[res] = MaterialLoss(self._backbone, small, res, (res,))
         return self._coarse[res], res
 
-    def render_scored_at(self, theta: GraphParameters | None, res: int | None, supersample: bool = False
-                         ) -> torch.Tensor:
+    def render_scored_at(self, theta: GraphParameters | None, res: int | None, supersample: bool = False,
+                         drawn_at: int | None = None) -> torch.Tensor:
         """The render that `loss_at(res)` scores: drawn at that resolution or, with `supersample`, at
-        the preset's and area-averaged down as that loss's target was (either way through `render`,
-        so the preset's own `supersample` factor applies on top). Why supersample: a count finer
+        `drawn_at` (None: the preset's) and area-averaged down as that loss's target was (either way
+        through `render`, so the preset's own `supersample` factor applies on top). Why supersample: a count finer
         than the coarse grid aliases when drawn there (the wide count scan at 32² ranked 16 × 17
         bricks first for a 5 × 14 target), while the render costs a thirtieth of its perceptual loss
         at 64², so the coarse loss keeps nearly all its saving (measured: 0.03 s render against
@@ -62,7 +62,8 @@ class Problem:
         _, r = self.loss_at(res)
         if not supersample or r == self.preset.res:
             return self.render(theta, r)
-        return torch.nn.functional.interpolate(self.render(theta), size=(r, r), mode="area")
+        image = self.render(theta, drawn_at)
+        return image if image.shape[-1] == r else torch.nn.functional.interpolate(image, size=(r, r), mode="area")
 
     def render(self, theta: GraphParameters | None = None, res: int | None = None) -> torch.Tensor:
         """The flash-lit render [B, 3, R, R] at `res` (default: the preset's), made at the preset's
@@ -91,13 +92,14 @@ class Problem:
         p = self.preset
         return terms["feature"] + p.style_weight * terms["style"] + p.colour_weight * terms["colour"]
 
-    def objective(self, theta: GraphParameters, res: int | None = None, supersample: bool = False) -> np.ndarray:
+    def objective(self, theta: GraphParameters, res: int | None = None, supersample: bool = False,
+                  drawn_at: int | None = None) -> np.ndarray:
         """Stage II's loss for a batch of parameter sets (no gradients), one value per row, at `res`
-        (None: the preset's resolution and scales; `supersample`: drawn at the preset's resolution and
-        area-averaged down, see `render_scored_at`)."""
+        (None: the preset's resolution and scales; `supersample`: drawn at `drawn_at`, None: the
+        preset's resolution, and area-averaged down, see `render_scored_at`)."""
         loss, _ = self.loss_at(res)
         with torch.no_grad():
-            t = loss.terms(self.render_scored_at(theta, res, supersample), reduction="none")
+            t = loss.terms(self.render_scored_at(theta, res, supersample, drawn_at), reduction="none")
         return self.global_total(t).cpu().numpy()
 
     def style_loss(self, theta: GraphParameters) -> dict[str, torch.Tensor]:

@@ -57,11 +57,11 @@ Memo = dict[bytes, float]   # a scoring (resolution, supersampled), θ_f and θ_
 @dataclass(frozen=True)
 class CoarseFirst:
     """A scan block with more than twice `confirm` candidates left to score ranks them at `res`
-    (supersampled, `Problem.render_scored_at`) and scores only its best `confirm` at the scan's
-    resolution; the others cannot be chosen. Why: a joint count scan scores hundreds of
-    combinations for one move, while a coarser loss (drawn at the preset's resolution and
-    area-averaged) costs about half as much and ranks the scan's best among its first few
-    (docs/RESULTS.md); below twice `confirm`, re-scoring would cost as much as it saves."""
+    (drawn at the scan's resolution and area-averaged, `Problem.render_scored_at`) and scores only
+    its best `confirm` at the scan's resolution; the others cannot be chosen. Why: a joint count
+    scan scores hundreds of combinations for one move, while the coarse loss of the image the scan
+    would score costs a fraction of its own; below twice `confirm`, re-scoring would cost as much
+    as it saves (docs/RESULTS.md)."""
 
     res: int
     confirm: int
@@ -87,13 +87,14 @@ def coordinate_scan(problem: Problem, theta: GraphParameters, radius: int | None
     memo = {} if memo is None else memo
     filters = theta.theta_f.detach().cpu().numpy().tobytes()
 
-    def fill(rows: torch.Tensor, keys: list[bytes], at: int | None, drawn_finer: bool) -> None:
+    def fill(rows: torch.Tensor, keys: list[bytes], at: int | None, drawn_finer: bool,
+             drawn_at: int | None = None) -> None:
         """Score into `memo` the rows whose keys it lacks, in batches."""
         fresh = {k: i for i, k in enumerate(keys) if k not in memo}
         t = rows[list(fresh.values())].to(like.device)
         b = problem.preset.init_batch
         for i in range(0, len(t), b):
-            losses = problem.objective(theta.replace(theta_g=t[i:i + b]), at, drawn_finer)
+            losses = problem.objective(theta.replace(theta_g=t[i:i + b]), at, drawn_finer, drawn_at)
             memo.update(zip(list(fresh)[i:i + b], losses.tolist()))
 
     def score(trial: np.ndarray) -> np.ndarray:
@@ -101,8 +102,9 @@ def coordinate_scan(problem: Problem, theta: GraphParameters, radius: int | None
         points = [filters + row.tobytes() for row in rows.numpy()]
         keys = [f"{res}/{supersample}:".encode() + k for k in points]
         if coarse is not None and sum(k not in memo for k in keys) > 2 * coarse.confirm:
-            ranked = [f"{coarse.res}/True:".encode() + k for k in points]
-            fill(rows, ranked, coarse.res, True)
+            drawn = problem.loss_at(res)[1]
+            ranked = [f"{coarse.res}/True@{drawn}:".encode() + k for k in points]
+            fill(rows, ranked, coarse.res, True, drawn)
             best = np.argsort([memo[k] for k in ranked], kind="stable")[:coarse.confirm].tolist()
             fill(rows[best], [keys[i] for i in best], res, supersample)
         else:
