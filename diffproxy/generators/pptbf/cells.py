@@ -6,8 +6,8 @@ gathered per pixel afterwards. Each cell is keyed by its anchor reduced modulo t
 its slot in the block and its subdivision child; hashing that key gives a cell and its periodic
 copies the same random numbers, which makes the pattern tile.
 
-Empty slots, and one sentinel row at the end that every out-of-table lookup lands on, hold a point
-`FAR` away, so they are never among the nearest points and need no masks.
+Empty slots, and one sentinel block of empty slots at the end that every out-of-table lookup lands
+on, hold a point `FAR` away, so they are never among the nearest points and need no masks.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ FAR = 1.0e4  # where empty slots put their point: farther than any real neighbou
 class CellTable:
     """Cells of one image on the evaluation device; row r of every tensor is one cell slot.
 
-    The N rows are the grid's slots plus the sentinel; empty slots and the sentinel are at `FAR`.
+    The N rows are the grid's slots plus the sentinel block's; empty slots and the sentinel are at `FAR`.
     """
 
     grid: BlockGrid
@@ -156,16 +156,17 @@ def build_cells(tiling: TilingType, m: np.ndarray, offset: np.ndarray, seed: int
 
     in_lo, in_hi = lo + margin - INNER_MARGIN, hi - margin + INNER_MARGIN
     inner = ((bi >= in_lo[0]) & (bi <= in_hi[0]) & (bj >= in_lo[1]) & (bj <= in_hi[1])).reshape(-1)
-    inner = np.append(np.repeat(inner, slots) & valid, False)
-    valid = np.append(valid, False)[:, None]  # the sentinel row
-    point = np.where(valid, np.vstack([point, [0.0, 0.0]]), FAR)
-    centre = np.where(valid, np.vstack([centre, [0.0, 0.0]]), FAR)
-    half = np.where(valid, np.vstack([half, [1.0, 1.0]]), 1.0)
-    key = np.vstack([key, np.zeros((1, 4), np.int64)])
+    outside = np.zeros(slots, bool)  # the sentinel block
+    inner = np.append(np.repeat(inner, slots) & valid, outside)
+    valid = np.append(valid, outside)[:, None]
+    point = np.where(valid, np.vstack([point, np.zeros((slots, 2))]), FAR)
+    centre = np.where(valid, np.vstack([centre, np.zeros((slots, 2))]), FAR)
+    half = np.where(valid, np.vstack([half, np.ones((slots, 2))]), 1.0)
+    key = np.vstack([key, np.zeros((slots, 4), np.int64)])
     grid = BlockGrid(int(lo[0]), int(lo[1]), bi.shape[1], bi.shape[0], slots,
                      {k: torch.as_tensor(v, dtype=torch.float32, device=device) for k, v in rects.extra.items()})
     f32 = dict(dtype=torch.float32, device=device)
-    spread = torch.as_tensor(np.where(valid, np.vstack([spread, [0.0, 0.0]]), 0.0), **f32)
+    spread = torch.as_tensor(np.where(valid, np.vstack([spread, np.zeros((slots, 2))]), 0.0), **f32)
     table = CellTable(grid, linear_in(jitter, torch.as_tensor(point, **f32), spread), torch.as_tensor(centre, **f32),
                       torch.as_tensor(half, **f32), torch.as_tensor(inner, device=device), key, seed)
     if tiling.relaxation:

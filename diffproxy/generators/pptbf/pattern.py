@@ -10,19 +10,20 @@ processed in chunks sized to the device, in two passes (`PPTBFPattern.at_lattice
 from __future__ import annotations
 
 import contextlib
+from dataclasses import dataclass
 from typing import Iterator
 
 import numpy as np
 import torch
 
-from .cells import build_cells, take
+from .cells import build_cells
 from .distortion import distort
 from .feature import FeatureShape, build_kernels, cell_features, kernel_terms, unwindowed_feature
 from .lattice import lattice_offset, snap_lattice
 from .scalars import constant_in, plain, shortcut
 from .space import Settings
 from .tilings import CANDIDATE_BLOCKS, TILINGS
-from .window import (border_radii, border_room, cell_distance, cellular_profile, cellular_window,
+from .window import (blend_norm, border_radii, border_rooms, cell_distance, cellular_profile, cellular_window,
                      polygon_vertices, radial_window, start_angles)
 
 NEAREST_POINTS = 18
@@ -31,6 +32,23 @@ TIE_BREAK = 1e-3  # orders plateaus of equal field by distance to the nearest po
 # elements of the widest per-chunk tensor (pixels × candidate cells, or × points × kernels): on CPU
 # large enough that per-operation costs are small, small enough to stay in cache
 CHUNK_BUDGET = {"cpu": 1 << 18, "cuda": 1 << 23}
+
+
+@dataclass
+class WindowPairs:
+    """One chunk's (pixel, point) pairs that a window can weight, waiting for the second pass."""
+
+    nearest: torch.Tensor  # (P,) table row of each pixel's nearest point
+    near: torch.Tensor  # (P,) its cell distance
+    pixel: torch.Tensor  # (Q,) the pixel of each pair
+    row: torch.Tensor  # (Q,) the table row of its point
+    radius: torch.Tensor  # (Q,) their distance in the window norm
+    first: torch.Tensor  # (Q,) bool: the point is the pixel's nearest
+
+
+def per_pixel(count: int, pixel: torch.Tensor, value: torch.Tensor) -> torch.Tensor:
+    """Σ of the pairs' values (Q,) per pixel, (count,)."""
+    return torch.zeros(count, dtype=value.dtype, device=value.device).index_add(0, pixel, value)
 
 
 def floored(weight: torch.Tensor) -> torch.Tensor:
@@ -84,7 +102,9 @@ class PPTBFPattern:
         self.offset = lattice_offset(self.seed)
         self.cells = build_cells(self.tiling, self.lattice, self.offset, self.seed, s.jitter, self.device)
         self.footprint = (1.5 if s.window_shape == 0 else 1.0) * (0.4 if self.tiling.base.small_cells else 1.0)
-        self.ahead, self.behind = border_room(self.cells.point, self.cells.centre, self.cells.half)
+        # what the cell distance gathers, one row per quantity: point x, y, then the border rooms
+        self.lookup = torch.cat([self.cells.point, border_rooms(self.cells.point, self.cells.centre, self.cells.half)],
+                                1).T.contiguous()
         self.angle0 = self.kernels = None
         if s.windowed and not shortcut(s.window_blend, 0.0):
             self.angle0 = start_angles(self.cells)
@@ -123,11 +143,13 @@ class PPTBFPattern:
         """
         with one_cpu_thread(self.device):
             chunks = [x[start:start + self.chunk] for start in range(0, len(x), self.chunk)]
-            nearest = [self._nearest(chunk) for chunk in chunks]
+            if not self.settings.windowed:
+                return torch.cat([self._unwindowed_value(chunk, *self._nearest(chunk)) for chunk in chunks])
+            pairs = [self._window_pairs(chunk) for chunk in chunks]
             vertices = None
             if self.angle0 is not None:
-                vertices = self._polygons(torch.cat([kept[:, 0] for kept, _, _ in nearest]))
-            return torch.cat([self._value(chunk, *found, vertices) for chunk, found in zip(chunks, nearest)])
+                vertices = self._polygons(torch.cat([found.nearest for found in pairs]))
+            return torch.cat([self._windowed_value(chunk, found, vertices) for chunk, found in zip(chunks, pairs)])
 
     def _polygons(self, rows: torch.Tensor) -> torch.Tensor:
         """Polygon vertices (N, V, 2) of the cells at table `rows`; the other rows' are 0."""
@@ -136,59 +158,95 @@ class PPTBFPattern:
                              torch.unique(rows))
         return polygon_vertices(self.angle0, radii)
 
-    def _nearest(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """The `NEAREST_POINTS` table rows nearest to x (P, 2) under the cell distance, nearest first
-        (P, K; int32, as they wait for the second pass), the cell distance to the nearest (P,) and
-        the distances in the window norm (P, K)."""
-        s, cells = self.settings, self.cells
-        rows = cells.neighbours(x, self.tiling)
-        diff = x[:, None] - take(cells.point, rows)
-        dist, radius = cell_distance(diff, take(self.ahead, rows), take(self.behind, rows), s.window_larp,
-                                     s.window_norm)
-        near, order = dist.topk(min(NEAREST_POINTS, dist.shape[1]), dim=1, largest=False)
-        # empty slots are FAR, so they carry no weight
-        return rows.gather(1, order).to(torch.int32), near[:, 0], radius.gather(1, order)
+    def _candidates(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Table rows (P, S) of the cells of x's 3×3 blocks, their cell distances (P, S) and their
+        distances in the window norm (P, S).
 
-    def _window_weights(self, x: torch.Tensor, kept: torch.Tensor, radius: torch.Tensor,
-                        vertices: torch.Tensor | None) -> torch.Tensor:
-        """W_k (P, K): the radial window of every kept point (at distances `radius`, (P, K)) plus the
-        cellular window of the nearest (with the cell polygons' `vertices`)."""
-        s = self.settings
-        weight = (1.0 - s.window_blend) * radial_window(radius, s.window_shape, self.footprint)
-        if vertices is not None:
-            cv = cellular_window(x, kept[:, 0], self.cells.point, self.angle0, vertices, s.window_smoothness)
-            weight[:, 0] += s.window_blend * cellular_profile(cv, s.window_sigwcell)
-        return weight
-
-    def _weighted_features(self, x: torch.Tensor, kept: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-        """Σ_k W_k·F_k (P,) over the (pixel, point) pairs with a weight (those under `WEIGHT_FLOOR` are 0).
-
-        Kernels are evaluated for those pairs only (4.65 of a pixel's 18 points on average over the
-        artist prior at 256²), not for every point of every pixel.
+        The point and border rooms of every candidate come in one lookup of the (6, N) `lookup`
+        table, one contiguous row per quantity: a gather costs per index, and the arithmetic after
+        it runs several times faster on contiguous rows than on interleaved columns.
         """
         s = self.settings
-        pixel, column = torch.nonzero(weight > 0, as_tuple=True)
-        rows = kept[pixel, column][:, None]
+        rows = self.cells.neighbours(x, self.tiling)
+        quantities = 2 if shortcut(s.window_larp, 0.0) else 6  # larp 0: no border rooms needed
+        near = self.lookup[:quantities].index_select(1, rows.flatten()).view(quantities, *rows.shape)
+        dx, dy = x[:, 0:1] - near[0], x[:, 1:2] - near[1]
+        return rows, *cell_distance(dx, dy, near[2:], s.window_larp, s.window_norm)
+
+    def _nearest(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The `NEAREST_POINTS` table rows nearest to x (P, 2) under the cell distance (P, K) and the
+        cell distance to the nearest (P,): the unwindowed modes' kernels are those of every one."""
+        rows, dist, _ = self._candidates(x)
+        near, order = dist.topk(min(NEAREST_POINTS, dist.shape[1]), dim=1, largest=False)
+        # empty slots are FAR, so they carry no weight
+        return rows.gather(1, order), near[:, 0]
+
+    def _window_pairs(self, x: torch.Tensor) -> WindowPairs:
+        """The (pixel, point) pairs of x (P, 2) that a window can weight: among each pixel's
+        `NEAREST_POINTS` nearest under the cell distance, the nearest (its cellular window) and
+        those within the radial window's footprint (beyond it the radial window is 0).
+
+        No sort: where the points within the footprint are all among the `NEAREST_POINTS` nearest
+        (no more than that many cells are as near as the farthest of them), which holds for almost
+        every pixel, they are the pairs; only the other pixels find their K-th nearest distance.
+        """
+        rows, dist, radius = self._candidates(x)
+        near, first = dist.min(1)
+        count = dist.shape[1]
+        weighted = radius <= self.footprint
+        weighted.view(-1)[first + count * torch.arange(len(x), device=x.device)] = True
+        if count > NEAREST_POINTS:
+            farthest = (dist * weighted).amax(1, keepdim=True)  # D ≥ 0; no `where`: several times slower
+            crowded = torch.nonzero((dist <= farthest).sum(1) > NEAREST_POINTS)[:, 0]
+            if len(crowded):
+                kth = dist[crowded].topk(NEAREST_POINTS, dim=1, largest=False).values[:, -1:]
+                weighted[crowded] &= dist[crowded] <= kth
+        pair = torch.nonzero(weighted.view(-1))[:, 0]
+        pixel = torch.div(pair, count, rounding_mode="floor")
+        nearest = rows.gather(1, first[:, None])[:, 0]
+        return WindowPairs(nearest, near, pixel, rows.view(-1).index_select(0, pair),
+                           radius.view(-1).index_select(0, pair), pair - pixel * count == first.index_select(0, pixel))
+
+    def _window_weights(self, x: torch.Tensor, pairs: WindowPairs, vertices: torch.Tensor | None) -> torch.Tensor:
+        """W (Q,) of every pair: the radial window of its point plus, for a pixel's nearest point,
+        the cellular window (with the cell polygons' `vertices`)."""
+        s = self.settings
+        weight = (1.0 - s.window_blend) * radial_window(pairs.radius, s.window_shape, self.footprint)
+        if vertices is not None:
+            cv = cellular_window(x, pairs.nearest, self.cells.point, self.angle0, vertices, s.window_smoothness)
+            cellular = s.window_blend * cellular_profile(cv, s.window_sigwcell)
+            weight = weight + torch.where(pairs.first, cellular[pairs.pixel], torch.zeros_like(weight))
+        return weight
+
+    def _weighted_features(self, x: torch.Tensor, pixel: torch.Tensor, rows: torch.Tensor,
+                           weight: torch.Tensor) -> torch.Tensor:
+        """Σ_k W_k·F_k (P,) over the pairs (`pixel`, table `rows`) with a weight (those under
+        `WEIGHT_FLOOR` are 0): kernels are evaluated for those pairs only."""
+        s = self.settings
+        keep = torch.nonzero(weight > 0)[:, 0]
+        pixel, rows, weight = pixel[keep], rows[keep][:, None], weight[keep]
         ff, envelope, _, _ = kernel_terms(x[pixel], rows, self.kernels, self.shape)
         amplitude = self.kernels.gather("amplitude", rows) if s.feature_mixture == 1 else None
         f = cell_features(s.feature_mixture, ff, envelope, amplitude, s.jmax, s.phase)[:, 0]
-        return torch.zeros(len(x), dtype=f.dtype, device=x.device).index_add(0, pixel, weight[pixel, column] * f)
+        return per_pixel(len(x), pixel, weight * f)
 
-    def _value(self, x: torch.Tensor, kept: torch.Tensor, near: torch.Tensor, radius: torch.Tensor,
-               vertices: torch.Tensor | None) -> torch.Tensor:
-        """The field (P,) at x from its nearest points and distances (`_nearest`)."""
+    def _windowed_value(self, x: torch.Tensor, pairs: WindowPairs, vertices: torch.Tensor | None) -> torch.Tensor:
+        """The field (P,) at x of modes 0–2 from its window pairs (`_window_pairs`)."""
         s = self.settings
-        if not s.windowed:
-            ff, envelope, r, sigma = kernel_terms(x, kept, self.kernels, self.shape)
-            value = unwindowed_feature(s.feature_mixture, ff, envelope, r, sigma, self.kernels.gather("prior", kept),
-                                       self.footprint, s.phase)
+        weight = self._window_weights(x, pairs, vertices)
+        if s.feature_mixture == 0:
+            value = per_pixel(len(x), pairs.pixel, weight)
         else:
-            weight = self._window_weights(x, kept, radius, vertices)
-            if s.feature_mixture == 0:
-                value = weight.sum(1)
-            else:
-                weight = floored(weight)
-                value = self._weighted_features(x, kept, weight)
-            if s.window_shape == 0:
-                value = value / weight.sum(1).clamp(min=1e-12)
+            weight = floored(weight)
+            value = self._weighted_features(x, pairs.pixel, pairs.row, weight)
+        if s.window_shape == 0:
+            value = value / per_pixel(len(x), pairs.pixel, weight).clamp(min=1e-12)
+        return value.clamp(min=0.0) - TIE_BREAK * pairs.near
+
+    def _unwindowed_value(self, x: torch.Tensor, kept: torch.Tensor, near: torch.Tensor) -> torch.Tensor:
+        """The field (P,) at x of modes 3 and 4 from its nearest points and distance (`_nearest`)."""
+        s = self.settings
+        ff, envelope, r, sigma = kernel_terms(x, kept, self.kernels, self.shape)
+        value = unwindowed_feature(s.feature_mixture, ff, envelope, r, sigma, self.kernels.gather("prior", kept),
+                                   self.footprint, s.phase)
         return value.clamp(min=0.0) - TIE_BREAK * near

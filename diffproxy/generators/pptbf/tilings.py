@@ -66,18 +66,11 @@ class BlockGrid:
     extra: dict[str, torch.Tensor]
 
     def slot_index(self, blocks: torch.Tensor) -> torch.Tensor:
-        """Table rows of every slot of `blocks` (…, Q, 2) → (…, Q·slots); the sentinel row outside."""
+        """Table rows of every slot of `blocks` (…, Q, 2) → (…, Q·slots); the sentinel block outside."""
         bi, bj = blocks[..., 0] - self.i0, blocks[..., 1] - self.j0
         inside = (bi >= 0) & (bi < self.nbx) & (bj >= 0) & (bj < self.nby)
-        first = (bj * self.nbx + bi) * self.slots
-        rows = first[..., None] + torch.arange(self.slots, device=blocks.device)
-        rows = torch.where(inside[..., None], rows, torch.full_like(rows, self.sentinel))
-        return rows.flatten(-2)
-
-    @property
-    def sentinel(self) -> int:
-        """The row after the grid's slots: an empty cell that stands for everything outside."""
-        return self.nbx * self.nby * self.slots
+        block = torch.where(inside, bj * self.nbx + bi, self.nbx * self.nby)  # per block, not per slot
+        return (block[..., None] * self.slots + torch.arange(self.slots, device=blocks.device)).flatten(-2)
 
 
 def _grid(bi: np.ndarray, bj: np.ndarray, slots: int) -> tuple[np.ndarray, np.ndarray]:

@@ -15,6 +15,7 @@ lerped by smoothness.
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import torch
 
@@ -57,28 +58,33 @@ def blend_norm(vx: torch.Tensor, vy: torch.Tensor, n: Scalar) -> torch.Tensor:
     return (n - 2.0) * torch.maximum(ax, ay) + (3.0 - n) * ln
 
 
-def border_room(point: torch.Tensor, centre: torch.Tensor, half: torch.Tensor
-                ) -> tuple[torch.Tensor, torch.Tensor]:
-    """How far each point is from its cell's border ahead (+) and behind (−) along each axis, ≥ EPS.
+def border_rooms(point: torch.Tensor, centre: torch.Tensor, half: torch.Tensor) -> torch.Tensor:
+    """(…, 4): how far each point is from its cell's border ahead (+) on x and y, then minus how far
+    behind (−) on x and y (each at least EPS in size).
 
-    A property of the cell, so the table computes it once and pixels gather it.
+    |d| over the room on d's side is then max(d / ahead, d / −behind), with no branch on the sign
+    per pixel (a `where` costs several arithmetic operations) and the same floats as the division
+    by the room on its side. A property of the cell, so the table computes it once and pixels
+    gather it.
     """
-    return (centre + half - point).clamp(min=EPS), (point - centre + half).clamp(min=EPS)
+    return torch.cat([(centre + half - point).clamp(min=EPS), -(point - centre + half).clamp(min=EPS)], -1)
 
 
-def cell_distance(diff: torch.Tensor, ahead: torch.Tensor, behind: torch.Tensor, larp: Scalar, norm: Scalar
+def cell_distance(dx: torch.Tensor, dy: torch.Tensor, rooms: Sequence[torch.Tensor], larp: Scalar, norm: Scalar
                   ) -> tuple[torch.Tensor, torch.Tensor]:
-    """D(x, p) = (1 − λ)·‖x − p‖_n + λ·max(e_x, e_y) for offsets diff = x − p, and ‖x − p‖_n itself
+    """D(x, p) = (1 − λ)·‖x − p‖_n + λ·max(e_x, e_y) for offsets (dx, dy) = x − p, and ‖x − p‖_n itself
     (the radial windows' distance, so they need not compute it again).
 
-    e is |x − p| over the room from p to its cell's border on x's side (`border_room`), so λ = 1
-    gives the rectangles of the tiling and λ = 0 the (L_n) Voronoi cells of the points.
+    e is |x − p| over the room from p to its cell's border on x's side, from the four
+    `border_rooms` (each broadcasting with dx), so λ = 1 gives the rectangles of the tiling and
+    λ = 0 the (L_n) Voronoi cells of the points.
     """
-    dist = blend_norm(diff[..., 0], diff[..., 1], norm)
+    dist = blend_norm(dx, dy, norm)
     if shortcut(larp, 0.0):
         return dist, dist
-    e = diff.abs() / torch.where(diff >= 0, ahead, behind)
-    return (1.0 - larp) * dist + larp * torch.maximum(e[..., 0], e[..., 1]), dist
+    ahead_x, ahead_y, behind_x, behind_y = rooms
+    e = torch.maximum(torch.maximum(dx / ahead_x, dx / behind_x), torch.maximum(dy / ahead_y, dy / behind_y))
+    return (1.0 - larp) * dist + larp * e, dist
 
 
 def vertex_count(arity: float) -> int:
@@ -113,8 +119,8 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
     gap2 = ((take(cells.point, near) - p0[:, None]) ** 2).sum(-1)  # squared: no root to differentiate at 0
     ok = (score < FAR / 2)[:, None, :]  # (C, 1, K): empty slots and the cell itself do not bound it
     pj, cj, hj = (take(t, near)[:, None] for t in (cells.point, cells.centre, cells.half))
-    room0 = tuple(r[:, None, None] for r in border_room(p0, c0, h0))
-    room_j = tuple(r[:, :, None] for r in border_room(pj, cj, hj))
+    rooms0 = border_rooms(p0, c0, h0)[:, None, None].unbind(-1)
+    rooms_j = border_rooms(pj, cj, hj)[:, :, None].unbind(-1)
 
     angle = angle0[rows][:, None] + 2 * math.pi / count * torch.arange(count, device=p0.device)
     ray = torch.stack([torch.cos(angle), torch.sin(angle)], -1)  # (C, V, 2)
@@ -130,8 +136,8 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
     def margin(t: torch.Tensor) -> torch.Tensor:
         """Own cell distance minus the nearest neighbour's at p0 + t·ray (t: (C, V, …)); ≤ 0 inside."""
         y = p0[:, None, None, :] + t[..., None] * ray[:, :, None, :]  # (C, V, M, 2)
-        own = cell_distance(y - p0[:, None, None], *room0, larp, norm)[0]
-        other = cell_distance(y[..., None, :] - pj[:, :, None], *room_j, larp, norm)[0]
+        own = cell_distance(*(y - p0[:, None, None]).unbind(-1), rooms0, larp, norm)[0]
+        other = cell_distance(*(y[..., None, :] - pj[:, :, None]).unbind(-1), rooms_j, larp, norm)[0]
         other = torch.where(ok[:, :, None], other, torch.full_like(other, float("inf")))
         return own - other.amin(-1)
 
