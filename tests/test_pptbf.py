@@ -8,7 +8,9 @@ from scipy import ndimage
 from diffproxy import generators
 from diffproxy.errors import ParamError
 from diffproxy.generators import pptbf
+from diffproxy.generators.pptbf import window
 from diffproxy.generators.pptbf.cells import build_cells
+from diffproxy.generators.pptbf.pattern import NEAREST_POINTS
 from diffproxy.generators.pptbf.threshold import coverage_cut, coverage_mask
 from diffproxy.generators.pptbf.tilings import PAVEMENT_CASES, TILINGS, pavement_tiles
 from diffproxy.generators.pptbf.window import border_radii, start_angles
@@ -236,3 +238,50 @@ def test_pavement_cases_partition_the_block():
         assert (tiles[:, 2] * tiles[:, 3]).sum() == 16 and len(tiles) <= 8
     with pytest.raises(ValueError, match="not a rectangle"):
         pavement_tiles(("AABA", "CCCC", "DDDD", "EEEE"))
+
+
+def brute_force_pairs(pattern: pptbf.PPTBFPattern, x: torch.Tensor) -> set[tuple[int, int, float]]:
+    """(pixel, table row, window-norm distance) of the windowed pairs by the definition: every
+    candidate's distances, the `NEAREST_POINTS` nearest by a full sort, and of those the nearest and
+    the ones within the radial footprint."""
+    s, cells = pattern.settings, pattern.cells
+    rows = cells.neighbours(x, pattern.tiling)
+    diff = x[:, None] - cells.point[rows]
+    ahead = (cells.centre + cells.half - cells.point).clamp(min=1e-6)[rows]
+    behind = (cells.point - cells.centre + cells.half).clamp(min=1e-6)[rows]
+    norm = window.blend_norm(diff[..., 0], diff[..., 1], s.window_norm)
+    e = (diff.abs() / torch.where(diff >= 0, ahead, behind)).amax(-1)
+    dist = (1 - s.window_larp) * norm + s.window_larp * e
+    order = dist.argsort(1)[:, :NEAREST_POINTS]
+    pairs = set()
+    for pixel, columns in enumerate(order.tolist()):
+        for rank, column in enumerate(columns):
+            if rank == 0 or norm[pixel, column] <= pattern.footprint:
+                pairs.add((pixel, int(rows[pixel, column]), round(float(norm[pixel, column]), 5)))
+    return pairs
+
+
+@pytest.mark.parametrize("params", [
+    dict(tiling=17, zoom=3.5, jitter=0.8, window_larp=0.3, window_norm=2.5),  # 288 candidates, crowded
+    dict(tiling=17, zoom=2.0, jitter=1.0, window_larp=0.9, window_norm=0.6),
+    dict(tiling=13, zoom=7.0, jitter=1.0, window_larp=0.0, window_norm=1.0),
+    dict(tiling=2, zoom=4.0, jitter=1.0, window_larp=0.7, window_norm=3.0),
+    dict(tiling=9, zoom=5.0, jitter=0.5, window_larp=0.5, window_norm=1.5),
+])
+def test_window_pairs_are_the_weighted_ones_among_the_nearest(params):
+    """The first pass keeps exactly the pairs a window can weight among the 18 nearest points (no
+    sort for most pixels, `PPTBFPattern._window_pairs`): the same set as sorting every candidate."""
+    pattern = pptbf.PPTBFPattern(pptbf.Settings.of(params), seed=5)
+    u = torch.rand(400, 2, generator=torch.Generator().manual_seed(1))
+    x = u @ torch.as_tensor(pattern.lattice.T, dtype=torch.float32) + torch.as_tensor(pattern.offset,
+                                                                                         dtype=torch.float32)
+    found = pattern._window_pairs(x)
+    got = {(p, r, round(d, 5)) for p, r, d in zip(found.pixel.tolist(), found.row.tolist(), found.radius.tolist())}
+    assert got == brute_force_pairs(pattern, x)
+    assert found.first.sum() == len(x) and (found.row[found.first] == found.nearest[found.pixel[found.first]]).all()
+    if params["tiling"] == 17 and params["zoom"] == 3.5:  # the case that needs the 18th distance
+        within = sum(1 for p, r, d in brute_force_pairs(pattern, x) if d <= pattern.footprint)
+        rows = pattern.cells.neighbours(x, pattern.tiling)
+        everything = (window.blend_norm(*(x[:, None] - pattern.cells.point[rows]).unbind(-1), 2.5)
+                      <= pattern.footprint).sum()
+        assert everything > within  # some points within the footprint are beyond the 18 nearest
