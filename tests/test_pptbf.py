@@ -8,6 +8,7 @@ from scipy import ndimage
 from diffproxy import generators
 from diffproxy.errors import ParamError
 from diffproxy.generators import pptbf
+from diffproxy.generators.pptbf import cells as cells_module
 from diffproxy.generators.pptbf import window
 from diffproxy.generators.pptbf.cells import build_cells
 from diffproxy.generators.pptbf.pattern import NEAREST_POINTS
@@ -285,3 +286,23 @@ def test_window_pairs_are_the_weighted_ones_among_the_nearest(params):
         everything = (window.blend_norm(*(x[:, None] - pattern.cells.point[rows]).unbind(-1), 2.5)
                       <= pattern.footprint).sum()
         assert everything > within  # some points within the footprint are beyond the 18 nearest
+
+
+@pytest.mark.parametrize("index", [11, 13, 17])
+def test_compacted_cell_table_keeps_every_cell(index, monkeypatch):
+    """Blocks cut to their occupied slots (`cells._occupied_first`) hold the same cells, with the same
+    points, and give the same field as the full table: only empty slots go."""
+    settings = pptbf.Settings.of({"tiling": index, "zoom": 5, "jitter": 0.7, "window_larp": 0.4})
+    compact = pptbf.PPTBFPattern(settings, seed=3)
+    monkeypatch.setattr(cells_module, "_occupied_first", lambda table: table)
+    full = pptbf.PPTBFPattern(settings, seed=3)
+    assert compact.cells.grid.slots < full.cells.grid.slots
+
+    def occupied(table):
+        real = table.point[:, 0] < cells_module.FAR / 2
+        return sorted(zip(map(tuple, table.key[real.numpy()].tolist()), table.point[real].tolist()))
+
+    assert occupied(compact.cells) == occupied(full.cells)
+    u = torch.rand(300, 2, generator=torch.Generator().manual_seed(index))
+    x = u @ torch.as_tensor(full.lattice.T, dtype=torch.float32) + torch.as_tensor(full.offset, dtype=torch.float32)
+    assert (compact.at_lattice(x) - full.at_lattice(x)).abs().max() < 1e-5

@@ -12,7 +12,7 @@ on, hold a point `FAR` away, so they are never among the nearest points and need
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -127,6 +127,28 @@ def _relax(table: CellTable, tiling: TilingType) -> None:
         table.point = torch.where(real, moved, table.point)
 
 
+def _occupied_first(table: CellTable) -> CellTable:
+    """The table with each block's occupied slots moved to its front, and every block cut to the
+    most any block occupies: fewer candidates per pixel, all of them the same cells (an empty slot
+    is never near).
+
+    Subdivided tilings leave most slots empty (a subdivided a-pavement block has 32 slots, and
+    around 13 of them occupied in the fullest block), and every pixel would otherwise measure its
+    distance to each of them. Keys travel with their cells, so every cell keeps its random numbers.
+    Done after relaxation, whose choice among equally near neighbours depends on the layout.
+    """
+    slots = table.grid.slots
+    occupied = (table.point[:, 0] < FAR / 2).cpu().numpy().reshape(-1, slots)  # blocks, then the sentinel
+    used = max(int(occupied.sum(1).max()), 1)
+    if used == slots:
+        return table
+    order = np.argsort(~occupied, axis=1, kind="stable")[:, :used]
+    rows = (order + slots * np.arange(len(order))[:, None]).reshape(-1)
+    index = torch.as_tensor(rows, device=table.point.device)
+    return CellTable(replace(table.grid, slots=used), table.point[index], table.centre[index], table.half[index],
+                     table.inner[index], table.key[rows], table.seed)
+
+
 def build_cells(tiling: TilingType, m: np.ndarray, offset: np.ndarray, seed: int, jitter: Scalar,
                 device: torch.device) -> CellTable:
     """The cell table of one image whose pixels u map to lattice points M·u + offset.
@@ -171,4 +193,4 @@ def build_cells(tiling: TilingType, m: np.ndarray, offset: np.ndarray, seed: int
                       torch.as_tensor(half, **f32), torch.as_tensor(inner, device=device), key, seed)
     if tiling.relaxation:
         _relax(table, tiling)
-    return table
+    return _occupied_first(table)

@@ -16,7 +16,7 @@ import torch
 
 from .cells import CellTable, take
 from .scalars import Scalar, cos, shortcut
-from .window import blend_norm, power
+from .window import blend_norm, log_power, power
 
 SALT_KERNEL_COUNT = 401
 SALT_KERNEL = 402
@@ -26,29 +26,36 @@ MIXTURES = ("window_only", "random_sign_sum", "positive_sum", "bombing", "max")
 INACTIVE_OFFSET = 1.0e4  # kernels a cell does not have map every x this far: zero envelope
 
 
+QUANTITIES = ("a00", "a01", "b0", "a10", "a11", "b1", "sigma", "amplitude", "prior")
+
+
 @dataclass
 class Kernels:
-    """Every cell's kernels, one (N, J) tensor per quantity, J = max(Jmin, Jmax).
+    """Every cell's kernels: one (N, J) table per quantity (`QUANTITIES`), J = max(Jmin, Jmax),
+    stacked in one (Q, N, J) tensor.
 
     Kernel i of a cell maps a lattice point x to δ = S·R(θᵢ)·(x − μᵢ)/d, with d the cell's
     half-size and S = diag(1, 2^−aniso), stored as the affine map δ = A·x + b so that a pixel
-    needs one gather per quantity and no trigonometry. Kernels beyond the cell's count have b so
-    large (and σ > 0) that their envelope is 0.
+    needs one gather per quantity and no trigonometry. A cell has its first `count` kernels;
+    the others have b so large (and σ > 0) that their envelope is 0.
     """
 
-    a00: torch.Tensor
-    a01: torch.Tensor
-    b0: torch.Tensor
-    a10: torch.Tensor
-    a11: torch.Tensor
-    b1: torch.Tensor
-    sigma: torch.Tensor
-    prior: torch.Tensor
-    amplitude: torch.Tensor
+    table: torch.Tensor  # (len(QUANTITIES), N, J)
+    count: torch.Tensor  # (N,) int64
 
     def gather(self, name: str, rows: torch.Tensor) -> torch.Tensor:
         """One quantity for the kept cells: rows (P, K) → (P, K, J), contiguous."""
-        return take(getattr(self, name), rows)
+        return take(self.table[QUANTITIES.index(name)], rows)
+
+    def active(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every kernel that the cells at table rows (M,) have, as a flat list: the position (E,)
+        in `rows` it belongs to, and its quantities (len(QUANTITIES), E) (one gather for all)."""
+        per_row = self.count.index_select(0, rows)
+        owner = torch.repeat_interleave(torch.arange(len(rows), device=rows.device), per_row)
+        first = torch.cumsum(per_row, 0) - per_row
+        index = torch.arange(len(owner), device=rows.device) - first.index_select(0, owner)
+        flat = rows.index_select(0, owner) * self.table.shape[2] + index
+        return owner, self.table.flatten(1).index_select(1, flat)
 
 
 @dataclass(frozen=True)
@@ -82,7 +89,8 @@ def build_kernels(cells: CellTable, jmin: int, jmax: int, pull: Scalar, orientat
     b1 = -(a10 * centre[..., 0] + a11 * centre[..., 1])
     sigma = torch.where(missing, 1.0, sigcos * (1 + u[..., 3] * sigcos_var))  # > 0, so missing ones vanish
     v = 2 * u[..., 5] - 1
-    return Kernels(a00, a01, b0, a10, a11, b1, sigma, u[..., 4].contiguous(), torch.sign(v) * (0.25 + 0.75 * v.abs()))
+    amplitude = torch.sign(v) * (0.25 + 0.75 * v.abs())
+    return Kernels(torch.stack([a00, a01, b0, a10, a11, b1, sigma, amplitude, u[..., 4]]), count[:, 0].long())
 
 
 def kernel_terms(x: torch.Tensor, rows: torch.Tensor, kernels: Kernels, shape: FeatureShape
@@ -112,14 +120,31 @@ def apply_phase(f: torch.Tensor, phase: Scalar) -> torch.Tensor:
     return f * c2 + (1 - f) * (1 - c2)
 
 
-def cell_features(mode: int, ff: torch.Tensor, envelope: torch.Tensor, amplitude: torch.Tensor | None,
-                  jmax: int, phase: Scalar) -> torch.Tensor:
-    """F_k per kept cell (P, K) for the windowed modes 1 (random-sign sum) and 2 (positive sum)."""
-    term = ff * envelope
+def windowed_features(mode: int, x: torch.Tensor, pixel: torch.Tensor, rows: torch.Tensor, kernels: Kernels,
+                      shape: FeatureShape, jmax: int, phase: Scalar) -> torch.Tensor:
+    """F (M,) of the windowed modes 1 (random-sign sum) and 2 (positive sum) for M (pixel, cell)
+    pairs: lattice points x[pixel] (x: (P, 2), pixel: (M,)) and cells at table rows (M,).
+
+    Only the kernels a cell has are evaluated (`Kernels.active`, a flat list: a cell with fewer
+    than J costs less), and each kernel's stripe profile and envelope are one exponential,
+    e^{log(½ + ½·cos(…))/τ − r·σ/F}.
+    """
+    owner, (a00, a01, b0, a10, a11, b1, sigma, amplitude, _) = kernels.active(rows)
+    at = pixel.index_select(0, owner)
+    px, py = x[:, 0].index_select(0, at), x[:, 1].index_select(0, at)
+    dx = a00 * px + a01 * py + b0
+    dy = a10 * px + a11 * py + b1
+    exponent = -blend_norm(dx, dy, shape.norm) * sigma / shape.footprint
+    if shape.frequency:
+        band = torch.sqrt(shape.curvature ** 2 * dx * dx + dy * dy)
+        profile = 0.5 + 0.5 * torch.cos(math.pi * shape.frequency * band)
+        exponent = exponent + log_power(profile, 1.0 / (shape.thickness + 1e-4))
+    term = torch.exp(exponent)
     if mode == 1:
-        f = 0.5 + 0.5 * (term * amplitude).sum(-1)
+        f = 0.5 + 0.5 * torch.zeros(len(rows), dtype=term.dtype, device=term.device).index_add(0, owner,
+                                                                                               term * amplitude)
     else:
-        f = term.sum(-1) / max(jmax // 2, 1)
+        f = torch.zeros(len(rows), dtype=term.dtype, device=term.device).index_add(0, owner, term) / max(jmax // 2, 1)
     return apply_phase(f, phase)
 
 

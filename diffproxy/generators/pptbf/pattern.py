@@ -18,7 +18,7 @@ import torch
 
 from .cells import build_cells
 from .distortion import distort
-from .feature import FeatureShape, build_kernels, cell_features, kernel_terms, unwindowed_feature
+from .feature import FeatureShape, build_kernels, kernel_terms, unwindowed_feature, windowed_features
 from .lattice import lattice_offset, snap_lattice
 from .scalars import constant_in, plain, shortcut
 from .space import Settings
@@ -224,10 +224,8 @@ class PPTBFPattern:
         `WEIGHT_FLOOR` are 0): kernels are evaluated for those pairs only."""
         s = self.settings
         keep = torch.nonzero(weight > 0)[:, 0]
-        pixel, rows, weight = pixel[keep], rows[keep][:, None], weight[keep]
-        ff, envelope, _, _ = kernel_terms(x[pixel], rows, self.kernels, self.shape)
-        amplitude = self.kernels.gather("amplitude", rows) if s.feature_mixture == 1 else None
-        f = cell_features(s.feature_mixture, ff, envelope, amplitude, s.jmax, s.phase)[:, 0]
+        pixel, weight = pixel[keep], weight[keep]
+        f = windowed_features(s.feature_mixture, x, pixel, rows[keep], self.kernels, self.shape, s.jmax, s.phase)
         return per_pixel(len(x), pixel, weight * f)
 
     def _windowed_value(self, x: torch.Tensor, pairs: WindowPairs, vertices: torch.Tensor | None) -> torch.Tensor:

@@ -33,11 +33,16 @@ EPS = 1e-6
 POWER_FLOOR = 1e-30  # under a gradient, 0^p is taken as this^p (0 in float32), whose derivatives are finite
 
 
-def power(a: torch.Tensor, p: Scalar) -> torch.Tensor:
-    """a^p for a ≥ 0 as exp(p·log a): several times faster than `pow` on CPU, and 0^p = 0."""
+def log_power(a: torch.Tensor, p: Scalar) -> torch.Tensor:
+    """log(a^p) = p·log a for a ≥ 0 (−inf at 0), with finite derivatives under a gradient."""
     if a.requires_grad or (isinstance(p, torch.Tensor) and p.requires_grad):
         a = a.clamp(min=POWER_FLOOR)
-    return torch.exp(torch.log(a) * p)
+    return torch.log(a) * p
+
+
+def power(a: torch.Tensor, p: Scalar) -> torch.Tensor:
+    """a^p for a ≥ 0 as exp(p·log a): several times faster than `pow` on CPU, and 0^p = 0."""
+    return torch.exp(log_power(a, p))
 
 
 def blend_norm(vx: torch.Tensor, vy: torch.Tensor, n: Scalar) -> torch.Tensor:
