@@ -138,13 +138,18 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
         radii[rows] = torch.minimum(cross.amin(-1), reach)
         return radii
 
+    # per axis, contiguous (C, V, 1) and (C, 1, 1, K): arithmetic on interleaved (…, 2) pairs is slower
+    ray_x, ray_y = ray[..., 0, None], ray[..., 1, None]
+    p0_x, p0_y = p0[:, 0, None, None], p0[:, 1, None, None]
+    pj_x, pj_y = pj[..., 0][:, :, None].contiguous(), pj[..., 1][:, :, None].contiguous()
+    blocked = torch.zeros(ok.shape, device=p0.device).masked_fill(~ok, float("inf"))[:, :, None]
+
     def margin(t: torch.Tensor) -> torch.Tensor:
         """Own cell distance minus the nearest neighbour's at p0 + t·ray (t: (C, V, …)); ≤ 0 inside."""
-        y = p0[:, None, None, :] + t[..., None] * ray[:, :, None, :]  # (C, V, M, 2)
-        own = cell_distance(*(y - p0[:, None, None]).unbind(-1), rooms0, larp, norm)[0]
-        other = cell_distance(*(y[..., None, :] - pj[:, :, None]).unbind(-1), rooms_j, larp, norm)[0]
-        other = torch.where(ok[:, :, None], other, torch.full_like(other, float("inf")))
-        return own - other.amin(-1)
+        y_x, y_y = p0_x + t * ray_x, p0_y + t * ray_y  # (C, V, M)
+        own = cell_distance(y_x - p0_x, y_y - p0_y, rooms0, larp, norm)[0]
+        other = cell_distance(y_x[..., None] - pj_x, y_y[..., None] - pj_y, rooms_j, larp, norm)[0]
+        return own - (other + blocked).amin(-1)
 
     def inside(t: torch.Tensor) -> torch.Tensor:
         return margin(t) <= 0
