@@ -9,7 +9,7 @@ import torch
 
 from diffproxy import generators
 from diffproxy.errors import ParamError
-from diffproxy.generators import base
+from diffproxy.generators import torch_params
 from diffproxy.generators.torch_params import CACHED_TABLE_RES, cached_by_counts, tensors_by_counts
 
 TORCH_NAMES = sorted(n for n in generators.names() if generators.get(n).has_torch)
@@ -72,7 +72,7 @@ def test_a_group_rendered_in_chunks_equals_one_call(name, monkeypatch):
         return out.detach(), [leaves[n].grad for n in floats]
 
     whole, whole_grads = render()
-    monkeypatch.setattr(base, "RENDER_CHUNK_PIXELS", 1)
+    monkeypatch.setattr(torch_params, "RENDER_CHUNK_PIXELS", 1)
     chunked, chunked_grads = render()
     torch.testing.assert_close(chunked, whole, atol=1e-6, rtol=0)
     for a, b in zip(chunked_grads, whole_grads):
@@ -194,3 +194,33 @@ def test_a_generator_without_a_torch_version_says_so():
         with pytest.raises(ParamError, match="no exact torch version"):
             generators.get(n).render_torch(None, 32)
     assert "stripes" in TORCH_NAMES
+
+
+def test_padded_by_item_pads_each_table_to_the_largest_with_its_fill_and_leaves_a_full_one_alone():
+    small, large = [torch.ones(2, 3), torch.ones(2)], [torch.full((3, 2), 2.0), torch.full((3,), 2.0)]
+    group = torch.tensor([1, 0, 1])
+    grid, per_row = torch_params.padded_by_item([small, large], group, fills=(-1.0, 0.0))
+    assert grid.shape == (3, 3, 3) and per_row.shape == (3, 3)
+    torch.testing.assert_close(grid[1], torch.tensor([[1.0, 1, 1], [1, 1, 1], [-1, -1, -1]]))
+    torch.testing.assert_close(grid[0], torch.tensor([[2.0, 2, -1], [2, 2, -1], [2, 2, -1]]))
+    torch.testing.assert_close(per_row[1], torch.tensor([1.0, 1, 0]))
+    alone, = torch_params.padded_by_item([[large[0]]], torch.tensor([0, 0]), fills=(5.0,))
+    assert alone.data_ptr() == large[0].data_ptr() and alone.shape == (2, 3, 2)   # a view: nothing padded
+
+
+@pytest.mark.parametrize("grad", [False, True])
+def test_compose_in_chunks_gives_whole_images_per_chunk_with_or_without_a_gradient(grad, monkeypatch):
+    monkeypatch.setattr(torch_params, "RENDER_CHUNK_PIXELS", 2 * 16)   # two 4² images per chunk
+    assert torch_params.images_per_chunk(4) == 2 and torch_params.images_per_chunk(8) == 1
+    assert torch_params.chunk_starts(5 * 4, 4) == [0, 8, 16, 20]
+    source = torch.arange(5 * 4 * 4, dtype=torch.float32).view(20, 4).requires_grad_(grad)
+    seen = []
+
+    def chunk(k, rows, out):
+        seen.append((k, rows.start, rows.stop, out is None))
+        return source[rows] * 2.0 if out is None else out.copy_(source[rows].detach() * 2.0)
+
+    images = torch_params.compose_in_chunks(20, 4, source, grad, chunk)
+    assert seen == [(0, 0, 8, grad), (1, 8, 16, grad), (2, 16, 20, grad)]
+    torch.testing.assert_close(images, (source.detach() * 2.0).view(5, 4, 4))
+    assert images.requires_grad == grad

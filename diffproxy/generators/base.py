@@ -11,16 +11,10 @@ import torch
 from ..errors import ParamError, ResolutionError
 from ..params import ParamSpace, Params
 from ..validation import check_seed
-from .torch_params import ParamGroup, TorchValue, as_columns, batch_size, groups, merge
+from .torch_params import ParamGroup, TorchValue, as_columns, batch_size, groups, images_per_chunk, merge
 
 MIN_RES = 8
 MAX_RES = 8192
-
-#: Pixels per chunk of a torch render (two 256² images, at least one image): a group is rendered
-#: `_render_torch` call by call in chunks of this many pixels' items, and the generators that render
-#: every group at once (brick, the tiles) compose their per-pixel work in chunks of this size, so
-#: that a chunk's per-pixel temporaries (512 KiB each) stay in cache.
-RENDER_CHUNK_PIXELS = 1 << 17
 
 #: The precisions `render_torch` renders in.
 TORCH_DTYPES = (torch.float32, torch.float64)
@@ -113,7 +107,7 @@ class Generator(ABC):
         share work that does not depend on the counts (scratches rasterise every group's segments
         in one pass), or to render every count set at once with the counts as per-item tensors
         (brick and the tiles: `torch_params.ungroup`, `by_item`)."""
-        per_chunk = max(1, RENDER_CHUNK_PIXELS // (res * res))
+        per_chunk = images_per_chunk(res)
         return merge([(g.index[start:start + per_chunk],
                        self._render_torch(g.discrete, {k: v[start:start + per_chunk] for k, v in g.continuous.items()},
                                           res, seed))

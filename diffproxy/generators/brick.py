@@ -16,11 +16,10 @@ import torch
 
 from ..params import ParamSpace, ParamSpec, Params
 from . import register
-from . import base as base_module
 from .base import Generator
 from ..hashing import hash_uniform
 from .shapes import array_module, as_float, lower_bound, ramp_integral
-from .torch_params import ParamGroup, by_item, tensors_by_counts, ungroup
+from .torch_params import ParamGroup, chunk_starts, compose_in_chunks, padded_by_item, tensors_by_counts, ungroup
 
 SALT_LUMINANCE = 1
 SALT_SLOPE = 2
@@ -64,6 +63,12 @@ def alternating_width(second, middle):
     return 2.0 * middle + second * (2.0 - 4.0 * middle)
 
 
+def lone_last(pair, n):
+    """Whether the cells of pair `pair` (cell index // 2) are the last cell of an odd count `n`,
+    which is alone in its pair and keeps width 1 (ints, or arrays and tensors that broadcast)."""
+    return (pair == n // 2) & (n % 2 == 1)
+
+
 def alternating_cells(u, n, middle):
     """Split [0, n) into n cells whose widths alternate 2·middle, 2·(1 − middle) in pairs.
 
@@ -80,11 +85,8 @@ def alternating_cells(u, n, middle):
     index = 2.0 * pair + second
     offset = v - (middle + second)
     width = alternating_width(second, middle)
-    odd = n % 2
-    if isinstance(odd, torch.Tensor) or odd:
-        last = pair == n // 2
-        if isinstance(odd, torch.Tensor):
-            last = last & (odd == 1)
+    if isinstance(n, torch.Tensor) or n % 2:
+        last = lone_last(pair, n)
         index = xp.where(last, n - 1, index)
         offset = xp.where(last, v - 0.5, offset)
         width = xp.where(last, 1.0, width)
@@ -216,11 +218,11 @@ class BrickGenerator(Generator):
         batch = ungroup(parts)
         p = {name: value[:, None, None] for name, value in batch.continuous.items()}  # (b, 1, 1)
         cols, rows = batch.discrete["bricks_x"][:, None, None], batch.discrete["bricks_y"][:, None, None]
-        most_cols, most_rows = max(g.discrete["bricks_x"] for g in parts), max(g.discrete["bricks_y"] for g in parts)
         device, dtype = p["gap"].device, p["gap"].dtype
         pixel = 1.0 / res
         t = (torch.arange(res, dtype=dtype, device=device) + 0.5) * pixel
-        lum_u, cos, sin, row_u = padded_hashes(parts, batch.group, seed, most_cols, most_rows, device)
+        lum_u, cos, sin, row_u = padded_hashes(parts, batch.group, seed, device)
+        most_rows = row_u.shape[1]
 
         # The same small per-row (b, res) and per-(brick row, x) (b, rows, res) arrays as `_render`;
         # `compose` gathers them to 2-D by each pixel row's brick row.
@@ -248,7 +250,7 @@ class BrickGenerator(Generator):
         # one minimum per pixel, where the numpy version evaluates the whole formula per pixel.
         across = side_profile(dx, mortar, bevel, smoothness, pixel).flatten(0, 1)  # (b·rows, res)
         along = side_profile(dy, mortar, bevel, smoothness, pixel).flatten(0, 1)  # (b·res, 1)
-        corners = corner_rows(dx, dy, pick, p, rows, mortar, bevel, inner, half_x, smoothness, pixel)
+        corners = corner_rows(dx, dy, pick, p, rows, mortar, bevel, inner, half_x, smoothness, res)
         flat, tilt_x, tilt_y = brick_shading(lum_u, cos, sin, p)  # (b, rows, cols)
         base = (flat.gather(2, col) + tilt_x.gather(2, col) * (off_x / width_x)).flatten(0, 1)
         tilt = tilt_y.gather(2, col).flatten(0, 1)
@@ -262,71 +264,58 @@ def compose(pick: torch.Tensor, across: torch.Tensor, along: torch.Tensor,
     """The images from the wall's tables: each pixel row `pick`s its brick row of `across` (the
     profile across x), `base` and `tilt` (the shading) and has its own `along` (the profile
     along y) and `ramp`: min(across, along) · (base + tilt · ramp), then the `corners` rows
-    (indices, values) replace theirs. Images are taken RENDER_CHUNK_PIXELS at a time and
-    written into one new tensor, so that the temporaries stay in cache and memory is touched
-    afresh once (on this CPU a fresh 256² batch's page faults cost more than the arithmetic)."""
+    (indices, values) replace theirs; in chunks of whole images (`compose_in_chunks`)."""
     grad = any(t.requires_grad for t in (across, along, base, tilt, ramp) + (corners or ()))
-    step = res * max(1, base_module.RENDER_CHUNK_PIXELS // (res * res))  # pixel rows per chunk: whole images
-    out = None if grad else across.new_empty(len(pick), res)
-    pieces = []
-    starts = range(0, len(pick), step)
     if corners is not None:   # each chunk's slice of the corner rows, found in one search (one host sync)
         index, values = corners
-        edges = torch.tensor([*starts, len(pick)], device=index.device)
-        bounds = torch.searchsorted(index, edges).tolist()
-    for k, start in enumerate(starts):
-        rows = pick[start:start + step]
-        within = slice(start, start + len(rows))
-        if grad:
+        bounds = torch.searchsorted(index, torch.tensor(chunk_starts(len(pick), res), device=index.device)).tolist()
+
+    def chunk(k: int, within: slice, out: torch.Tensor | None) -> torch.Tensor:
+        rows = pick[within]
+        if out is None:
             profile = torch.minimum(across.index_select(0, rows), along[within])
         else:
-            profile = torch.index_select(across, 0, rows, out=out[within])
+            profile = torch.index_select(across, 0, rows, out=out)
             torch.minimum(profile, along[within], out=profile)
         if corners is not None:
             first, last = bounds[k], bounds[k + 1]
             if last > first or grad:
-                where = index[first:last] - start
+                where = index[first:last] - within.start
                 profile = (profile.index_copy(0, where, values[first:last]) if grad
                            else profile.index_copy_(0, where, values[first:last]))
         shade = base.index_select(0, rows)
         if grad:
-            pieces.append(profile * torch.addcmul(shade, tilt.index_select(0, rows), ramp[within]))
-        else:
-            profile.mul_(shade.addcmul_(tilt.index_select(0, rows), ramp[within]))
-    return (torch.cat(pieces) if grad else out).view(-1, res, res)
+            return profile * torch.addcmul(shade, tilt.index_select(0, rows), ramp[within])
+        return profile.mul_(shade.addcmul_(tilt.index_select(0, rows), ramp[within]))
+
+    return compose_in_chunks(len(pick), res, across, grad, chunk)
 
 
-def padded_hashes(parts: list[ParamGroup], group: torch.Tensor, seed: int, cols: int, rows: int,
-                  device: torch.device) -> tuple[torch.Tensor, ...]:
-    """Each item's `brick_hashes`, padded to (rows, cols) per brick and (rows,) per row:
-    (b, rows, cols) ×3 and (b, rows). The padding is never gathered; its slope direction is
-    (1, 0), so the shading's division by |cos| + |sin| stays finite (no NaN gradient)."""
-    tables = []
-    for g in parts:
-        lum_u, cos, sin, row_u = brick_hashes_torch(seed, g.discrete["bricks_x"], g.discrete["bricks_y"], device)
-        per_brick = (0, cols - lum_u.shape[1], 0, rows - lum_u.shape[0])
-        pad = torch.nn.functional.pad
-        tables.append((pad(lum_u, per_brick), pad(cos, per_brick, value=1.0), pad(sin, per_brick),
-                       pad(row_u, (0, rows - len(row_u)))))
-    return tuple(by_item(list(per_group), group) for per_group in zip(*tables))
+def padded_hashes(parts: list[ParamGroup], group: torch.Tensor, seed: int, device: torch.device
+                  ) -> tuple[torch.Tensor, ...]:
+    """Each item's `brick_hashes`, padded to the batch's most rows and columns: (b, rows, cols) ×3
+    and (b, rows). The padding is never gathered; its slope direction is (1, 0), so the shading's
+    division by |cos| + |sin| stays finite (no NaN gradient)."""
+    per_group = [brick_hashes_torch(seed, g.discrete["bricks_x"], g.discrete["bricks_y"], device) for g in parts]
+    return tuple(padded_by_item(per_group, group, fills=(0.0, 1.0, 0.0, 0.0)))
 
 
 def corner_rows(dx: torch.Tensor, dy: torch.Tensor, pick: torch.Tensor, p: dict[str, torch.Tensor],
                 rows: torch.Tensor, mortar: torch.Tensor, bevel: torch.Tensor, inner: torch.Tensor,
                 half_x: torch.Tensor, smoothness: float | torch.Tensor,
-                pixel: float) -> tuple[torch.Tensor, torch.Tensor] | None:
+                res: int) -> tuple[torch.Tensor, torch.Tensor] | None:
     """The pixel rows that pass beside a corner of the rounded inner box (less than its radius
     inside the straight side, or less than half a pixel outside it), as their indices in
     (b·res) and their profiles by the whole `rounded_box_profile`, or None: elsewhere the
     minimum of the sides' profiles is exact. Without corner rounding these are at most one pixel
     row per brick edge."""
+    pixel = 1.0 / res
     if constant_zero(p["corner_rounding"]):
         radius, reach = 0.0, 0.0
     else:
         row_ids = torch.arange(dx.shape[1], device=dx.device)
-        width_of_row = alternating_width((row_ids % 2).float(), p["middle_size_y"][:, 0])
-        last_of_odd = (row_ids == rows[:, 0] - 1) & (rows[:, 0] % 2 == 1)
-        width_of_row = torch.where(last_of_odd, 1.0, width_of_row)
+        width_of_row = torch.where(lone_last(row_ids // 2, rows[:, 0]), 1.0,
+                                   alternating_width((row_ids % 2).float(), p["middle_size_y"][:, 0]))
         half_y_of_row = width_of_row * (0.5 / rows[:, 0]) - 0.5 * mortar[:, 0]
         reach = p["corner_rounding"] * 0.5 * inner
         radius = torch.minimum(torch.minimum(half_x, half_y_of_row[:, :, None]).clip(0.0, None), reach)
@@ -337,7 +326,6 @@ def corner_rows(dx: torch.Tensor, dy: torch.Tensor, pick: torch.Tensor, p: dict[
              else beside.nonzero().squeeze(1))
     if not len(index) and not (isinstance(radius, torch.Tensor) and radius.requires_grad):
         return None  # (with no rows, a radius that needs a gradient still gets its 0 through them)
-    res = beside.numel() // dy.shape[0]
     brick_row, item = pick.index_select(0, index), index // res
 
     def per_row(value: torch.Tensor | float) -> torch.Tensor | float:

@@ -19,11 +19,10 @@ import torch
 
 from ..params import ParamSpace, ParamSpec, Params
 from . import register, shapes
-from . import base as base_module
 from .base import Generator
 from ..hashing import hash_uniform, random_factor
 from .shapes import array_module, lower_bound
-from .torch_params import ParamGroup, by_item, tensors_by_counts, ungroup
+from .torch_params import ParamGroup, compose_in_chunks, padded_by_item, tensors_by_counts, ungroup
 
 #: Salts of the per-tile random attributes (one independent uniform per attribute and tile).
 SALT_JITTER_X, SALT_JITTER_Y, SALT_SCALE, SALT_ROTATION, SALT_LUMINANCE, SALT_MASK = range(1, 7)
@@ -152,6 +151,9 @@ class PatternFrame:
     extras: Arrays = field(default_factory=list)
 
 
+PatternValue = Callable[[torch.Tensor, torch.Tensor, list[torch.Tensor]], torch.Tensor]
+
+
 @dataclass(frozen=True)
 class TilePattern:
     """How one pattern shape plugs into the tile engine.
@@ -167,7 +169,7 @@ class TilePattern:
     value: Callable[[np.ndarray, np.ndarray, Arrays], np.ndarray]
     extent: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
     torch_frame: Callable[..., PatternFrame] | None = None
-    torch_value: Callable[[torch.Tensor, torch.Tensor, list[torch.Tensor]], torch.Tensor] | None = None
+    torch_value: PatternValue | None = None
 
 
 def _ellipse_extent(hx, hy, c, s):
@@ -334,9 +336,9 @@ class TileGenerator(Generator):
         batch = ungroup(parts)
         p = {name: value[:, None, None] for name, value in batch.continuous.items()}  # (b, 1, 1)
         nx, ny = batch.discrete["x_amount"][:, None, None], batch.discrete["y_amount"][:, None, None]
-        most_x, most_y = max(g.discrete["x_amount"] for g in parts), max(g.discrete["y_amount"] for g in parts)
         device, dtype = p["scale"].device, p["scale"].dtype
-        u = padded_uniforms(parts, batch.group, seed, most_x, most_y, device)
+        u = padded_uniforms(parts, batch.group, seed, device)
+        most_y, most_x = u[SALT_MASK].shape[1:]
         layout = place_tiles(p, u, torch.arange(most_y, dtype=dtype, device=device)[:, None], (nx, ny))
         cos, sin = torch.cos(layout.angle), torch.sin(layout.angle)
         half_x, half_y = lower_bound(layout.half_x, 1e-9), lower_bound(layout.half_y, 1e-9)
@@ -380,55 +382,54 @@ class TileGenerator(Generator):
         items = torch.arange(len(rows), device=device)[:, None] * span
         picks = [(items + base_row - dj - first).flatten() for dj in range(most_k_y)]  # (b·res) into (b·R)
         y = x.repeat(len(rows))[:, None]  # each pixel row's y, (b·res, 1)
-        return self._blend(tables, picks, y, k_x.tolist(), k_y.tolist(), res)
+        return blend(tables, picks, y, k_x.tolist(), k_y.tolist(), res, self.pattern.torch_value or self.pattern.value)
 
-    def _blend(self, tables: list[list[torch.Tensor]], picks: list[torch.Tensor], y: torch.Tensor,
-               k_x: list[int], k_y: list[int], res: int) -> torch.Tensor:
-        """The max over the candidate tiles (one table set per column, one pick per row) of the
-        pattern times the tile's luminance: (b, res, res). Images are taken
-        RENDER_CHUNK_PIXELS at a time, each chunk with the most candidates (`k_x`, `k_y` per
-        item) of its items, and written into one new tensor when no gradient is recorded, so that
-        the temporaries stay in cache and fresh memory is touched once."""
-        grad = any(t.requires_grad for columns in tables for t in columns)
-        step = res * max(1, base_module.RENDER_CHUNK_PIXELS // (res * res))  # pixel rows per chunk: whole images
-        out = None if grad else tables[0][0].new_empty(len(picks[0]), res)
-        pieces = []
-        for start in range(0, len(picks[0]), step):
-            within = slice(start, start + step)
-            items = slice(start // res, (start + step) // res)
-            columns_here, picks_here = tables[:max(k_x[items])], picks[:max(k_y[items])]
-            y_rows, blended = y[within], None
-            for columns in columns_here:
-                for pick in picks_here:
-                    blended = self._candidate(columns, pick[within], y_rows, blended, out, within, grad)
-            pieces.append(blended)
-        return (torch.cat(pieces) if grad else out).view(-1, res, res)
+def blend(tables: list[list[torch.Tensor]], picks: list[torch.Tensor], y: torch.Tensor, k_x: list[int],
+          k_y: list[int], res: int, value_of: PatternValue) -> torch.Tensor:
+    """The max over the candidate tiles (one table set per column, one pick per row) of the
+    pattern `value_of` times the tile's luminance: (b, res, res), in chunks of whole images
+    (`compose_in_chunks`), each chunk with the most candidates (`k_x`, `k_y` per item) of its items."""
+    grad = any(t.requires_grad for columns in tables for t in columns)
 
-    def _candidate(self, columns: list[torch.Tensor], rows: torch.Tensor, y: torch.Tensor, blended: torch.Tensor | None,
-               out: torch.Tensor | None, within: slice, grad: bool) -> torch.Tensor:
-        """`blended` with one candidate tile, the pattern evaluated at every pixel of the chunk."""
-        gx0, gx_y, gy0, gy_y, lum, *rest = (t.index_select(0, rows) for t in columns)
-        value = (self.pattern.torch_value or self.pattern.value)(gx0.addcmul_(gx_y, y), gy0.addcmul_(gy_y, y), rest)
-        value = value.mul_(lum) if not grad else value * lum
-        if blended is None:  # values are ≥ 0: the first candidate is its max with the background
-            return value if grad else out[within].copy_(value)
-        if grad:
-            return torch.maximum(blended, value)
-        return torch.maximum(blended, value, out=blended)  # nothing to differentiate: in place
+    def chunk(_k: int, within: slice, out: torch.Tensor | None) -> torch.Tensor:
+        items = slice(within.start // res, within.stop // res)
+        y_rows, blended = y[within], None
+        for columns in tables[:max(k_x[items])]:
+            for pick in picks[:max(k_y[items])]:
+                blended = with_candidate(blended, columns, pick[within], y_rows, value_of, out)
+        return blended
+
+    return compose_in_chunks(len(picks[0]), res, tables[0][0], grad, chunk)
 
 
-def padded_uniforms(parts: list[ParamGroup], group: torch.Tensor, seed: int, nx: int, ny: int,
-                    device: torch.device) -> dict[int, torch.Tensor]:
-    """Each item's `tile_uniforms`, (b, ny, nx) per salt, padded to the largest counts. The
-    padding is never gathered; its mask uniform is −1, so a padded tile is masked (luminance 0)
+def with_candidate(blended: torch.Tensor | None, columns: list[torch.Tensor], rows: torch.Tensor, y: torch.Tensor,
+                   value_of: PatternValue, out: torch.Tensor | None) -> torch.Tensor:
+    """`blended` (None before the first candidate) with one candidate tile, the pattern evaluated at
+    every pixel of the chunk; in place into `out` when no gradient is recorded (`out` None). A
+    function of its own so that a candidate's temporaries are freed before the next one's are
+    made: those reuse the memory while it is in cache (measured on a 16-image 256² batch: with two
+    candidates' temporaries alive at once, its index_selects took 4× as long, the render 10% more)."""
+    gx0, gx_y, gy0, gy_y, lum, *rest = (t.index_select(0, rows) for t in columns)
+    value = value_of(gx0.addcmul_(gx_y, y), gy0.addcmul_(gy_y, y), rest)
+    if out is None:
+        value = value * lum
+        return value if blended is None else torch.maximum(blended, value)
+    value = value.mul_(lum)
+    if blended is None:  # values are ≥ 0: the first candidate is its max with the background
+        return out.copy_(value)
+    return torch.maximum(blended, value, out=blended)  # nothing to differentiate: in place
+
+
+def padded_uniforms(parts: list[ParamGroup], group: torch.Tensor, seed: int, device: torch.device
+                    ) -> dict[int, torch.Tensor]:
+    """Each item's `tile_uniforms`, (b, ny, nx) per salt, padded to the batch's largest counts.
+    The padding is never gathered; its mask uniform is −1, so a padded tile is masked (luminance 0)
     and never widens the reach."""
-    per_group = []
-    for g in parts:
-        own = tile_uniforms_torch(seed, g.discrete["x_amount"], g.discrete["y_amount"], device)
-        pad = (0, nx - g.discrete["x_amount"], 0, ny - g.discrete["y_amount"])
-        per_group.append({salt: torch.nn.functional.pad(a, pad, value=-1.0 if salt == SALT_MASK else 0.0)
-                          for salt, a in own.items()})
-    return {salt: by_item([u[salt] for u in per_group], group) for salt in per_group[0]}
+    per_group = [tile_uniforms_torch(seed, g.discrete["x_amount"], g.discrete["y_amount"], device) for g in parts]
+    salts = list(per_group[0])
+    padded = padded_by_item([[u[salt] for salt in salts] for u in per_group], group,
+                            fills=[-1.0 if salt == SALT_MASK else 0.0 for salt in salts])
+    return dict(zip(salts, padded))
 
 
 register(TileGenerator(

@@ -13,7 +13,7 @@ import dataclasses
 import functools
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any, Callable, Iterator, Mapping, TypeVar
+from typing import Any, Callable, Iterator, Mapping, Sequence, TypeVar
 
 import numpy as np
 import torch
@@ -28,6 +28,12 @@ RANGE_TOLERANCE = 1e-5
 
 #: Per-pixel tables that depend on the counts only are kept up to this resolution, 16 per function.
 CACHED_TABLE_RES = 1024
+
+#: Pixels per chunk of a torch render (two 256² images, at least one image): a group is rendered
+#: `_render_torch` call by call in chunks of this many pixels' items, and the generators that render
+#: every group at once (brick, the tiles) compose their per-pixel work in chunks of this size
+#: (`compose_in_chunks`), so that a chunk's per-pixel temporaries (512 KiB each) stay in cache.
+RENDER_CHUNK_PIXELS = 1 << 17
 
 T = TypeVar("T")
 
@@ -202,3 +208,51 @@ def by_item(per_group: list[torch.Tensor], group: torch.Tensor) -> torch.Tensor:
     if len(per_group) == 1:
         return per_group[0].expand(len(group), *per_group[0].shape)
     return torch.stack(per_group).index_select(0, group)
+
+
+def padded_by_item(per_group: Sequence[Sequence[torch.Tensor]], group: torch.Tensor,
+                   fills: Sequence[float]) -> list[torch.Tensor]:
+    """Each group's tables (the same list per group, e.g. per-tile or per-row draws) padded at the
+    end of every axis to the largest group's shape, table k with `fills[k]`, then each item's by
+    `group` (`by_item`): one (batch, *shape) tensor per table. A table already of that shape is
+    used as it is (one group: a view, no copy)."""
+    shapes = [tuple(max(sizes) for sizes in zip(*(g[k].shape for g in per_group))) for k in range(len(fills))]
+    padded = [[_padded(g[k], shapes[k], fills[k]) for k in range(len(fills))] for g in per_group]
+    return [by_item([g[k] for g in padded], group) for k in range(len(fills))]
+
+
+def _padded(table: torch.Tensor, shape: tuple[int, ...], fill: float) -> torch.Tensor:
+    if table.shape == shape:
+        return table
+    ends = [size - have for size, have in zip(shape, table.shape)]
+    return torch.nn.functional.pad(table, [n for end in reversed(ends) for n in (0, end)], value=fill)
+
+
+def images_per_chunk(res: int) -> int:
+    """Whole images of `res`² in `RENDER_CHUNK_PIXELS` pixels, at least one."""
+    return max(1, RENDER_CHUNK_PIXELS // (res * res))
+
+
+ChunkFn = Callable[[int, slice, torch.Tensor | None], torch.Tensor]
+
+
+def compose_in_chunks(pixel_rows: int, res: int, like: torch.Tensor, grad: bool, chunk: ChunkFn) -> torch.Tensor:
+    """(pixel_rows / res, res, res) images composed `images_per_chunk(res)` whole images at a time
+    by `chunk(k, rows, out)`: the k-th chunk's pixel rows (a slice of the b·res), written into
+    `out` (a view of one new tensor like `like`) when no gradient is recorded, else returned as a
+    new tensor and concatenated. Why: the chunk's temporaries stay in cache, and fresh memory is
+    touched once (on this CPU a fresh 256² batch's page faults cost more than the arithmetic)."""
+    out = None if grad else like.new_empty(pixel_rows, res)
+    pieces = []
+    starts = chunk_starts(pixel_rows, res)
+    for k, (start, end) in enumerate(zip(starts, starts[1:])):
+        rows = slice(start, end)
+        piece = chunk(k, rows, None if out is None else out[rows])
+        if grad:
+            pieces.append(piece)
+    return (torch.cat(pieces) if grad else out).view(-1, res, res)
+
+
+def chunk_starts(pixel_rows: int, res: int) -> list[int]:
+    """The first pixel row of each of `compose_in_chunks`'s chunks, and `pixel_rows` after the last."""
+    return [*range(0, pixel_rows, res * images_per_chunk(res)), pixel_rows]
