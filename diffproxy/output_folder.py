@@ -92,10 +92,12 @@ class Writer:
 
     @classmethod
     def read(cls, path: Path) -> "Writer | None":
-        """The writer recorded in `path`, or None when it is missing or unreadable."""
+        """The writer recorded in `path` ("pid host"; or "host pid", as export's staging owner files
+        were written before this record), or None when it is missing or unreadable. A record whose
+        both words are numbers is read as "pid host", the order written now."""
         try:
-            pid, host = path.read_text().split()
-            return cls(int(pid), host)
+            first, second = path.read_text().split()
+            return cls(int(first), second) if first.isdigit() else cls(int(second), first)
         except (OSError, ValueError):
             return None
 

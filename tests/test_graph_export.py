@@ -231,6 +231,22 @@ def test_stale_staging_of_a_dead_process_is_removed_and_others_are_kept(tmp_path
     assert remove_stale_staging(tmp_path, "out") == []
 
 
+def test_staging_owner_files_in_the_old_host_pid_order_are_read_too(tmp_path):
+    """Written before one `Writer` record: a dead process's folder of this host is removed, a live
+    process's, another host's and an unreadable owner's are kept."""
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    host = socket.gethostname()
+    owners = {"a1": f"{host} {dead.pid}\n", "b2": f"{host} {os.getpid()}\n", "c3": f"elsewhere {dead.pid}\n",
+              "d4": f"{host} not-a-pid\n"}
+    for key, line in owners.items():
+        (tmp_path / f".out.{key}.partial").mkdir()
+        (tmp_path / f".out.{key}.partial" / STAGING_OWNER).write_text(line)
+    assert Writer.read(tmp_path / ".out.a1.partial" / STAGING_OWNER) == Writer(dead.pid, host)
+    assert remove_stale_staging(tmp_path, "out") == [tmp_path / ".out.a1.partial"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.b2.partial", ".out.c3.partial", ".out.d4.partial"]
+
+
 def test_a_staging_folder_left_by_sigkill_is_removed_by_the_next_export(tmp_path):
     code = ("import os, signal, diffproxy.export as e\n"
             "from diffproxy.graph import load_graph\n"
