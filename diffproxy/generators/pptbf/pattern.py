@@ -2,9 +2,11 @@
 
 PPTBF(x) = Σ_k W_k(x)·F_k(x) over the `NEAREST_POINTS` feature points nearest to x under the cell
 distance. The cell table (`cells`) holds every cell the image can reach; a point gathers the
-cells of its 3×3 neighbouring blocks, sorts them, and evaluates the windows (`window`) and
-kernels (`feature`) of the nearest, the kernels only where a window weights them. Points are
-processed in chunks sized to the device, in two passes (`PPTBFPattern.at_lattice`).
+cells of its 3×3 neighbouring blocks, measures its cell distance to each, and evaluates the
+windows (`window`) and kernels (`feature`) of the nearest: in the windowed modes only the points
+a window can weight (found without a sort, `PPTBFPattern._window_pairs`), their kernels only where
+the window weights them. Points are processed in chunks sized to the device, in two passes
+(`PPTBFPattern.at_lattice`).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from .lattice import lattice_offset, snap_lattice
 from .scalars import constant_in, plain, shortcut
 from .space import Settings
 from .tilings import CANDIDATE_BLOCKS, TILINGS
-from .window import (blend_norm, border_radii, border_rooms, cell_distance, cellular_profile, cellular_window,
+from .window import (border_radii, border_rooms, cell_distance, cellular_profile, cellular_window,
                      polygon_vertices, radial_window, start_angles)
 
 NEAREST_POINTS = 18
