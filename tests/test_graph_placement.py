@@ -1,6 +1,7 @@
 """Placement of a generator's pattern: a quarter turn and an integer repeat, in the evaluator and
 the graph JSON; both keep the map tileable and let gradients through."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -10,6 +11,8 @@ import torch
 from diffproxy.errors import GraphError
 from diffproxy.graph import Evaluator, Placement, load_graph, parse_graph, place, resolve_graph_path, save_graph
 from diffproxy.graph.placement import placement_candidates
+from diffproxy.optimize.presets import get_preset
+from diffproxy.progress import RunProgress
 
 GRAPH = "red_brick"
 
@@ -88,9 +91,7 @@ def test_candidates_cover_every_turn_and_repeat():
 
 
 def test_init_search_finds_a_turned_and_repeated_pattern():
-    from diffproxy.graph.placement import placement_candidates
     from diffproxy.optimize.init_search import init_search
-    from diffproxy.optimize.presets import get_preset
     from diffproxy.optimize.problem import Problem
     from diffproxy.perceptual import load_backbone
 
@@ -125,7 +126,6 @@ class HalfSizeLooksBest:
 
 def test_a_placement_the_coarse_search_prefers_is_not_kept_when_full_resolution_says_otherwise(backbone):
     from diffproxy.optimize.init_search import init_search
-    from diffproxy.optimize.presets import get_preset
     from diffproxy.optimize.problem import Problem
 
     preset = get_preset("quick")
@@ -150,7 +150,64 @@ def test_a_placement_the_coarse_search_prefers_is_not_kept_when_full_resolution_
     assert misled.placement.repeat == 2 and not misled.confirmed
     found = search(confirm=2)
     assert found.placement == Placement()
-    assert set(found.confirmed) == set(found.scores) and all(len(c) == 2 for c in found.confirmed.values())
+    assert set(found.confirmed) == set(found.scores)      # each placement's best two, and the start with its own
+    assert {p: len(c) for p, c in found.confirmed.items()} == {p: 2 + (p == Placement()) for p in found.scores}
     assert found.confirmed[Placement()][0] == pytest.approx(found.best_loss, abs=1e-6) and found.best_loss < 1e-6
     torch.testing.assert_close(found.theta_g, theta.theta_g.detach())      # the graph's own θ_g, the truth
     assert graph.placement("bricks") == Placement()
+
+
+class CountingProgress(RunProgress):
+    """A progress bar that only counts the units it is told of."""
+
+    def __init__(self):
+        super().__init__(enabled=False)
+        self.units = 0
+
+    def update(self, units: float = 1, **postfix: float) -> None:
+        self.units += units
+
+
+@pytest.mark.parametrize("res, confirm", [(None, 2), (16, 2), (16, 5)])
+def test_the_init_search_scores_as_many_renders_as_it_plans(backbone, res, confirm):
+    from diffproxy.optimize.init_search import init_search, search_renders
+    from diffproxy.optimize.problem import Problem
+
+    preset = dataclasses.replace(get_preset("quick"), res=32, scales=(32,))
+    graph = load_graph(GRAPH)
+    problem = Problem(graph, torch.rand(1, 3, 32, 32), preset, backbone)
+    placements = placement_candidates((1, 2))
+    progress = CountingProgress()
+    found = init_search(problem, problem.evaluator.parameters(), samples=3, batch=2, progress=progress,
+                        placements=placements, res=res, supersample=True, confirm=confirm)
+    assert progress.units == search_renders(problem, 3, placements, res, confirm)
+    assert sum(map(len, found.confirmed.values())) == (4 * min(confirm, 3) + 1 if res else 0)
+
+
+def test_the_placement_kept_is_the_lowest_after_a_count_scan_under_each_leader(backbone):
+    from diffproxy.optimize.init_search import init_search, rescan_placements
+    from diffproxy.optimize.problem import Problem
+    from diffproxy.optimize.scan import coordinate_scan
+
+    preset = dataclasses.replace(get_preset("quick"), res=32, scales=(32,))
+    graph = load_graph(GRAPH)
+    graph.set_params("bricks", {"bricks_x": 3, "bricks_y": 6})
+    target = Problem(graph, torch.zeros(1, 3, 32, 32), preset, backbone).render()
+    graph.set_params("bricks", {"bricks_x": 4, "bricks_y": 8})        # the start: the counts wrong
+    problem = Problem(graph, target, preset, backbone)
+    sample_score = problem.loss.gray_feature                          # the samples' ranking, rigged: the
+    bonus = {Placement(0, 2): 10.0, Placement(): 5.0}                 # pattern at half size scores best
+    problem.loss.gray_feature = lambda render: sample_score(render) - bonus.get(graph.placement("bricks"), 0.0)
+    theta = problem.evaluator.parameters()
+    found = init_search(problem, theta, samples=0, batch=2, placements=placement_candidates((1, 2)))
+    assert found.placement == Placement(0, 2)                        # without the rescan: the wrong one
+    leaders = found.leaders(2)
+    assert [p for p, _, _ in leaders] == [Placement(0, 2), Placement()]
+
+    def count_scan():
+        return coordinate_scan(problem, problem.evaluator.parameters(), radius=2, floats=0, sweeps=2)
+
+    rescanned = rescan_placements(problem, theta, leaders, count_scan)
+    assert graph.placement("bricks") == Placement()                   # after the scans: the right one,
+    assert {k: graph.params("bricks")[k] for k in ("bricks_x", "bricks_y")} == {"bricks_x": 3, "bricks_y": 6}
+    assert rescanned[Placement()] < 1e-6 < rescanned[Placement(0, 2)]  # with its counts found

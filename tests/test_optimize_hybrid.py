@@ -101,7 +101,8 @@ def test_paper_pipeline_keeps_generators_fixed_in_stage_iii(tmp_path, wood_targe
             proxy_loader=standin_loader(32), progress=False)
     assert list(r.stages) == ["stage1", "init_search", "stage2", "stage3"]
     search = r.stages["init_search"]    # each placement's best two re-scored at 32², the lowest there won
-    assert search.placements == 4 and search.confirmed in (2 * 4, 2 * 4 + 1)   # + the start, if not among them
+    assert search.placements == 4 and search.confirmed == 2 * 4 + 1   # and the start
+    assert search.rescanned is None                                 # the paper's stages have no count scan
     assert search.best_loss <= search.initial_loss
     assert planks(r.final_params) == load_graph(out / "stages" / "stage2.json").params("planks")
 

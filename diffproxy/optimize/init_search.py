@@ -1,29 +1,46 @@
 """Stage II initialisation: the best of K random generator parameter sets (`search.score_samples`),
 scored through the proxies or the real generators, under each candidate placement of the patterns
-(a quarter turn, a repeat)."""
+(a quarter turn, a repeat); the leading placements then confirmed by a count scan under each."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import torch
 
-from ..graph import GraphParameters, Placement
+from ..graph import Graph, GraphParameters, Placement
 from ..progress import SILENT, RunProgress
 from ..search import SampleScores, score_samples
 from .problem import Problem
+from .summary import StageSummary
 
 
 @dataclass(frozen=True)
 class InitResult:
-    """The winning θ_g and placement, and every score (graph's own θ_g first, per placement);
-    `confirmed`: the rows re-scored at the preset's resolution and their losses there, per placement."""
+    """Every θ_g row scored (`candidates`, the graph's own first) and every score, per placement;
+    `confirmed`: the rows re-scored at the preset's resolution and their losses there, per placement.
+    The winner is the lowest row: among the confirmed ones where the search confirmed."""
 
-    theta_g: torch.Tensor
-    placement: Placement
+    candidates: torch.Tensor
     scores: dict[Placement, list[float]]
     confirmed: dict[Placement, dict[int, float]] = field(default_factory=dict)
+
+    def leaders(self, count: int) -> list[tuple[Placement, torch.Tensor, float]]:
+        """The `count` placements whose best row scored lowest, lowest first (equals in the order
+        tried): each with that row's θ_g and loss."""
+        final = self.confirmed or {p: dict(enumerate(s)) for p, s in self.scores.items()}
+        best = sorted(((min(rows.values()), i, p, min(rows, key=rows.__getitem__))
+                       for i, (p, rows) in enumerate(final.items())), key=lambda t: t[:2])
+        return [(p, self.candidates[row].clone(), loss) for loss, _, p, row in best[:count]]
+
+    @property
+    def placement(self) -> Placement:
+        return self.leaders(1)[0][0]
+
+    @property
+    def theta_g(self) -> torch.Tensor:
+        return self.leaders(1)[0][1]
 
     @property
     def initial_loss(self) -> float:
@@ -34,9 +51,28 @@ class InitResult:
     @property
     def best_loss(self) -> float:
         """The winner's loss: at the preset's resolution where the search confirmed, else as scored."""
-        if self.confirmed:
-            return min(min(s.values()) for s in self.confirmed.values())
-        return min(min(s) for s in self.scores.values())
+        return self.leaders(1)[0][2]
+
+
+def placements_tried(problem: Problem, placements: Sequence[Placement]) -> tuple[Placement, list[Placement]]:
+    """The graph's own placement (its first generator's) and every placement the search scores, it first."""
+    nodes = problem.graph.generator_nodes()
+    start = problem.graph.placement(nodes[0]) if nodes else Placement()
+    return start, list(dict.fromkeys([start, *placements]))
+
+
+def _confirmed_per_placement(problem: Problem, samples: int, res: int | None, confirm: int) -> int:
+    """How many rows besides the start each placement re-scores at the preset's resolution: `confirm`
+    (at most the prior's samples) where `res` is coarser than the preset's, else none."""
+    return min(confirm, samples) if problem.loss_at(res)[1] < problem.preset.res else 0
+
+
+def search_renders(problem: Problem, samples: int, placements: Sequence[Placement], res: int | None,
+                   confirm: int) -> int:
+    """The renders `init_search` scores with these arguments: its share of the progress bar."""
+    tried = len(placements_tried(problem, placements)[1])
+    c = _confirmed_per_placement(problem, samples, res, confirm)
+    return (samples + 1 + c) * tried + (c > 0)
 
 
 def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: int, seed: int = 0,
@@ -49,7 +85,8 @@ def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: i
     `supersample`: rendered at the preset's; see `Problem.render_scored_at`).
 
     With `confirm` and a `res` below the preset's, each placement's best `confirm` samples are
-    scored again at the preset's resolution (and the start with them) and the lowest there wins. Why: no later stage changes
+    scored again at the preset's resolution (under the graph's own placement: the start and the best
+    `confirm` others) and the lowest there wins. Why: no later stage changes
     a placement, and the coarse ranking between placements can be wrong (on red_brick, scored at
     32², it chose the pattern at half size; docs/RESULTS.md), while a few full-resolution renders
     cost little next to the search.
@@ -59,8 +96,8 @@ def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: i
     """
     nodes = problem.graph.generator_nodes()
     original = {nid: problem.graph.placement(nid) for nid in nodes}
-    start = original[nodes[0]] if nodes else Placement()
-    tried = list(dict.fromkeys([start, *placements]))
+    start, tried = placements_tried(problem, placements)
+    confirm = _confirmed_per_placement(problem, samples, res, confirm)
     candidates = torch.cat([theta.theta_g.detach()[None], theta.sample_g(samples, seed=seed)])
 
     def scored(placement: Placement, rows: Sequence[int], at: int | None) -> SampleScores:
@@ -80,17 +117,43 @@ def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: i
     try:
         with torch.no_grad():
             scores = {placement: scored(placement, everyone, res) for placement in tried}
-            if confirm > 0 and problem.loss_at(res)[1] < problem.preset.res:
+            if confirm > 0:
                 for placement, row_scores in scores.items():
-                    best = row_scores.top(confirm).tolist()
-                    if placement == start and 0 not in best:
-                        best.append(0)        # the start itself, so the search cannot make it worse there
+                    best = row_scores.top(confirm + (placement == start)).tolist()
+                    if placement == start:    # the start itself, so the search cannot make it worse there
+                        best = [0] + [r for r in best if r != 0][:confirm]
                     confirmed[placement] = dict(zip(best, scored(placement, best, None).losses.tolist()))
     finally:
         for nid in nodes:
             problem.graph.set_placement(nid, original[nid])
-    losses = {p: s.losses.tolist() for p, s in scores.items()}
-    final = confirmed or {p: dict(enumerate(s)) for p, s in losses.items()}
-    placement, row = min(((p, min(s, key=s.__getitem__)) for p, s in final.items()),
-                         key=lambda pr: final[pr[0]][pr[1]])
-    return InitResult(candidates[row].clone(), placement, losses, confirmed)
+    return InitResult(candidates, {p: s.losses.tolist() for p, s in scores.items()}, confirmed)
+
+
+def rescan_placements(problem: Problem, theta: GraphParameters,
+                      leaders: Sequence[tuple[Placement, torch.Tensor, float]],
+                      scan: Callable[[], StageSummary]) -> dict[Placement, float]:
+    """Under each leading placement (`InitResult.leaders`), from its best θ_g, run `scan` (a count
+    search from the graph's parameters that leaves its best in the graph), and leave the graph at
+    the lowest scanned result: its placement on every generator node and its θ_g. Returns each
+    placement's scanned loss.
+
+    Why: the sample search ranks placements by their best prior sample, before any count is
+    searched, and no later stage changes a placement; on ceramic_tiles and cobblestone_arcs the best
+    of 101 samples under a repeat of 2 beat the best under the target's own placement
+    (docs/RESULTS.md), while a count scan takes each placement's pattern to its own best counts.
+    """
+    nodes = problem.graph.generator_nodes()
+    losses: dict[Placement, float] = {}
+    kept: tuple[Placement, Graph] | None = None
+    for placement, theta_g, _ in leaders:
+        for nid in nodes:
+            problem.graph.set_placement(nid, placement)
+        theta.replace(theta_g=theta_g).write_to(problem.graph)
+        losses[placement] = scan().best_loss
+        if kept is None or losses[placement] < losses[kept[0]]:
+            kept = (placement, problem.graph.copy())
+    placement, graph = kept
+    problem.graph.set_params_from(graph)
+    for nid in nodes:
+        problem.graph.set_placement(nid, placement)
+    return losses

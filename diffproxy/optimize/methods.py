@@ -34,21 +34,26 @@ import dataclasses
 import functools
 import math
 import time
-from typing import Callable
+from dataclasses import dataclass
+from typing import Callable, Mapping
 
 import numpy as np
 import torch
 
-from ..graph import Graph
+from ..graph import Graph, GraphParameters
 from ..graph.model import GeneratorMode
 from ..graph.placement import placement_candidates
+from ..progress import RunProgress
 from ..search import CMAProgress, run_cmaes
 from .adam_stage import AdamStage
-from .init_search import init_search
+from .init_search import init_search, placements_tried, rescan_placements, search_renders
 from .method import Method, Plan, PlannedStage, RunContext
 from .presets import OptimizePreset
+from .problem import Problem
 from .scan import Memo, best_of_starts, coordinate_scan, keep_lowest, scan_renders
 from .summary import StageSummary
+
+Search = Callable[[GraphParameters], StageSummary]
 
 METHODS: dict[str, Method] = {}
 # What `optimize`, `demo` and `batch` run unless told otherwise: the method with the best measured
@@ -65,11 +70,61 @@ def method(name: str, *, needs_proxies: bool, description: str) -> Callable[[Cal
     return define
 
 
-def _search(ctx: RunContext, mode: GeneratorMode, res: int | None, confirm: int) -> StageSummary:
+@dataclass(frozen=True)
+class CountScans:
+    """A polish's coordinate descents from one start (`coordinate_scan`), one per joint limit: counts
+    within `radius` (None: their whole range), `floats` values per continuous parameter
+    (`node_floats[node]` on the nodes it names), scored at `res` (`supersample`d or not). What the
+    polish runs from each of its starts and the init search's placement rescan under each leading
+    placement, so both search the counts alike."""
+
+    radius: int | None
+    floats: int
+    sweeps: int
+    joints: tuple[int, ...]
+    res: int | None
+    node_floats: Mapping[str, int] | None = None
+    supersample: bool = False
+
+    def searches(self, problem: Problem, progress: RunProgress, memo: Memo) -> list[Search]:
+        return [functools.partial(coordinate_scan, problem, radius=self.radius, floats=self.floats,
+                                  sweeps=self.sweeps, joint_limit=joint, progress=progress, res=self.res,
+                                  node_floats=self.node_floats, supersample=self.supersample, memo=memo)
+                for joint in self.joints]
+
+    def renders(self, problem: Problem) -> int:
+        """The renders of every scan from the graph's current θ_g (`scan_renders`)."""
+        return sum(scan_renders(problem, self.radius, self.floats, self.sweeps, joint, self.node_floats)
+                   for joint in self.joints)
+
+
+def _polish_scans(p: OptimizePreset) -> CountScans:
+    """ours_polish's scans: counts (jointly and alone) and every continuous parameter on a grid."""
+    return CountScans(p.polish_radius, p.polish_floats, p.polish_sweeps, p.polish_joint, p.polish_res)
+
+
+def _wide_scans(problem: Problem) -> CountScans:
+    """The hybrid polish's wide scans: whole-range counts and a coarse grid on the exact nodes'
+    continuous parameters, at `hybrid_scan_res`, supersampled."""
+    p = problem.preset
+    return CountScans(None, p.polish_floats, p.hybrid_scan_sweeps, p.hybrid_joint, p.hybrid_scan_res,
+                      {nid: p.hybrid_floats for nid in problem.exact_nodes()}, True)
+
+
+def _rescanned(p: OptimizePreset, tried: int, scans: CountScans | None) -> int:
+    """How many placements the init search's rescan scans: `placement_rescan` of those tried; none
+    below 2 (nothing to choose between), for a method without a polish (`scans` None) or with the
+    polish off."""
+    n = min(p.placement_rescan, tried)
+    return n if n >= 2 and scans is not None and p.polish_on else 0
+
+
+def _search(ctx: RunContext, mode: GeneratorMode, res: int | None, scans: CountScans | None) -> StageSummary:
     """Stage II's init search, its samples scored through the proxies or the real generators (drawn
     at the preset's resolution and scored at `res`, None: the preset's) under every placement of
-    the preset, each placement's best `confirm` re-scored at the preset's resolution; the best θ_g
-    and placement are written to the graph."""
+    the preset, each placement's best `init_confirm` re-scored at the preset's resolution, then the
+    leading placements rescanned (`rescan_placements`); the best θ_g and placement are written to
+    the graph."""
     problem = ctx.problem
     p = problem.preset
     problem.set_generator_mode(mode)
@@ -79,35 +134,49 @@ def _search(ctx: RunContext, mode: GeneratorMode, res: int | None, confirm: int)
         return StageSummary(stopped="no generator parameters")
     t0 = time.perf_counter()
     found = init_search(problem, theta, p.init_samples, p.init_batch, ctx.seed, ctx.progress,
-                        placement_candidates(p.placement_repeats), res, True, confirm)
-    theta.replace(theta_g=found.theta_g).write_to(problem.graph)
-    for nid in problem.graph.generator_nodes():
-        problem.graph.set_placement(nid, found.placement)
+                        placement_candidates(p.placement_repeats), res, True, p.init_confirm)
+    leaders = found.leaders(_rescanned(p, len(found.scores), scans))
+    if leaders:
+        rescanned = rescan_placements(problem, theta, leaders,
+                                      lambda: best_of_starts(problem, [(problem.graph.copy(), search) for search in
+                                                                       scans.searches(problem, ctx.progress, {})]))
+        placement = min(rescanned, key=rescanned.__getitem__)
+    else:
+        rescanned, placement = {}, found.placement
+        theta.replace(theta_g=found.theta_g).write_to(problem.graph)
+        for nid in problem.graph.generator_nodes():
+            problem.graph.set_placement(nid, placement)
     first = next(iter(found.scores.values()))
     return StageSummary(best_loss=found.best_loss, initial_loss=found.initial_loss, samples=len(first) - 1,
-                        placement=found.placement.to_json(), placements=len(found.scores),
+                        placement=placement.to_json(), placements=len(found.scores),
                         confirmed=sum(map(len, found.confirmed.values())) or None,
+                        rescanned=[{**q.to_json(), "loss": loss} for q, loss in rescanned.items()] or None,
                         seconds=time.perf_counter() - t0)
 
 
-def _init_search(ctx: RunContext, mode: GeneratorMode, res: int | None) -> PlannedStage:
+def _init_search(ctx: RunContext, mode: GeneratorMode, res: int | None, scans: CountScans | None) -> PlannedStage:
     """The init search through `mode`, drawn at the preset's resolution and scored at `res` (None:
-    the preset's), each placement's best `init_confirm` samples re-scored at the preset's."""
-    p = ctx.problem.preset
-    confirm = min(p.init_confirm, p.init_samples + 1) if res is not None and res < p.res else 0
-    return PlannedStage("init_search", _search_units(p, confirm),
-                        lambda: _search(ctx, mode, res, confirm))
-
-
-def _search_units(p: OptimizePreset, confirm: int) -> int:
-    """The init search's renders: every sample under every placement, and the confirmed ones (and
-    the start) again."""
-    return (p.init_samples + 1 + confirm) * max(1, len(placement_candidates(p.placement_repeats))) + (confirm > 0)
+    the preset's), each placement's best `init_confirm` samples re-scored at the preset's, the
+    leading `placement_rescan` placements rescanned with `scans` (None: not)."""
+    problem = ctx.problem
+    p = problem.preset
+    placements = placement_candidates(p.placement_repeats)
+    units = search_renders(problem, p.init_samples, placements, res, p.init_confirm)
+    rescanned = _rescanned(p, len(placements_tried(problem, placements)[1]), scans)
+    if rescanned:
+        units += rescanned * scans.renders(problem)
+    return PlannedStage("init_search", units, lambda: _search(ctx, mode, res, scans))
 
 
 def _proxy_init_search(ctx: RunContext) -> PlannedStage:
     """The paper's init search, through the proxies, scored at `init_search_res`."""
-    return _init_search(ctx, "proxy", ctx.problem.preset.init_search_res)
+    return _init_search(ctx, "proxy", ctx.problem.preset.init_search_res, None)
+
+
+def _polish_init_search(ctx: RunContext) -> PlannedStage:
+    """ours_polish's init search: the paper's, its leading placements rescanned with the polish's scans."""
+    p = ctx.problem.preset
+    return _init_search(ctx, "proxy", p.init_search_res, _polish_scans(p))
 
 
 def _hybrid_init_search(ctx: RunContext) -> PlannedStage:
@@ -115,8 +184,9 @@ def _hybrid_init_search(ctx: RunContext) -> PlannedStage:
     sample a sixth of a 64² proxy render's time here), scored at `hybrid_search_res`. Why the
     re-scoring at the preset's resolution: scored at 32² alone, on red_brick's first recovery target
     this chose the pattern repeated twice where the proxies' search at 64² kept it once, and no
-    later stage changes a placement (docs/RESULTS.md)."""
-    return _init_search(ctx, "real", ctx.problem.preset.hybrid_search_res)
+    later stage changes a placement (docs/RESULTS.md); the leading placements are rescanned with
+    the polish's wide scans."""
+    return _init_search(ctx, "real", ctx.problem.preset.hybrid_search_res, _wide_scans(ctx.problem))
 
 
 def _polish(ctx: RunContext) -> PlannedStage:
@@ -125,18 +195,16 @@ def _polish(ctx: RunContext) -> PlannedStage:
     problem = ctx.problem
     p = problem.preset
     on = p.polish_on
+    scans = _polish_scans(p)
 
     def polish() -> StageSummary:
         if not on:
             return StageSummary(stopped="off in this preset")
         memo: Memo = {}
-        return best_of_starts(problem, [(start, functools.partial(
-            coordinate_scan, problem, radius=p.polish_radius, floats=p.polish_floats, sweeps=p.polish_sweeps,
-            joint_limit=joint, progress=ctx.progress, res=p.polish_res, memo=memo))
-            for start in _polish_starts(ctx) for joint in p.polish_joint])
+        return best_of_starts(problem, [(start, search) for start in _polish_starts(ctx)
+                                        for search in scans.searches(problem, ctx.progress, memo)])
 
-    units = (1 + p.polish_restart) * sum(scan_renders(problem, p.polish_radius, p.polish_floats, p.polish_sweeps,
-                                                      joint) for joint in p.polish_joint) if on else 0
+    units = (1 + p.polish_restart) * scans.renders(problem) if on else 0
     return PlannedStage("polish", units, polish)
 
 
@@ -169,17 +237,15 @@ def _hybrid_polish(ctx: RunContext) -> PlannedStage:
     problem = ctx.problem
     p = problem.preset
     on = p.polish_on
-    floats = {nid: p.hybrid_floats for nid in problem.exact_nodes()}
+    scans = _wide_scans(problem)
     local_joint = max(p.hybrid_joint)
 
     def polish() -> StageSummary:
         if not on:
             return StageSummary(stopped="off in this preset")
         starts, memo = _polish_starts(ctx), {}
-        wide = best_of_starts(problem, [(start, functools.partial(
-            coordinate_scan, problem, radius=None, floats=p.polish_floats, sweeps=p.hybrid_scan_sweeps,
-            joint_limit=joint, progress=ctx.progress, res=p.hybrid_scan_res, node_floats=floats, supersample=True,
-            memo=memo)) for start in starts for joint in p.hybrid_joint])
+        wide = best_of_starts(problem, [(start, search) for start in starts
+                                        for search in scans.searches(problem, ctx.progress, memo)])
         keep_lowest(problem, [problem.graph.copy(), *starts])
         theta = problem.evaluator.parameters()
         theta.project_()
@@ -187,8 +253,7 @@ def _hybrid_polish(ctx: RunContext) -> PlannedStage:
                                 ctx.progress)
         return dataclasses.replace(local, seconds=wide.seconds + local.seconds, wide=wide.without_history())
 
-    units = ((1 + p.polish_restart) * sum(scan_renders(problem, None, p.polish_floats, p.hybrid_scan_sweeps, joint,
-                                                       floats) for joint in p.hybrid_joint)
+    units = ((1 + p.polish_restart) * scans.renders(problem)
              + scan_renders(problem, p.hybrid_local_radius, 0, p.hybrid_local_sweeps, local_joint)) if on else 0
     return PlannedStage("polish", units, polish)
 
@@ -243,7 +308,7 @@ def ours_paper(ctx: RunContext) -> Plan:
 @method("ours_polish", needs_proxies=True,
         description="the paper's three stages plus the real-generator polish between II and III")
 def ours_polish(ctx: RunContext) -> Plan:
-    return [_stage1(ctx), _proxy_init_search(ctx), _stage2(ctx), _polish(ctx), _stage3_real(ctx)]
+    return [_stage1(ctx), _polish_init_search(ctx), _stage2(ctx), _polish(ctx), _stage3_real(ctx)]
 
 
 @method("exact", needs_proxies=False, description="the hybrid without proxies (search and scans with the real "

@@ -57,6 +57,9 @@ class OptimizePreset:
                                       # None: the preset's) through the proxies, and where that is coarser
     init_confirm: int = 4             # re-scores each placement's best this-many there (0: off; also the
                                       # hybrid's), the lowest winning: no later stage changes a placement
+    placement_rescan: int = 2         # then the leading this-many placements (below 2: off) each get the
+                                      # method's polish count scan from their best sample, the lowest
+                                      # scanned kept: the samples rank placements before any count is searched
     # The hybrid (`ours`, `exact`; methods.py): its init search scores with the real generators at
     # this resolution (they are exact, and cheaper than the proxies: a 32² real render and its loss
     # cost a sixth of a 64² proxy one here) …

@@ -31,9 +31,10 @@ class StageSummary:
     nan_steps: list[int] | None = None      # steps whose loss or gradient was NaN/Inf
     # the init search
     samples: int | None = None              # prior samples scored per placement (the start not counted)
-    placement: dict[str, int] | None = None  # the placement the best sample was scored under
+    placement: dict[str, int] | None = None  # the placement kept (the best sample's, or the best rescanned)
     placements: int | None = None           # placements tried
     confirmed: int | None = None            # samples (and the start) re-scored at the preset's resolution
+    rescanned: list[dict[str, Any]] | None = None  # the leading placements and each one's loss after its count scan
     # coordinate descents (polish, grid)
     sweeps: int | None = None
     start_losses: list[float] | None = None  # each start's best, in the order the starts ran
