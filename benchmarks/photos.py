@@ -19,7 +19,8 @@ for the optimiser; the judges compare the optimised graph rendered at `--judge-r
 `colour_de` / `colour_std_de` (CIE76 ΔE of the Lab means / standard deviations), `spectrum`
 (radially averaged log power spectra, decades), `judge` (Gram distance under the held-out random
 VGG) and, for photo-like targets, `ints_exact`; lower is better except `ints_exact`. `feature`,
-`style`, `colour` are the optimiser's own loss terms at the end, for comparison.
+`style`, `colour` are the optimiser's own loss terms at the end, for comparison; `placement` each
+generator node's placement (quarter turn, repeat) at the end.
 
 Records go to OUT/records.jsonl as they finish; a rerun skips the (target, method, colour weight)
 records already there (resumable). `cmaes` gets the wall time `ours` took on the same target at the
@@ -210,6 +211,7 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
                    "seconds": seconds, "feature": r.final_loss["feature"], "style": r.final_loss["style"],
                    "colour": r.final_loss["colour"],
                    "ints_exact": ints_exact(r.graph, r.final_params, target.truth) if target.truth else None,
+                   "placement": r.graph.placements_json(),
                    "preset": preset.name, "step_scale": args.step_scale, "overrides": overrides,
                    "judge_res": args.judge_res,
                    "backbone": r.backbone, "judge_backbone": judge.name}

@@ -132,7 +132,7 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
                    "feature": r.final_loss["feature"], "style": r.final_loss["style"],
                    "initial_feature": r.initial_loss["feature"], "initial_style": r.initial_loss["style"],
                    "ints_exact": ints_exact(r.graph, r.final_params, truth) if truth else None, "backbone": r.backbone,
-                   "preset": preset.name}
+                   "preset": preset.name, "placement": r.graph.placements_json()}
             records.append(rec)
             print(json.dumps(rec), file=sys.stderr, flush=True)
     return records

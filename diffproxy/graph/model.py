@@ -120,6 +120,10 @@ class Graph:
         return Placement.from_json(self._doc["nodes"][node_id].get("placement"),
                                    f"graph '{self.name}': node '{node_id}'")
 
+    def placements_json(self) -> dict[str, dict[str, int]]:
+        """Every generator node's placement as JSON (what a report or a benchmark record shows)."""
+        return {nid: self.placement(nid).to_json() for nid in self.generator_nodes()}
+
     def set_placement(self, node_id: str, placement: Placement) -> None:
         """Turn and/or repeat a generator node's pattern; the identity removes the field."""
         self.mode(node_id)

@@ -74,9 +74,8 @@ def rank_graphs(graphs: Sequence[Graph | str | Path], target: Target, preset: Op
             print(f"notice: graph '{graph.name}' left out of the ranking: {e}", file=sys.stderr)
             continue
         feature, style = result.final_loss["feature"], result.final_loss["style"]
-        placement = {nid: result.graph.placement(nid).to_json() for nid in result.graph.generator_nodes()}
         scores.append(GraphScore(graph.name, graph.source, feature + preset.style_weight * style, feature, style,
-                                 placement, time.perf_counter() - t0))
+                                 result.graph.placements_json(), time.perf_counter() - t0))
     if not scores:
         raise DiffproxyError(f"no graph could be scored against '{target.source}': " + "; ".join(failures)
                              if failures else f"no graphs to score against '{target.source}'")
