@@ -26,7 +26,9 @@ its Stage III on Stage II's objective, `ours_filters3` with its Stage III moving
 (θ_g's rate 0); `ours_colour0.1` is ours with the colour term at γ = 0.1, `ours_fullscan` ours with its wide scans
 at the preset's resolution (`hybrid_scan_res = None`); `ours_polish_hold` and
 `ours_polish_hold_colour0.1` hold the nodes a noise source feeds in Stage II (`hold_noise_in_proxy_stages`),
-the second with γ = 0.1. (The hybrid's own polish
+the second with γ = 0.1; `ours_polish_prior0.2` pulls them towards the graph's values in every
+gradient stage (`noise_prior_weight` 0.2); `ours_norescan` and `ours_polish_norescan` confirm no
+placement by its count scan (`placement_rescan` 0). (The hybrid's own polish
 scores its wide scans at `hybrid_scan_res`, half the preset's resolution in every preset (32² in
 quick), so the earlier `*_res32` variants of ours and exact are in effect its default now.)
 `--resume` continues each run from the stages its folder already holds (a stage's result does not
@@ -72,7 +74,10 @@ VARIANTS = {"ours_joint": ("ours_polish", {"polish_joint": (1024,)}),
             "ours_colour0.1": ("ours", {"colour_weight": 0.1}),
             "ours_fullscan": ("ours", {"hybrid_scan_res": None}),
             "ours_polish_hold": ("ours_polish", {"hold_noise_in_proxy_stages": True}),
-            "ours_polish_hold_colour0.1": ("ours_polish", {"hold_noise_in_proxy_stages": True, "colour_weight": 0.1})}
+            "ours_polish_hold_colour0.1": ("ours_polish", {"hold_noise_in_proxy_stages": True, "colour_weight": 0.1}),
+            "ours_polish_prior0.2": ("ours_polish", {"noise_prior_weight": 0.2}),
+            "ours_norescan": ("ours", {"placement_rescan": 0}),
+            "ours_polish_norescan": ("ours_polish", {"placement_rescan": 0})}
 GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",
           "flagstones")
 

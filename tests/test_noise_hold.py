@@ -1,4 +1,5 @@
-"""Holding the nodes a noise source feeds in Stage II (through the proxies), free elsewhere."""
+"""Holding the nodes a noise source feeds in Stage II (through the proxies), free elsewhere; the
+prior that pulls them towards the graph's values in every gradient stage."""
 
 import dataclasses
 
@@ -7,9 +8,10 @@ import pytest
 import torch
 from PIL import Image
 
+from diffproxy.errors import DiffproxyError
 from diffproxy.graph import GraphParameters, load_graph
 from diffproxy.optimize import get_preset, run
-from diffproxy.optimize.noise_hold import hold_gradients, noise_fed_nodes
+from diffproxy.optimize.noise_hold import NoisePrior, hold_gradients, noise_fed_nodes
 from diffproxy.optimize.problem import Problem
 from graph_standins import standin_loader
 
@@ -70,3 +72,39 @@ def test_stage2_holds_noise_fed_nodes_and_stages_1_and_3_move_them(tmp_path, tar
     assert bool(_moved(stage["stage1"], stage["stage2"], nodes)) is not hold
     others = [n for n in initial.order if n not in nodes]
     assert _moved(stage["stage1"], stage["stage2"], others)   # the rest of Stage II moves either way
+
+
+def test_noise_prior_is_the_weighted_squared_distance_of_the_noise_fed_parameters_alone():
+    g = load_graph("red_brick")
+    nodes = noise_fed_nodes(g)
+    theta = GraphParameters(g)
+    prior = NoisePrior(theta, nodes, weight=0.5)
+    assert float(prior(theta)) == 0.0
+    fed = next(j for j, r in enumerate(theta.refs_f) if r.node == "height")
+    other = next(j for j, r in enumerate(theta.refs_f) if r.node not in nodes)
+    moved = theta.theta_f.detach().clone()
+    moved[fed] += 0.2
+    moved[other] += 0.3                                  # not noise-fed: costs nothing
+    batch = torch.stack([theta.theta_f.detach(), moved])
+    assert prior(theta.replace(theta_f=batch)).tolist() == pytest.approx([0.0, 0.5 * 0.2 ** 2])
+    x = moved.double().requires_grad_(True)
+    prior(theta.replace(theta_f=x)).backward()
+    expected = torch.zeros_like(x)
+    expected[fed] = 2 * 0.5 * 0.2                         # d/dx w·(x − x₀)²
+    torch.testing.assert_close(x.grad, expected)
+
+
+def test_the_noise_prior_is_part_of_every_gradient_stage_objective(backbone):
+    g = load_graph("red_brick")
+    problem = Problem(g, torch.rand(1, 3, 32, 32), dataclasses.replace(TINY, noise_prior_weight=2.0), backbone)
+    theta = problem.evaluator.parameters()
+    height = [j for j, r in enumerate(theta.refs_f) if r.node == "height"]
+    with torch.no_grad():
+        theta.theta_f[height] += 0.1
+    for losses in (problem.style_loss(theta), problem.global_loss(theta)):
+        assert float(losses["noise_prior"]) == pytest.approx(2.0 * 0.01 * len(height), rel=1e-4)
+    style = problem.style_loss(theta)
+    assert float(style["total"]) == pytest.approx(float(style["style"] + style["noise_prior"]), rel=1e-5)
+    assert "noise_prior" not in Problem(g, torch.rand(1, 3, 32, 32), TINY, backbone).style_loss(theta)
+    with pytest.raises(DiffproxyError, match="noise prior weight must be a finite number ≥ 0, not -1"):
+        dataclasses.replace(TINY, noise_prior_weight=-1)

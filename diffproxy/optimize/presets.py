@@ -40,6 +40,8 @@ class OptimizePreset:
                                     # stay as they are in the stages through the proxies (Stage II;
                                     # `noise_hold.py`): a proxy that draws its pattern fainter than the
                                     # real generator leaves the noise as the only texture source there
+    noise_prior_weight: float = 0.0  # every gradient stage: + this × the squared distance of those
+                                    # parameters to the graph's values (`NoisePrior`; 0: off)
     checkpoint_every: int = 25
     cmaes_seconds: float = 900.0    # the gradient-free baseline's default time budget
     grid_sweeps: int = 5            # coordinate-descent grid baseline: sweeps over θ_g …
@@ -73,10 +75,10 @@ class OptimizePreset:
     exact_loss: Literal["global", "style"] = "style"  # the hybrid's Stage III: Stage II's objective or the style loss
 
     def __post_init__(self) -> None:
-        w = self.colour_weight
-        if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
-            raise DiffproxyError(f"preset '{self.name}': colour weight (--colour-weight) must be a finite "
-                                 f"number ≥ 0, not {w!r}")
+        for what, w in (("colour weight (--colour-weight)", self.colour_weight),
+                        ("noise prior weight", self.noise_prior_weight)):
+            if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
+                raise DiffproxyError(f"preset '{self.name}': {what} must be a finite number ≥ 0, not {w!r}")
         if isinstance(self.supersample, bool) or not isinstance(self.supersample, int) or self.supersample < 1:
             raise DiffproxyError(f"preset '{self.name}': supersample must be a whole number ≥ 1, not "
                                  f"{self.supersample!r}")

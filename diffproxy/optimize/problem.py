@@ -10,6 +10,7 @@ from ..graph import Evaluator, Graph, GraphParameters, ProxyLoader
 from ..graph.model import GeneratorMode
 from ..perceptual import Backbone
 from .losses import MaterialLoss
+from .noise_hold import NoisePrior, noise_fed_nodes
 from .presets import OptimizePreset
 
 
@@ -25,6 +26,8 @@ class Problem:
         self.loss = MaterialLoss(backbone.to(self.device), target.to(self.device), preset.res, preset.scales)
         self._backbone = backbone
         self._coarse: dict[int, MaterialLoss] = {}
+        w = preset.noise_prior_weight      # made from the graph as the run starts: the artist's values
+        self.noise_prior = NoisePrior(self.evaluator.parameters(), noise_fed_nodes(graph), w) if w > 0 else None
 
     def exact_nodes(self) -> frozenset[str]:
         """The generator nodes whose generator has an exact differentiable version."""
@@ -101,11 +104,19 @@ class Problem:
         return self.global_total(t).cpu().numpy()
 
     def style_loss(self, theta: GraphParameters) -> dict[str, torch.Tensor]:
-        """Stages I and III: the multi-scale Gram loss + γ·colour."""
+        """Stages I and III: the multi-scale Gram loss + γ·colour (+ the noise prior)."""
         t = self.loss.terms(self.render(theta))
-        return {"total": t["style"] + self.preset.colour_weight * t["colour"], **t}
+        return self._with_prior(t["style"] + self.preset.colour_weight * t["colour"], t, theta)
 
     def global_loss(self, theta: GraphParameters) -> dict[str, torch.Tensor]:
-        """Stage II: feature + α·style + γ·colour."""
+        """Stage II: feature + α·style + γ·colour (+ the noise prior)."""
         t = self.loss.terms(self.render(theta))
-        return {"total": self.global_total(t), **t}
+        return self._with_prior(self.global_total(t), t, theta)
+
+    def _with_prior(self, total: torch.Tensor, terms: dict[str, torch.Tensor], theta: GraphParameters
+                    ) -> dict[str, torch.Tensor]:
+        """A gradient stage's losses: `total` plus the preset's noise prior (`NoisePrior`), if any."""
+        if self.noise_prior is None:
+            return {"total": total, **terms}
+        prior = self.noise_prior(theta)
+        return {"total": total + prior, **terms, "noise_prior": prior}
