@@ -49,8 +49,8 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     assert r.stages["init_search"].samples == TINY.init_samples
     search = r.stages["init_search"]     # the start re-scored with them: never worse at 32² either
     assert search.confirmed >= TINY.init_confirm * search.placements and search.best_loss <= search.initial_loss
-    rescanned = {(q["rotate"], q["repeat"]): q["loss"] for q in search.rescanned}   # the two leading
-    assert len(rescanned) == TINY.placement_rescan == 2          # placements, each after its count scan:
+    rescanned = {(q["rotate"], q["repeat"]): q["loss"] for q in search.rescanned}   # the leading
+    assert len(rescanned) == TINY.hybrid_placement_rescan == 4   # placements, each after its count scan:
     kept = (search.placement["rotate"], search.placement["repeat"])   # the lowest kept
     assert rescanned[kept] == min(rescanned.values()) and r.graph.placement("bricks").to_json() == search.placement
     stage2 = r.stages["stage2"]      # the best loss is the lowest step's, the first the start's

@@ -107,6 +107,16 @@ def test_paper_pipeline_keeps_generators_fixed_in_stage_iii(tmp_path, wood_targe
     assert planks(r.final_params) == load_graph(out / "stages" / "stage2.json").params("planks")
 
 
+def test_ours_polish_rescans_its_leading_placements_only_when_the_preset_says_so(wood_target, backbone):
+    results = {n: run(WOOD, wood_target, preset=dataclasses.replace(TINY, placement_rescan=n), method="ours_polish",
+                      backbone=backbone, proxy_loader=standin_loader(32), progress=False).stages["init_search"]
+               for n in (0, 2)}
+    assert results[0].rescanned is None
+    rescanned = {(q["rotate"], q["repeat"]): q["loss"] for q in results[2].rescanned}
+    kept = (results[2].placement["rotate"], results[2].placement["repeat"])
+    assert len(rescanned) == 2 and rescanned[kept] == min(rescanned.values())
+
+
 def test_a_generator_without_an_exact_version_falls_back_to_the_polish_grid(tmp_path, backbone, monkeypatch):
     from diffproxy.generators.brick import BrickGenerator
 

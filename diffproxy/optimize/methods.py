@@ -111,15 +111,22 @@ def _wide_scans(problem: Problem) -> CountScans:
                       {nid: p.hybrid_floats for nid in problem.exact_nodes()}, True)
 
 
-def _rescanned(p: OptimizePreset, tried: int, scans: CountScans | None) -> int:
-    """How many placements the init search's rescan scans: `placement_rescan` of those tried; none
-    below 2 (nothing to choose between), for a method without a polish (`scans` None) or with the
-    polish off."""
-    n = min(p.placement_rescan, tried)
-    return n if n >= 2 and scans is not None and p.polish_on else 0
+@dataclass(frozen=True)
+class Rescan:
+    """The init search's placement rescan: the leading `placements` (`placement_rescan` or
+    `hybrid_placement_rescan`) each get `scans` from their best sample."""
+
+    scans: CountScans
+    placements: int
+
+    def count(self, p: OptimizePreset, tried: int) -> int:
+        """How many placements it scans of the `tried`: none below 2 (nothing to choose between) or
+        with the polish off."""
+        n = min(self.placements, tried)
+        return n if n >= 2 and p.polish_on else 0
 
 
-def _search(ctx: RunContext, mode: GeneratorMode, res: int | None, scans: CountScans | None) -> StageSummary:
+def _search(ctx: RunContext, mode: GeneratorMode, res: int | None, rescan: Rescan | None) -> StageSummary:
     """Stage II's init search, its samples scored through the proxies or the real generators (drawn
     at the preset's resolution and scored at `res`, None: the preset's) under every placement of
     the preset, each placement's best `init_confirm` re-scored at the preset's resolution, then the
@@ -135,11 +142,10 @@ def _search(ctx: RunContext, mode: GeneratorMode, res: int | None, scans: CountS
     t0 = time.perf_counter()
     found = init_search(problem, theta, p.init_samples, p.init_batch, ctx.seed, ctx.progress,
                         placement_candidates(p.placement_repeats), res, True, p.init_confirm)
-    leaders = found.leaders(_rescanned(p, len(found.scores), scans))
+    leaders = found.leaders(rescan.count(p, len(found.scores))) if rescan else []
     if leaders:
-        rescanned = rescan_placements(problem, theta, leaders,
-                                      lambda: best_of_starts(problem, [(problem.graph.copy(), search) for search in
-                                                                       scans.searches(problem, ctx.progress, {})]))
+        rescanned = rescan_placements(problem, theta, leaders, lambda: best_of_starts(problem, [
+            (problem.graph.copy(), search) for search in rescan.scans.searches(problem, ctx.progress, {})]))
         placement = min(rescanned, key=rescanned.__getitem__)
     else:
         rescanned, placement = {}, found.placement
@@ -154,18 +160,17 @@ def _search(ctx: RunContext, mode: GeneratorMode, res: int | None, scans: CountS
                         seconds=time.perf_counter() - t0)
 
 
-def _init_search(ctx: RunContext, mode: GeneratorMode, res: int | None, scans: CountScans | None) -> PlannedStage:
+def _init_search(ctx: RunContext, mode: GeneratorMode, res: int | None, rescan: Rescan | None) -> PlannedStage:
     """The init search through `mode`, drawn at the preset's resolution and scored at `res` (None:
-    the preset's), each placement's best `init_confirm` samples re-scored at the preset's, the
-    leading `placement_rescan` placements rescanned with `scans` (None: not)."""
+    the preset's), each placement's best `init_confirm` samples re-scored at the preset's, then
+    the leading placements rescanned (None: not)."""
     problem = ctx.problem
     p = problem.preset
     placements = placement_candidates(p.placement_repeats)
     units = search_renders(problem, p.init_samples, placements, res, p.init_confirm)
-    rescanned = _rescanned(p, len(placements_tried(problem, placements)[1]), scans)
-    if rescanned:
-        units += rescanned * scans.renders(problem)
-    return PlannedStage("init_search", units, lambda: _search(ctx, mode, res, scans))
+    if rescan:
+        units += rescan.count(p, len(placements_tried(problem, placements)[1])) * rescan.scans.renders(problem)
+    return PlannedStage("init_search", units, lambda: _search(ctx, mode, res, rescan))
 
 
 def _proxy_init_search(ctx: RunContext) -> PlannedStage:
@@ -174,9 +179,10 @@ def _proxy_init_search(ctx: RunContext) -> PlannedStage:
 
 
 def _polish_init_search(ctx: RunContext) -> PlannedStage:
-    """ours_polish's init search: the paper's, its leading placements rescanned with the polish's scans."""
+    """ours_polish's init search: the paper's, its leading `placement_rescan` placements rescanned
+    with the polish's scans."""
     p = ctx.problem.preset
-    return _init_search(ctx, "proxy", p.init_search_res, _polish_scans(p))
+    return _init_search(ctx, "proxy", p.init_search_res, Rescan(_polish_scans(p), p.placement_rescan))
 
 
 def _hybrid_init_search(ctx: RunContext) -> PlannedStage:
@@ -185,8 +191,9 @@ def _hybrid_init_search(ctx: RunContext) -> PlannedStage:
     re-scoring at the preset's resolution: scored at 32² alone, on red_brick's first recovery target
     this chose the pattern repeated twice where the proxies' search at 64² kept it once, and no
     later stage changes a placement (docs/RESULTS.md); the leading placements are rescanned with
-    the polish's wide scans."""
-    return _init_search(ctx, "real", ctx.problem.preset.hybrid_search_res, _wide_scans(ctx.problem))
+    the polish's wide scans (`hybrid_placement_rescan` of them)."""
+    p = ctx.problem.preset
+    return _init_search(ctx, "real", p.hybrid_search_res, Rescan(_wide_scans(ctx.problem), p.hybrid_placement_rescan))
 
 
 def _polish(ctx: RunContext) -> PlannedStage:

@@ -59,9 +59,10 @@ class OptimizePreset:
                                       # None: the preset's) through the proxies, and where that is coarser
     init_confirm: int = 4             # re-scores each placement's best this-many there (0: off; also the
                                       # hybrid's), the lowest winning: no later stage changes a placement
-    placement_rescan: int = 2         # then the leading this-many placements (below 2: off) each get the
-                                      # method's polish count scan from their best sample, the lowest
-                                      # scanned kept: the samples rank placements before any count is searched
+    placement_rescan: int = 0         # then (ours_polish) the leading this-many placements (below 2: off)
+                                      # each get the polish's scans from their best sample, the lowest scanned
+                                      # kept: the samples rank placements before any count is searched
+                                      # (off: on the brick photo 2 ended worse on every judge; docs/RESULTS.md)
     # The hybrid (`ours`, `exact`; methods.py): its init search scores with the real generators at
     # this resolution (they are exact, and cheaper than the proxies: a 32² real render and its loss
     # cost a sixth of a 64² proxy one here) …
@@ -72,6 +73,8 @@ class OptimizePreset:
     hybrid_scan_sweeps: int = 3       # in at most this many sweeps; then a local scan at the preset's
     hybrid_local_radius: int = 2      # resolution: counts within ± this, jointly, no grid,
     hybrid_local_sweeps: int = 2      # up to this many sweeps
+    hybrid_placement_rescan: int = 4  # its init search's `placement_rescan`, with the wide scans (4: every
+                                      # placement of the default repeats; 2 missed cobblestone_arcs' own)
     exact_loss: Literal["global", "style"] = "style"  # the hybrid's Stage III: Stage II's objective or the style loss
 
     def __post_init__(self) -> None:
