@@ -56,6 +56,8 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     stage2 = r.stages["stage2"]      # the best loss is the lowest step's, the first the start's
     assert len(stage2.history) == TINY.stage2_steps + 1 and stage2.initial_loss == stage2.history[0].loss
     assert stage2.best_loss == min(h.loss for h in stage2.history)
+    assert {h.kind for h in stage2.history} == {"proxy"}                # rendered through the proxies
+    assert {h.kind for h in r.stages["stage1"].history} == {"real"}
     polish = r.stages["polish"]
     wide = polish.wide               # the hybrid polish's wide scans: the best start's loss kept
     assert wide["best_loss"] == min(wide["start_losses"])
@@ -188,6 +190,9 @@ def test_a_supersampled_render_is_the_area_average_of_the_finer_render(backbone)
         assert torch.allclose(fine.render(), torch.nn.functional.avg_pool2d(finer, 2), atol=1e-6)
         assert not torch.allclose(fine.render(), plain.render(), atol=1e-3)   # the white-noise speckle averages
         assert fine.render(res=8).shape == (1, 3, 8, 8)                       # scans at a coarser res too
+        coarse = plain.render_scored_at(None, 4, True, drawn_at=8)           # drawn at 8², scored at 4²
+        assert torch.allclose(coarse, torch.nn.functional.avg_pool2d(plain.render(res=8), 2), atol=1e-6)
+        assert not torch.allclose(coarse, plain.render_scored_at(None, 4, True), atol=1e-3)    # not from 16²
     theta = fine.evaluator.parameters()
     theta.theta_f.requires_grad_(True)
     fine.render(theta).mean().backward()
@@ -244,7 +249,7 @@ def _quadratic():
 
 def test_stage_resume_matches_uninterrupted_run(tmp_path):
     x, loss, proj = _quadratic()
-    run_adam("s", [x], loss, proj, steps=10, lr=0.05)
+    run_adam("s", [x], loss, proj, steps=10, lr=0.05, kind="real")
     y, loss_y, proj_y = _quadratic()
     ckpt = tmp_path / "c.safetensors"
     calls = {"n": 0}
@@ -256,10 +261,11 @@ def test_stage_resume_matches_uninterrupted_run(tmp_path):
         return loss_y()
 
     with pytest.raises(KeyboardInterrupt):
-        run_adam("s", [y], interrupting, proj_y, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2)
+        run_adam("s", [y], interrupting, proj_y, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2,
+                 kind="real")
     assert ckpt.exists()
     z, loss_z, proj_z = _quadratic()
-    run_adam("s", [z], loss_z, proj_z, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2)
+    run_adam("s", [z], loss_z, proj_z, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2, kind="real")
     torch.testing.assert_close(z, x)
 
 
@@ -272,7 +278,7 @@ def test_nan_stops_the_stage_and_keeps_the_best(tmp_path):
         out = loss()
         return {"total": out["total"] * (math.nan if calls["n"] > 4 else 1.0)}
 
-    r = run_adam("s", [x], flaky, proj, steps=20, lr=0.05)
+    r = run_adam("s", [x], flaky, proj, steps=20, lr=0.05, kind="real")
     assert r.stopped == "nan" and math.isfinite(r.best_loss)
     assert torch.isfinite(x).all()
 
@@ -289,11 +295,11 @@ def test_a_nan_gradient_step_is_skipped_reported_and_never_reaches_adam():
             out = out + _nan_grad(x)
         return {"total": out}
 
-    r = run_adam("s", [x], poisoned, proj, steps=12, lr=0.05)
+    r = run_adam("s", [x], poisoned, proj, steps=12, lr=0.05, kind="real")
     assert r.skipped == [2] and r.stopped == "" and r.steps_run == 12
     assert torch.isfinite(x).all()
     # the skipped step changed nothing: the run is the clean one, one step behind
-    run_adam("s", [clean], loss_clean, proj_clean, steps=11, lr=0.05)
+    run_adam("s", [clean], loss_clean, proj_clean, steps=11, lr=0.05, kind="real")
     torch.testing.assert_close(x, clean)
 
 
@@ -322,7 +328,7 @@ def test_stage_takes_one_learning_rate_per_leaf():
     a = torch.tensor([0.9], requires_grad=True)
     b = torch.tensor([0.9], requires_grad=True)
     run_adam("s", [a, b], lambda: {"total": (a - 0.2).square().sum() + (b - 0.2).square().sum()},
-              lambda: None, steps=5, lr=[0.05, 0.0])
+              lambda: None, steps=5, lr=[0.05, 0.0], kind="real")
     assert a.item() < 0.9 - 0.1 and b.item() == pytest.approx(0.9)
 
 

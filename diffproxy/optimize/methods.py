@@ -50,7 +50,7 @@ from .init_search import init_search, placements_tried, rescan_placements, searc
 from .method import Method, Plan, PlannedStage, RunContext
 from .presets import OptimizePreset
 from .problem import Problem
-from .scan import Memo, best_of_starts, coordinate_scan, keep_lowest, scan_renders
+from .scan import CoarseFirst, Memo, best_of_starts, coordinate_scan, keep_lowest, scan_renders
 from .summary import StageSummary
 
 Search = Callable[[GraphParameters], StageSummary]
@@ -76,7 +76,7 @@ class CountScans:
     within `radius` (None: their whole range), `floats` values per continuous parameter
     (`node_floats[node]` on the nodes it names), scored at `res` (`supersample`d or not). What the
     polish runs from each of its starts and the init search's placement rescan under each leading
-    placement, so both search the counts alike."""
+    placement, so both search the counts alike; large blocks ranked `coarse`ly first (`CoarseFirst`)."""
 
     radius: int | None
     floats: int
@@ -85,11 +85,13 @@ class CountScans:
     res: int | None
     node_floats: Mapping[str, int] | None = None
     supersample: bool = False
+    coarse: CoarseFirst | None = None
 
     def searches(self, problem: Problem, progress: RunProgress, memo: Memo) -> list[Search]:
         return [functools.partial(coordinate_scan, problem, radius=self.radius, floats=self.floats,
                                   sweeps=self.sweeps, joint_limit=joint, progress=progress, res=self.res,
-                                  node_floats=self.node_floats, supersample=self.supersample, memo=memo)
+                                  node_floats=self.node_floats, supersample=self.supersample, memo=memo,
+                                  coarse=self.coarse)
                 for joint in self.joints]
 
     def renders(self, problem: Problem) -> int:
@@ -98,9 +100,13 @@ class CountScans:
                    for joint in self.joints)
 
 
-def _polish_scans(p: OptimizePreset) -> CountScans:
-    """ours_polish's scans: counts (jointly and alone) and every continuous parameter on a grid."""
-    return CountScans(p.polish_radius, p.polish_floats, p.polish_sweeps, p.polish_joint, p.polish_res)
+def _polish_scans(problem: Problem) -> CountScans:
+    """ours_polish's scans: counts (jointly and alone) and every continuous parameter on a grid, large
+    blocks ranked at `polish_coarse_res` first where that is coarser than `polish_res`."""
+    p = problem.preset
+    coarser = p.polish_coarse_res and problem.loss_at(p.polish_coarse_res)[1] < problem.loss_at(p.polish_res)[1]
+    return CountScans(p.polish_radius, p.polish_floats, p.polish_sweeps, p.polish_joint, p.polish_res,
+                      coarse=CoarseFirst(p.polish_coarse_res, p.polish_confirm) if coarser else None)
 
 
 def _wide_scans(problem: Problem) -> CountScans:
@@ -182,7 +188,7 @@ def _polish_init_search(ctx: RunContext) -> PlannedStage:
     """ours_polish's init search: the paper's, its leading `placement_rescan` placements rescanned
     with the polish's scans."""
     p = ctx.problem.preset
-    return _init_search(ctx, "proxy", p.init_search_res, Rescan(_polish_scans(p), p.placement_rescan))
+    return _init_search(ctx, "proxy", p.init_search_res, Rescan(_polish_scans(ctx.problem), p.placement_rescan))
 
 
 def _hybrid_init_search(ctx: RunContext) -> PlannedStage:
@@ -202,7 +208,7 @@ def _polish(ctx: RunContext) -> PlannedStage:
     problem = ctx.problem
     p = problem.preset
     on = p.polish_on
-    scans = _polish_scans(p)
+    scans = _polish_scans(problem)
 
     def polish() -> StageSummary:
         if not on:

@@ -52,7 +52,9 @@ class OptimizePreset:
     polish_joint: tuple[int, ...] = (1024, 1)  # one scan per limit: a node's counts jointly up to that
                                       # many combinations (1: one count at a time);
     polish_restart: bool = True       # every scan also from Stage I's state; the lowest result is kept;
-    polish_res: int | None = None     # the polish scores at this resolution (None: the preset's)
+    polish_res: int | None = None     # the polish scores at this resolution (None: the preset's); a block of
+    polish_coarse_res: int | None = None  # many candidates ranks them at this one first (None: off) and
+    polish_confirm: int = 8           # scores this many best at `polish_res` (scan.CoarseFirst)
     placement_repeats: tuple[int, ...] = (1, 2)  # the init search tries every generator pattern turned
                                       # by 0° and 90° at each of these repeats (() = as the graph has it),
     init_search_res: int | None = None  # scores its samples at this resolution (drawn at the preset's;
@@ -82,9 +84,12 @@ class OptimizePreset:
                         ("noise prior weight", self.noise_prior_weight)):
             if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
                 raise DiffproxyError(f"preset '{self.name}': {what} must be a finite number ≥ 0, not {w!r}")
-        if isinstance(self.supersample, bool) or not isinstance(self.supersample, int) or self.supersample < 1:
-            raise DiffproxyError(f"preset '{self.name}': supersample must be a whole number ≥ 1, not "
-                                 f"{self.supersample!r}")
+        for setting, value, none_ok in (("supersample", self.supersample, False),
+                                        ("polish_confirm", self.polish_confirm, False),
+                                        ("polish_coarse_res", self.polish_coarse_res, True)):
+            if not (none_ok and value is None) and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+                raise DiffproxyError(f"preset '{self.name}': {setting} must be a whole number ≥ 1"
+                                     f"{' or None' if none_ok else ''}, not {value!r}")
 
     @property
     def polish_on(self) -> bool:
@@ -106,12 +111,12 @@ PRESETS = {
                             stage3_steps=300, init_samples=500, init_batch=25, polish_res=128,
                             hybrid_search_res=128, hybrid_scan_res=128),
     # Fast: 128² and one fewer scale, 4–6× fewer steps and a 5× smaller init search, the polishes
-    # and both init searches scored at 64². Trades the finest detail and some robustness against local minima for minutes
-    # on 2 CPU cores.
+    # and both init searches scored at 64² (the polish's large blocks ranked at 32² first). Trades the
+    # finest detail and some robustness against local minima for minutes on 2 CPU cores.
     "fast": OptimizePreset("fast", res=128, scales=(128, 64), stage1_steps=40, stage2_steps=150,
                            stage3_steps=40, init_samples=100, init_batch=25, halve_every=50,
                            checkpoint_every=10, cmaes_seconds=60.0, grid_sweeps=2, grid_values=11, polish_res=64,
-                           init_search_res=64, hybrid_search_res=64, hybrid_scan_res=64),
+                           polish_coarse_res=32, init_search_res=64, hybrid_search_res=64, hybrid_scan_res=64),
     # Quick: the CPU proxies' own resolution (64²) at one scale, for benchmarks over many targets;
     # about 5× cheaper per step than fast, at the price of everything finer than 64² pixels. Stage III
     # runs until its style loss has levelled off (about 130 steps at lr 0.002 on the recovery targets).
