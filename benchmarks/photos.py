@@ -19,7 +19,8 @@ for the optimiser; the judges compare the optimised graph rendered at `--judge-r
 `colour_de` / `colour_std_de` (CIE76 ΔE of the Lab means / standard deviations), `spectrum`
 (radially averaged log power spectra, decades), `judge` (Gram distance under the held-out random
 VGG) and, for photo-like targets, `ints_exact`; lower is better except `ints_exact`. `feature`,
-`style`, `colour` are the optimiser's own loss terms at the end, for comparison.
+`style`, `colour` are the optimiser's own loss terms at the end, for comparison; `placement` each
+generator node's placement (quarter turn, repeat) at the end.
 
 Records go to OUT/records.jsonl as they finish; a rerun skips the (target, method, colour weight)
 records already there (resumable). `cmaes` gets the wall time `ours` took on the same target at the
@@ -61,10 +62,18 @@ GRAPH_NAMES = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "sc
 LOOKS = ("plain", "rot90", "scale")
 # Benchmark names for a method run with preset changes: `ours_paper` is the paper's three stages alone;
 # `ours_supersample2` and `match_supersample2` render 2× finer and area-average (preset field `supersample`);
-# `ours_polish_hold` holds the nodes a noise source feeds in Stage II (`hold_noise_in_proxy_stages`).
+# `ours_polish_hold` holds the nodes a noise source feeds in Stage II (`hold_noise_in_proxy_stages`);
+# `ours_polish_prior0.2` pulls them towards the graph's values in every gradient stage (`noise_prior_weight`);
+# `ours_polish_rescan2` / `_rescan4` confirm the leading two / four placements by their count scans
+# (`placement_rescan`), `exact_rescan2` two of the hybrid's (`hybrid_placement_rescan`).
 VARIANTS = {"ours_paper": ("ours", {"polish_radius": 0}), "ours_supersample2": ("ours", {"supersample": 2}),
             "match_supersample2": ("match", {"supersample": 2}),
-            "ours_polish_hold": ("ours_polish", {"hold_noise_in_proxy_stages": True})}
+            "ours_polish_hold": ("ours_polish", {"hold_noise_in_proxy_stages": True}),
+            "ours_polish_prior0.2": ("ours_polish", {"noise_prior_weight": 0.2}),
+            "ours_polish_rescan2": ("ours_polish", {"placement_rescan": 2}),
+            "ours_polish_rescan4": ("ours_polish", {"placement_rescan": 4}),
+            "ours_polish_rescan2_prior0.2": ("ours_polish", {"placement_rescan": 2, "noise_prior_weight": 0.2}),
+            "exact_rescan2": ("exact", {"hybrid_placement_rescan": 2})}
 METRICS = ("colour_de", "colour_std_de", "spectrum", "judge")
 
 
@@ -210,6 +219,7 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
                    "seconds": seconds, "feature": r.final_loss["feature"], "style": r.final_loss["style"],
                    "colour": r.final_loss["colour"],
                    "ints_exact": ints_exact(r.graph, r.final_params, target.truth) if target.truth else None,
+                   "placement": r.graph.placements_json(),
                    "preset": preset.name, "step_scale": args.step_scale, "overrides": overrides,
                    "judge_res": args.judge_res,
                    "backbone": r.backbone, "judge_backbone": judge.name}

@@ -40,6 +40,8 @@ class OptimizePreset:
                                     # stay as they are in the stages through the proxies (Stage II;
                                     # `noise_hold.py`): a proxy that draws its pattern fainter than the
                                     # real generator leaves the noise as the only texture source there
+    noise_prior_weight: float = 0.0  # every gradient stage: + this × the squared distance of those
+                                    # parameters to the graph's values (`NoisePrior`; 0: off)
     checkpoint_every: int = 25
     cmaes_seconds: float = 900.0    # the gradient-free baseline's default time budget
     grid_sweeps: int = 5            # coordinate-descent grid baseline: sweeps over θ_g …
@@ -59,6 +61,10 @@ class OptimizePreset:
                                       # None: the preset's) through the proxies, and where that is coarser
     init_confirm: int = 4             # re-scores each placement's best this-many there (0: off; also the
                                       # hybrid's), the lowest winning: no later stage changes a placement
+    placement_rescan: int = 0         # then (ours_polish) the leading this-many placements (below 2: off)
+                                      # each get the polish's scans from their best sample, the lowest scanned
+                                      # kept: the samples rank placements before any count is searched
+                                      # (off: on the brick photo 2 ended worse on every judge; docs/RESULTS.md)
     # The hybrid (`ours`, `exact`; methods.py): its init search scores with the real generators at
     # this resolution (they are exact, and cheaper than the proxies: a 32² real render and its loss
     # cost a sixth of a 64² proxy one here) …
@@ -69,13 +75,15 @@ class OptimizePreset:
     hybrid_scan_sweeps: int = 3       # in at most this many sweeps; then a local scan at the preset's
     hybrid_local_radius: int = 2      # resolution: counts within ± this, jointly, no grid,
     hybrid_local_sweeps: int = 2      # up to this many sweeps
+    hybrid_placement_rescan: int = 4  # its init search's `placement_rescan`, with the wide scans (4: every
+                                      # placement of the default repeats; 2 missed cobblestone_arcs' own)
     exact_loss: Literal["global", "style"] = "style"  # the hybrid's Stage III: Stage II's objective or the style loss
 
     def __post_init__(self) -> None:
-        w = self.colour_weight
-        if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
-            raise DiffproxyError(f"preset '{self.name}': colour weight (--colour-weight) must be a finite "
-                                 f"number ≥ 0, not {w!r}")
+        for what, w in (("colour weight (--colour-weight)", self.colour_weight),
+                        ("noise prior weight", self.noise_prior_weight)):
+            if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
+                raise DiffproxyError(f"preset '{self.name}': {what} must be a finite number ≥ 0, not {w!r}")
         for setting, value, none_ok in (("supersample", self.supersample, False),
                                         ("polish_confirm", self.polish_confirm, False),
                                         ("polish_coarse_res", self.polish_coarse_res, True)):
