@@ -1,6 +1,7 @@
 """How a polish's joint count block ranks its candidates under several scorings (issue 14: the demo's time).
 
-    python benchmarks/polish_ranking.py out/demo [--stage stage2] [--scorings 64 32ss64 32ss 32 128] [--preset fast]
+    python benchmarks/polish_ranking.py out/demo [--stage stage2] [--preset fast] \
+        [--scorings 64 32ss64 32ss 32 128]
 
 From the run folder's `--stage` graph (placement included) against the demo photo: the first joint
 block of counts that the polish scans (each generator node's counts over their whole artist range,

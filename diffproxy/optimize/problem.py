@@ -54,11 +54,11 @@ class Problem:
                          drawn_at: int | None = None) -> torch.Tensor:
         """The render that `loss_at(res)` scores: drawn at that resolution or, with `supersample`, at
         `drawn_at` (None: the preset's) and area-averaged down as that loss's target was (either way
-        through `render`, so the preset's own `supersample` factor applies on top). Why supersample: a count finer
-        than the coarse grid aliases when drawn there (the wide count scan at 32² ranked 16 × 17
-        bricks first for a 5 × 14 target), while the render costs a thirtieth of its perceptual loss
-        at 64², so the coarse loss keeps nearly all its saving (measured: 0.03 s render against
-        0.78 s loss per 64² image; 0.20 s loss at 32²)."""
+        through `render`, so the preset's own `supersample` factor applies on top). Why supersample:
+        a count finer than the coarse grid aliases when drawn there (the wide count scan at 32²
+        ranked 16 × 17 bricks first for a 5 × 14 target), while the render costs a thirtieth of its
+        perceptual loss at 64², so the coarse loss keeps nearly all its saving (measured: 0.03 s
+        render against 0.78 s loss per 64² image; 0.20 s loss at 32²)."""
         _, r = self.loss_at(res)
         if not supersample or r == self.preset.res:
             return self.render(theta, r)

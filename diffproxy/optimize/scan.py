@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
 import time
 from typing import Callable, Mapping
 
@@ -54,7 +53,7 @@ def scan_renders(problem: Problem, radius: int | None, floats: int, sweeps: int,
 Memo = dict[bytes, float]   # a scoring (resolution, supersampled), θ_f and θ_g (their bytes as rendered) → loss
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class CoarseFirst:
     """A scan block with more than twice `confirm` candidates left to score ranks them at `res`
     (drawn at the scan's resolution and area-averaged, `Problem.render_scored_at`) and scores only
