@@ -271,12 +271,12 @@ def brute_force_pairs(pattern: pptbf.PPTBFPattern, x: torch.Tensor) -> set[tuple
 ])
 def test_window_pairs_are_the_weighted_ones_among_the_nearest(params):
     """The first pass keeps exactly the pairs a window can weight among the 18 nearest points (no
-    sort for most pixels, `PPTBFPattern._window_pairs`): the same set as sorting every candidate."""
+    sort for most pixels, `PPTBFPattern.window_pairs`): the same set as sorting every candidate."""
     pattern = pptbf.PPTBFPattern(pptbf.Settings.of(params), seed=5)
     u = torch.rand(400, 2, generator=torch.Generator().manual_seed(1))
     x = u @ torch.as_tensor(pattern.lattice.T, dtype=torch.float32) + torch.as_tensor(pattern.offset,
                                                                                          dtype=torch.float32)
-    found = pattern._window_pairs(x)
+    found = pattern.window_pairs(x)
     got = {(p, r, round(d, 5)) for p, r, d in zip(found.pixel.tolist(), found.row.tolist(), found.radius.tolist())}
     assert got == brute_force_pairs(pattern, x)
     assert found.first.sum() == len(x) and (found.row[found.first] == found.nearest[found.pixel[found.first]]).all()
@@ -290,11 +290,11 @@ def test_window_pairs_are_the_weighted_ones_among_the_nearest(params):
 
 @pytest.mark.parametrize("index", [11, 13, 17])
 def test_compacted_cell_table_keeps_every_cell(index, monkeypatch):
-    """Blocks cut to their occupied slots (`cells._occupied_first`) hold the same cells, with the same
+    """Blocks cut to their occupied slots (`cells.occupied_first`) hold the same cells, with the same
     points, and give the same field as the full table: only empty slots go."""
     settings = pptbf.Settings.of({"tiling": index, "zoom": 5, "jitter": 0.7, "window_larp": 0.4})
     compact = pptbf.PPTBFPattern(settings, seed=3)
-    monkeypatch.setattr(cells_module, "_occupied_first", lambda table: table)
+    monkeypatch.setattr(cells_module, "occupied_first", lambda table: table)
     full = pptbf.PPTBFPattern(settings, seed=3)
     assert compact.cells.grid.slots < full.cells.grid.slots
 

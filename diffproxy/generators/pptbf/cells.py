@@ -127,7 +127,7 @@ def _relax(table: CellTable, tiling: TilingType) -> None:
         table.point = torch.where(real, moved, table.point)
 
 
-def _occupied_first(table: CellTable) -> CellTable:
+def occupied_first(table: CellTable) -> CellTable:
     """The table with each block's occupied slots moved to its front, and every block cut to the
     most any block occupies: fewer candidates per pixel, all of them the same cells (an empty slot
     is never near).
@@ -193,4 +193,4 @@ def build_cells(tiling: TilingType, m: np.ndarray, offset: np.ndarray, seed: int
                       torch.as_tensor(half, **f32), torch.as_tensor(inner, device=device), key, seed)
     if tiling.relaxation:
         _relax(table, tiling)
-    return _occupied_first(table)
+    return occupied_first(table)

@@ -4,7 +4,7 @@ PPTBF(x) = Σ_k W_k(x)·F_k(x) over the `NEAREST_POINTS` feature points nearest 
 distance. The cell table (`cells`) holds every cell the image can reach; a point gathers the
 cells of its 3×3 neighbouring blocks, measures its cell distance to each, and evaluates the
 windows (`window`) and kernels (`feature`) of the nearest: in the windowed modes only the points
-a window can weight (found without a sort, `PPTBFPattern._window_pairs`), their kernels only where
+a window can weight (found without a sort, `PPTBFPattern.window_pairs`), their kernels only where
 the window weights them. Points are processed in chunks sized to the device, in two passes
 (`PPTBFPattern.at_lattice`).
 """
@@ -147,7 +147,7 @@ class PPTBFPattern:
             chunks = [x[start:start + self.chunk] for start in range(0, len(x), self.chunk)]
             if not self.settings.windowed:
                 return torch.cat([self._unwindowed_value(chunk, *self._nearest(chunk)) for chunk in chunks])
-            pairs = [self._window_pairs(chunk) for chunk in chunks]
+            pairs = [self.window_pairs(chunk) for chunk in chunks]
             vertices = None
             if self.angle0 is not None:
                 vertices = self._polygons(torch.cat([found.nearest for found in pairs]))
@@ -183,7 +183,7 @@ class PPTBFPattern:
         # empty slots are FAR, so they carry no weight
         return rows.gather(1, order), near[:, 0]
 
-    def _window_pairs(self, x: torch.Tensor) -> WindowPairs:
+    def window_pairs(self, x: torch.Tensor) -> WindowPairs:
         """The (pixel, point) pairs of x (P, 2) that a window can weight: among each pixel's
         `NEAREST_POINTS` nearest under the cell distance, the nearest (its cellular window) and
         those within the radial window's footprint (beyond it the radial window is 0).
@@ -231,7 +231,7 @@ class PPTBFPattern:
         return per_pixel(len(x), pixel, weight * f)
 
     def _windowed_value(self, x: torch.Tensor, pairs: WindowPairs, vertices: torch.Tensor | None) -> torch.Tensor:
-        """The field (P,) at x of modes 0–2 from its window pairs (`_window_pairs`)."""
+        """The field (P,) at x of modes 0–2 from its window pairs (`window_pairs`)."""
         s = self.settings
         weight = self._window_weights(x, pairs, vertices)
         if s.feature_mixture == 0:
