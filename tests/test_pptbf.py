@@ -290,11 +290,11 @@ def test_window_pairs_are_the_weighted_ones_among_the_nearest(params):
 
 @pytest.mark.parametrize("index", [11, 13, 17])
 def test_compacted_cell_table_keeps_every_cell(index, monkeypatch):
-    """Blocks cut to their occupied slots (`cells._occupied_first`) hold the same cells, with the same
+    """Blocks cut to their occupied slots (`cells.occupied_first`) hold the same cells, with the same
     points, and give the same field as the full table: only empty slots go."""
     settings = pptbf.Settings.of({"tiling": index, "zoom": 5, "jitter": 0.7, "window_larp": 0.4})
     compact = pptbf.PPTBFPattern(settings, seed=3)
-    monkeypatch.setattr(cells_module, "_occupied_first", lambda table: table)
+    monkeypatch.setattr(cells_module, "occupied_first", lambda table: table)
     full = pptbf.PPTBFPattern(settings, seed=3)
     assert compact.cells.grid.slots < full.cells.grid.slots
 
