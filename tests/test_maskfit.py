@@ -305,6 +305,23 @@ def test_proxy_adam_killed_mid_run_resumes_to_the_uninterrupted_fit(tmp_path, ta
     assert not (out / "checkpoints").exists()    # one save path: run.json
 
 
+def test_proxy_adam_interrupted_in_a_real_evaluation_resumes_to_the_uninterrupted_fit(tmp_path, target, perceptual,
+                                                                                      ticking_clock):
+    """A Ctrl-C inside a step (here during Adam's periodic real evaluation) saves the state before that
+    step, without the step's rows: the resumed fit writes them once, as one never interrupted."""
+    whole = _fit(target, perceptual, method="proxy", out_dir=tmp_path / "whole", time_budget=1.0)
+    out = tmp_path / "fit"
+    with pytest.raises(KeyboardInterrupt):
+        _fit(target, perceptual, method="proxy", out_dir=out, time_budget=1.0, generator=InterruptOnce(3))
+    assert "optimiser" in json.loads((out / "run.json").read_text())["progress"]["state"]   # inside Adam
+    r = _fit(target, perceptual, method="proxy", out_dir=out, time_budget=1.0, resume=True)
+
+    def rows(history):
+        return [(h.step, h.phase, h.kind, h.loss, h.best) for h in history]
+
+    assert r.params == whole.params and rows(r.history) == rows(whole.history)
+
+
 def test_a_fit_holding_an_old_proxy_adam_state_is_refused_with_one_line(tmp_path, target, perceptual, ticking_clock):
     out = tmp_path / "fit"
     with pytest.raises(KeyboardInterrupt):

@@ -79,7 +79,7 @@ def test_noise_prior_is_the_weighted_squared_distance_of_the_noise_fed_parameter
     nodes = noise_fed_nodes(g)
     theta = GraphParameters(g)
     prior = NoisePrior(theta, nodes, weight=0.5)
-    assert float(prior(theta)) == 0.0
+    assert float(prior(theta).detach()) == 0.0
     fed = next(j for j, r in enumerate(theta.refs_f) if r.node == "height")
     other = next(j for j, r in enumerate(theta.refs_f) if r.node not in nodes)
     moved = theta.theta_f.detach().clone()
@@ -102,9 +102,9 @@ def test_the_noise_prior_is_part_of_every_gradient_stage_objective(backbone):
     with torch.no_grad():
         theta.theta_f[height] += 0.1
     for losses in (problem.style_loss(theta), problem.global_loss(theta)):
-        assert float(losses["noise_prior"]) == pytest.approx(2.0 * 0.01 * len(height), rel=1e-4)
+        assert float(losses["noise_prior"].detach()) == pytest.approx(2.0 * 0.01 * len(height), rel=1e-4)
     style = problem.style_loss(theta)
-    assert float(style["total"]) == pytest.approx(float(style["style"] + style["noise_prior"]), rel=1e-5)
+    assert float(style["total"].detach()) == pytest.approx(float((style["style"] + style["noise_prior"]).detach()), rel=1e-5)
     assert "noise_prior" not in Problem(g, torch.rand(1, 3, 32, 32), TINY, backbone).style_loss(theta)
     with pytest.raises(DiffproxyError, match="noise prior weight must be a finite number ≥ 0, not -1"):
         dataclasses.replace(TINY, noise_prior_weight=-1)

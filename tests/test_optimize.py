@@ -205,6 +205,13 @@ def test_a_bad_supersample_is_one_clear_error(bad):
         dataclasses.replace(TINY, supersample=bad)
 
 
+@pytest.mark.parametrize("setting", ["init_confirm", "placement_rescan", "hybrid_placement_rescan"])
+@pytest.mark.parametrize("bad", [-1, 2.5, True])
+def test_a_bad_placement_count_is_one_clear_error(setting, bad):
+    with pytest.raises(DiffproxyError, match=f"preset 'fast': {setting} must be a whole number ≥ 0, not {bad!r}"):
+        dataclasses.replace(TINY, **{setting: bad})
+
+
 def test_polish_restart_keeps_the_better_start(backbone):
     from diffproxy.optimize.scan import best_of_starts
 

@@ -39,3 +39,13 @@ def test_time_to_reach_reads_the_best_or_the_loss_and_passes_over_records_withou
     assert time_to_reach(history, 0.6) == 2.0 and time_to_reach(history, 0.55) == 4.0
     assert time_to_reach(history, 0.9, "loss") == 1.0 and time_to_reach(history, 0.7) == 2.0
     assert time_to_reach(history, 0.1) == math.inf and time_to_reach([], 1.0) == math.inf
+
+
+def test_record_kinds_are_the_generator_modes():
+    """The optimiser's stages pass their generator mode as the record kind: the two must stay one set."""
+    from typing import get_args
+
+    from diffproxy.graph.model import GeneratorMode
+    from diffproxy.search.history import RecordKind
+
+    assert get_args(RecordKind) == get_args(GeneratorMode)

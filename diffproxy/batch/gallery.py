@@ -42,15 +42,17 @@ def _losses_cell(result: dict[str, Any] | None) -> str:
 
 
 REPORT, TARGET_RENDER, RESULT_RENDER = "report.html", "renders/target.png", "renders/final.png"   # in an item's folder
-Stamp = tuple[tuple[int, int] | None, bool, bool, bool]
+Stamp = tuple[tuple[int, int, int] | None, bool, bool, bool]
 
 
 def _stamp(item: BatchItem) -> Stamp:
-    """What a row is built from: the result file's modification time and size (None while there is
-    none), and whether the report and the two renders exist."""
+    """What a row is built from: the result file's inode, modification time and size (None while
+    there is none; results are renamed in whole, so every rewrite has a new inode, even one of the
+    same size within the file system's time resolution), and whether the report and the two renders
+    exist."""
     try:
         st = (item.folder / RESULT_FILE).stat()
-        result = (st.st_mtime_ns, st.st_size)
+        result = (st.st_ino, st.st_mtime_ns, st.st_size)
     except OSError:
         result = None
     return (result, *((item.folder / f).is_file() for f in (REPORT, TARGET_RENDER, RESULT_RENDER)))

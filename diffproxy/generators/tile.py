@@ -405,7 +405,7 @@ def blend(tables: list[list[torch.Tensor]], picks: list[torch.Tensor], y: torch.
 def with_candidate(blended: torch.Tensor | None, columns: list[torch.Tensor], rows: torch.Tensor, y: torch.Tensor,
                    value_of: PatternValue, out: torch.Tensor | None) -> torch.Tensor:
     """`blended` (None before the first candidate) with one candidate tile, the pattern evaluated at
-    every pixel of the chunk; in place into `out` when no gradient is recorded (`out` None). A
+    every pixel of the chunk; in place into `out` when it is given (None while a gradient is recorded). A
     function of its own so that a candidate's temporaries are freed before the next one's are
     made: those reuse the memory while it is in cache (measured on a 16-image 256² batch: with two
     candidates' temporaries alive at once, its index_selects took 4× as long, the render 10% more)."""

@@ -215,7 +215,8 @@ def padded_by_item(per_group: Sequence[Sequence[torch.Tensor]], group: torch.Ten
     """Each group's tables (the same list per group, e.g. per-tile or per-row draws) padded at the
     end of every axis to the largest group's shape, table k with `fills[k]`, then each item's by
     `group` (`by_item`): one (batch, *shape) tensor per table. A table already of that shape is
-    used as it is (one group: a view, no copy)."""
+    used as it is (one group: a view, no copy), so the result may share memory with a cached table
+    (`tensors_by_counts`): it is read, never written."""
     shapes = [tuple(max(sizes) for sizes in zip(*(g[k].shape for g in per_group))) for k in range(len(fills))]
     padded = [[_padded(g[k], shapes[k], fills[k]) for k in range(len(fills))] for g in per_group]
     return [by_item([g[k] for g in padded], group) for k in range(len(fills))]

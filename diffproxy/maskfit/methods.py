@@ -71,10 +71,16 @@ def _init_search(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, seed: i
 class _RunStateStore:
     """Adam's snapshot kept in the fit's method state (`run.json`), written when the problem's own
     checkpoint is due: the moments, the step and the history rows always leave together, so a
-    killed fit resumes at the very step its history ends with."""
+    killed or interrupted fit resumes at the very step its history ends with. `starting(step)` marks
+    where the problem's history stood when a step began: a snapshot taken inside that step (Ctrl-C)
+    drops the step's rows, which the resumed loop writes again."""
 
     def __init__(self, problem: MaskProblem, state: dict[str, Any]) -> None:
         self.problem, self.state = problem, state
+        self.step_start: tuple[int, int] | None = None   # (step, length of the problem's history then)
+
+    def starting(self, step: int) -> None:
+        self.step_start = (step, len(self.problem.history))
 
     def load(self) -> AdamSnapshot | None:
         return AdamSnapshot.from_json(self.state["optimiser"]) if "optimiser" in self.state else None
@@ -83,6 +89,8 @@ class _RunStateStore:
         return self.problem.checkpoint_due()
 
     def save(self, snapshot: AdamSnapshot) -> None:
+        if self.step_start is not None and self.step_start[0] == snapshot.meta["step"]:
+            del self.problem.history[self.step_start[1]:]
         self.state["optimiser"] = snapshot.to_json()
         self.problem.checkpoint(self.state, force=True)
 
@@ -106,7 +114,11 @@ def proxy_adam(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, state: di
         rows = loss(proxy(theta))
         return {"total": rows.sum(), "rows": rows}
 
-    def before_step(_step: int) -> str | None:
+    store = _RunStateStore(problem, state) if problem.rundir is not None else None
+
+    def before_step(step: int) -> str | None:
+        if store is not None:
+            store.starting(step)
         if ended or problem.out_of_time(reserve=len(theta) * problem.seconds_per_evaluation):
             return "budget"
         return None
@@ -122,7 +134,6 @@ def proxy_adam(problem: MaskProblem, proxy: nn.Module, loss: MaskLoss, state: di
     def hold_fixed() -> None:
         theta.grad[:, fixed] = 0
 
-    store = _RunStateStore(problem, state) if problem.rundir is not None else None
     result = run_adam("adam", [theta], losses, lambda: theta.clamp_(0.0, 1.0), o.steps - 1, o.lr, checkpoint=store,
                       keep_best=True, mask_gradients=hold_fixed, best_per_row=True, before_step=before_step,
                       after_evaluation=after_evaluation, kind="proxy")

@@ -90,6 +90,10 @@ class OptimizePreset:
             if not (none_ok and value is None) and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
                 raise DiffproxyError(f"preset '{self.name}': {setting} must be a whole number ≥ 1"
                                      f"{' or None' if none_ok else ''}, not {value!r}")
+        for setting, value in (("init_confirm", self.init_confirm), ("placement_rescan", self.placement_rescan),
+                               ("hybrid_placement_rescan", self.hybrid_placement_rescan)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise DiffproxyError(f"preset '{self.name}': {setting} must be a whole number ≥ 0, not {value!r}")
 
     @property
     def polish_on(self) -> bool:

@@ -162,7 +162,10 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
     best_rows = torch.full((len(leaves[0]),), math.inf, dtype=torch.float64) if best_per_row else None
 
     def meta(at: int) -> dict:
-        return {"step": at, "history": records_to_json(history), "best_loss": best_loss, "initial_loss": initial,
+        """The state before step `at` runs: after a Ctrl-C inside step `at` its record is left out, as
+        the resumed loop runs that step again."""
+        done = [h for h in history if h.step < at]
+        return {"step": at, "history": records_to_json(done), "best_loss": best_loss, "initial_loss": initial,
                 **({} if best_rows is None else {"best_rows": best_rows.tolist()})}
 
     store = FileStore(checkpoint, checkpoint_every) if isinstance(checkpoint, Path) else checkpoint

@@ -140,8 +140,10 @@ class PPTBFPattern:
     def at_lattice(self, x: torch.Tensor) -> torch.Tensor:
         """The field (P,) at lattice points x (P, 2) inside the image's parallelogram (± a block).
 
-        Two passes over the chunks: the nearest points of every point first, then the cell polygons
-        of the cells that are some point's nearest (a fraction of the table), then the values.
+        The unwindowed modes take one pass per chunk (the `NEAREST_POINTS` nearest, then the
+        kernels of every one). The windowed modes take two: the pairs a window can weight
+        (`window_pairs`) of every chunk first, then the cell polygons of the cells that are some
+        point's nearest (a fraction of the table), then the values.
         """
         with one_cpu_thread(self.device):
             chunks = [x[start:start + self.chunk] for start in range(0, len(x), self.chunk)]
@@ -171,9 +173,9 @@ class PPTBFPattern:
         s = self.settings
         rows = self.cells.neighbours(x, self.tiling)
         quantities = 2 if shortcut(s.window_larp, 0.0) else 6  # larp 0: no border rooms needed
-        near = self.lookup[:quantities].index_select(1, rows.flatten()).view(quantities, *rows.shape)
-        dx, dy = x[:, 0:1] - near[0], x[:, 1:2] - near[1]
-        return rows, *cell_distance(dx, dy, near[2:], s.window_larp, s.window_norm)
+        gathered = self.lookup[:quantities].index_select(1, rows.flatten()).view(quantities, *rows.shape)
+        dx, dy = x[:, 0:1] - gathered[0], x[:, 1:2] - gathered[1]
+        return rows, *cell_distance(dx, dy, gathered[2:], s.window_larp, s.window_norm)
 
     def _nearest(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The `NEAREST_POINTS` table rows nearest to x (P, 2) under the cell distance (P, K) and the

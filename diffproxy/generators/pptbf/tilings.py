@@ -56,7 +56,8 @@ class BlockRects:
 
 @dataclass
 class BlockGrid:
-    """The block range a rectangle table covers, on the evaluation device."""
+    """The block range a rectangle table covers, on the evaluation device. `slots`: rows per block;
+    after `cells.occupied_first` it is the most occupied cells any block has, not the tiling's bound."""
 
     i0: int
     j0: int
