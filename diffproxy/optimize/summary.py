@@ -17,7 +17,10 @@ CORE_FIELDS = ("best_loss", "initial_loss", "steps", "seconds", "stopped", "hist
 class StageSummary:
     """A stage's losses, length and timing, and the extras of its kind (None: not this kind of stage).
 
-    `history` is one `HistoryRecord` per step, generation or improvement.
+    `history` is one `HistoryRecord` per step, generation or improvement. The init search's
+    `best_loss` and `initial_loss` are its sample search's scoring (the best sample, under the
+    placement that won there); after a rescan the kept placement's loss under its count scan, a
+    different scoring, is its entry in `rescanned`.
     """
 
     best_loss: float = math.nan
