@@ -17,7 +17,7 @@ from diffproxy.optimize.problem import Problem
 from diffproxy.optimize.summary import StageSummary
 from diffproxy.optimize.target import load_target
 from diffproxy.perceptual import load_backbone
-from diffproxy.search import HistoryRecord, run_adam
+from diffproxy.search import FileStore, HistoryRecord, run_adam
 from diffproxy.search.history import records_to_json
 from graph_standins import standin_loader
 
@@ -268,11 +268,11 @@ def test_stage_resume_matches_uninterrupted_run(tmp_path):
         return loss_y()
 
     with pytest.raises(KeyboardInterrupt):
-        run_adam("s", [y], interrupting, proj_y, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2,
+        run_adam("s", [y], interrupting, proj_y, steps=10, lr=0.05, checkpoint=FileStore(ckpt, 2),
                  kind="real")
     assert ckpt.exists()
     z, loss_z, proj_z = _quadratic()
-    run_adam("s", [z], loss_z, proj_z, steps=10, lr=0.05, checkpoint=ckpt, checkpoint_every=2, kind="real")
+    run_adam("s", [z], loss_z, proj_z, steps=10, lr=0.05, checkpoint=FileStore(ckpt, 2), kind="real")
     torch.testing.assert_close(z, x)
 
 

@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from diffproxy.search import run_adam
+from diffproxy.search import FileStore, run_adam
 
 TARGETS = torch.tensor([[0.2], [0.9]])
 
@@ -63,11 +63,11 @@ def test_a_checkpointed_batched_run_resumes_to_the_uninterrupted_result(tmp_path
     ckpt = tmp_path / "adam.safetensors"
     theta, losses = _problem([[0.6], [0.3]])
     first = run_adam("part", [theta], losses, lambda: theta.clamp_(0, 1), 12, 0.05, best_per_row=True,
-                     checkpoint=ckpt, checkpoint_every=1, keep_best=False, before_step=lambda s: "cut" if s == 6 else None,
+                     checkpoint=FileStore(ckpt, 1), keep_best=False, before_step=lambda s: "cut" if s == 6 else None,
                      kind="real")
     assert first.stopped == "cut" and ckpt.exists()
     theta, losses = _problem([[0.6], [0.3]])         # a fresh process: the leaves as they started
-    again = run_adam("part", [theta], losses, lambda: theta.clamp_(0, 1), 12, 0.05, best_per_row=True, checkpoint=ckpt,
+    again = run_adam("part", [theta], losses, lambda: theta.clamp_(0, 1), 12, 0.05, best_per_row=True, checkpoint=FileStore(ckpt),
                      kind="real")
     assert again.best_rows == whole.best_rows and torch.equal(theta, whole_theta)
     assert [h.loss for h in again.history] == [h.loss for h in whole.history]

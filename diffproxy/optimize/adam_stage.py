@@ -7,7 +7,7 @@ from typing import Literal
 
 from ..graph import GraphParameters
 from ..graph.model import GeneratorMode
-from ..search import run_adam
+from ..search import FileStore, run_adam
 from .method import PlannedStage, RunContext
 from .noise_hold import hold_gradients, noise_fed_nodes
 from .problem import Problem
@@ -62,7 +62,7 @@ def run_adam_stage(ctx: RunContext, stage: AdamStage) -> StageSummary:
     rates = stage.lr if stage.lr_generators is None else [r for _, r in pairs]
     hold = hold_gradients(theta, noise_fed_nodes(problem.graph)) if stage.hold_noise else None
     result = run_adam(stage.name, [t for t, _ in pairs], lambda: fn(theta), theta.project_, stage.steps, rates,
-                      stage.halve_every, ctx.run.checkpoint(stage.name), problem.preset.checkpoint_every,
+                      stage.halve_every, FileStore(ctx.run.checkpoint(stage.name), problem.preset.checkpoint_every),
                       ctx.progress, mask_gradients=hold, kind=stage.mode)
     _write_back(problem, theta, stage.moves)
     return StageSummary(best_loss=result.best_loss, initial_loss=result.initial_loss, steps=result.steps_run,

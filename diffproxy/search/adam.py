@@ -125,7 +125,7 @@ def _restore(snapshot: AdamSnapshot, leaves: Sequence[torch.Tensor], best: list[
 
 def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project: Callable[[], None],
              steps: int, lr: float | Sequence[float], halve_every: int | None = None,
-             checkpoint: Path | AdamStore | None = None, checkpoint_every: int = 25,
+             checkpoint: AdamStore | None = None,
              progress: RunProgress = SILENT, keep_best: bool = True,
              mask_gradients: Callable[[], None] | None = None, best_per_row: bool = False,
              before_step: Callable[[int], str | None] | None = None,
@@ -138,9 +138,9 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
     each backward pass (the inversion zeroes the columns its space fixes). A step whose loss or
     gradient holds NaN/Inf is skipped (neither the leaves nor Adam's moments see it) and listed in
     `skipped`; `MAX_SKIPPED_IN_A_ROW` of them in a row stop the stage ("nan") with the best state.
-    If `checkpoint` (a file, `FileStore`, written every `checkpoint_every` steps; or an `AdamStore`
-    that decides when) holds a snapshot the stage resumes from it; the snapshot is saved when due
-    after an update, and on Ctrl-C before the interrupt is re-raised. Each evaluation is one unit
+    If `checkpoint` (an `AdamStore`: a `FileStore`, or one that saves with its caller's progress)
+    holds a snapshot the stage resumes from it; the snapshot is saved when the store is due after an
+    update, and on Ctrl-C before the interrupt is re-raised. Each evaluation is one unit
     of `progress`.
 
     Batched starts (`best_per_row`): every leaf's first dimension is a start, `loss_fn()["rows"]`
@@ -168,8 +168,7 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
         return {"step": at, "history": records_to_json(done), "best_loss": best_loss, "initial_loss": initial,
                 **({} if best_rows is None else {"best_rows": best_rows.tolist()})}
 
-    store = FileStore(checkpoint, checkpoint_every) if isinstance(checkpoint, Path) else checkpoint
-    if store is not None and (snapshot := store.load()) is not None:
+    if checkpoint is not None and (snapshot := checkpoint.load()) is not None:
         saved = _restore(snapshot, leaves, best, opt)
         start, best_loss, initial = saved["step"], saved["best_loss"], saved["initial_loss"]
         history = records_from_json(saved["history"])
@@ -228,12 +227,12 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
             opt.step()
             with torch.no_grad():
                 project()
-            if store is not None and store.due(step + 1):
-                store.save(_snapshot(leaves, best, opt, meta(step + 1)))
+            if checkpoint is not None and checkpoint.due(step + 1):
+                checkpoint.save(_snapshot(leaves, best, opt, meta(step + 1)))
     except KeyboardInterrupt:
         stopped = "interrupted"
-        if store is not None:
-            store.save(_snapshot(leaves, best, opt, meta(step)))
+        if checkpoint is not None:
+            checkpoint.save(_snapshot(leaves, best, opt, meta(step)))
         raise
     finally:
         if keep_best and best_loss < math.inf:
