@@ -71,3 +71,33 @@ def test_a_checkpointed_batched_run_resumes_to_the_uninterrupted_result(tmp_path
                      kind="real")
     assert again.best_rows == whole.best_rows and torch.equal(theta, whole_theta)
     assert [h.loss for h in again.history] == [h.loss for h in whole.history]
+
+
+def test_a_ctrl_c_between_the_update_and_the_projection_resumes_without_applying_the_step_twice(tmp_path):
+    """SIGINT inside `project` (after Adam's update): the update runs whole, the checkpoint says so."""
+    import os
+    import signal
+
+    def quadratic():
+        x = torch.tensor([0.9, 0.1], requires_grad=True)
+        return x, (lambda: {"total": ((x - torch.tensor([0.3, 0.6])) ** 2).sum()})
+
+    whole, loss = quadratic()
+    run_adam("s", [whole], loss, lambda: whole.clamp_(0, 1), steps=8, lr=0.05, keep_best=False, kind="real")
+    ckpt, calls = tmp_path / "c.safetensors", {"n": 0}
+    cut, loss_cut = quadratic()
+
+    def project():
+        calls["n"] += 1
+        if calls["n"] == 3:
+            os.kill(os.getpid(), signal.SIGINT)
+        cut.clamp_(0, 1)
+
+    with pytest.raises(KeyboardInterrupt):
+        run_adam("s", [cut], loss_cut, project, steps=8, lr=0.05, checkpoint=FileStore(ckpt, 100),
+                 keep_best=False, kind="real")
+    resumed, loss_resumed = quadratic()
+    out = run_adam("s", [resumed], loss_resumed, lambda: resumed.clamp_(0, 1), steps=8, lr=0.05,
+                   checkpoint=FileStore(ckpt, 100), keep_best=False, kind="real")
+    assert [h.step for h in out.history] == list(range(9))
+    assert torch.equal(resumed, whole)

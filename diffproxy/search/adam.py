@@ -17,6 +17,7 @@ from safetensors.torch import load_file, save as st_save
 from ..images import atomic_write_bytes
 from ..progress import SILENT, RunProgress
 from .history import HistoryRecord, RecordKind, records_from_json, records_to_json
+from .interrupts import interrupts_deferred
 
 LossFn = Callable[[], dict[str, torch.Tensor]]
 AfterEvaluation = Callable[[int, list[torch.Tensor], dict[str, torch.Tensor]], None]
@@ -177,9 +178,10 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
     stopped = ""
     skipped: list[int] = []
     progress.update(start)
-    step = start
+    step = resume_at = start
     try:
         for step in range(start, steps + 1):
+            resume_at = step
             if halve_every:
                 for g, r in zip(opt.param_groups, rates):
                     g["lr"] = r * 0.5 ** (step // halve_every)
@@ -224,15 +226,17 @@ def run_adam(name: str, leaves: Sequence[torch.Tensor], loss_fn: LossFn, project
                     stopped = "nan"
                     break
                 continue
-            opt.step()
-            with torch.no_grad():
-                project()
+            with interrupts_deferred():   # a Ctrl-C sees the state before this update or after it, never half
+                opt.step()
+                with torch.no_grad():
+                    project()
+                resume_at = step + 1
             if checkpoint is not None and checkpoint.due(step + 1):
                 checkpoint.save(_snapshot(leaves, best, opt, meta(step + 1)))
     except KeyboardInterrupt:
         stopped = "interrupted"
         if checkpoint is not None:
-            checkpoint.save(_snapshot(leaves, best, opt, meta(step)))
+            checkpoint.save(_snapshot(leaves, best, opt, meta(resume_at)))
         raise
     finally:
         if keep_best and best_loss < math.inf:
