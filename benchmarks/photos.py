@@ -65,7 +65,8 @@ LOOKS = ("plain", "rot90", "scale")
 # `ours_polish_hold` holds the nodes a noise source feeds in Stage II (`hold_noise_in_proxy_stages`);
 # `ours_polish_prior0.2` pulls them towards the graph's values in every gradient stage (`noise_prior_weight`);
 # `ours_polish_rescan2` / `_rescan4` confirm the leading two / four placements by their count scans
-# (`placement_rescan`), `exact_rescan2` two of the hybrid's (`hybrid_placement_rescan`).
+# (`placement_rescan`), `exact_rescan2` two of the hybrid's (`hybrid_placement_rescan`); `_rescan4_prior0.2` /
+# `_rescan4_prior0.05` both (the rescan of four with the prior at that weight).
 VARIANTS = {"ours_paper": ("ours", {"polish_radius": 0}), "ours_supersample2": ("ours", {"supersample": 2}),
             "match_supersample2": ("match", {"supersample": 2}),
             "ours_polish_hold": ("ours_polish", {"hold_noise_in_proxy_stages": True}),
@@ -73,6 +74,8 @@ VARIANTS = {"ours_paper": ("ours", {"polish_radius": 0}), "ours_supersample2": (
             "ours_polish_rescan2": ("ours_polish", {"placement_rescan": 2}),
             "ours_polish_rescan4": ("ours_polish", {"placement_rescan": 4}),
             "ours_polish_rescan2_prior0.2": ("ours_polish", {"placement_rescan": 2, "noise_prior_weight": 0.2}),
+            "ours_polish_rescan4_prior0.2": ("ours_polish", {"placement_rescan": 4, "noise_prior_weight": 0.2}),
+            "ours_polish_rescan4_prior0.05": ("ours_polish", {"placement_rescan": 4, "noise_prior_weight": 0.05}),
             "exact_rescan2": ("exact", {"hybrid_placement_rescan": 2})}
 METRICS = ("colour_de", "colour_std_de", "spectrum", "judge")
 
