@@ -3,12 +3,17 @@
 Why: the optimiser's own loss (random-weight VGG features and Grams) is also what the recovery
 benchmark reports, so a method can win by exploiting that loss (speckle that scores well, the wrong
 colour). These judges are held out: colour as CIE76 ΔE of the Lab means and of the Lab standard
-deviations, scale and structure as the distance of radially averaged log power spectra, texture as
-a Gram distance under another random VGG (seed 1, max pooling: neither the optimiser's seed nor its
-pooling), and, for synthetic targets, the share of integer parameters found exactly.
+deviations, scale as the distance of radially averaged log power spectra, structure as the distance
+of log power spectra in half-octave radius × angle cells (the one of the candidates that ordered a
+validation set with known answers best, `benchmarks/judge_validation.py`: it does not rate speckle
+over a pattern, or speckle alone, closer than the pattern), texture as a Gram distance under another
+random VGG (seed 1, max pooling: neither the optimiser's seed nor its pooling), and, for synthetic
+targets, the share of integer parameters found exactly.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 from torch import Tensor
@@ -35,17 +40,23 @@ def colour_delta_e(x: Tensor, target: Tensor) -> tuple[Tensor, Tensor]:
     return (xm - tm).norm(dim=1), (xs - ts).norm(dim=1)
 
 
-def radial_log_spectrum(img: Tensor) -> Tensor:
-    """Radially averaged log10 power spectrum of the lightness (L/100, Hann-windowed, mean removed) [B, R/2].
-
-    The window keeps a photo's non-periodic borders from adding a cross to its spectrum; bin k
-    averages the frequencies of radius in [k + 0.5, k + 1.5) cycles per image (DC left out)."""
+def windowed_lightness(img: Tensor, what: str) -> Tensor:
+    """L/100 of a square sRGB batch, mean removed and Hann-windowed [B, H, W]: the window keeps a
+    photo's non-periodic borders from adding a cross to its spectrum."""
     lum = srgb_to_lab(img)[:, 0] / 100.0
     h, w = lum.shape[-2:]
     if h != w or h < 8:
-        raise ImageError(f"the spectrum judge needs square images of at least 8², got {h}×{w}")
+        raise ImageError(f"{what} needs square images of at least 8², got {h}×{w}")
     window = torch.hann_window(h, periodic=False, dtype=img.dtype, device=img.device)
-    lum = (lum - lum.mean(dim=(1, 2), keepdim=True)) * (window[:, None] * window[None, :])
+    return (lum - lum.mean(dim=(1, 2), keepdim=True)) * (window[:, None] * window[None, :])
+
+
+def radial_log_spectrum(img: Tensor) -> Tensor:
+    """Radially averaged log10 power spectrum of the lightness (L/100, Hann-windowed, mean removed) [B, R/2].
+
+    Bin k averages the frequencies of radius in [k + 0.5, k + 1.5) cycles per image (DC left out)."""
+    lum = windowed_lightness(img, "the spectrum judge")
+    h, w = lum.shape[-2:]
     power = torch.fft.fft2(lum).abs().square() / (h * w)
     f = torch.fft.fftfreq(h, d=1.0 / h, device=img.device)
     radius = torch.sqrt(f[:, None] ** 2 + f[None, :] ** 2).round().long()
@@ -63,12 +74,49 @@ def spectrum_distance(x: Tensor, target: Tensor) -> Tensor:
     return (radial_log_spectrum(x) - radial_log_spectrum(target)).abs().mean(dim=1)
 
 
+def polar_log_spectrum(img: Tensor, angles: int = 8) -> tuple[Tensor, Tensor]:
+    """Log10 power of the lightness in radius × angle cells [B, R, A] and which cells hold a frequency [R, A].
+
+    Radii in half-octave bands from 1 cycle per image to the Nyquist radius, so that each scale
+    counts as much as another (the radial spectrum's linear bins give the finest octave half of all
+    its weight, and that is where speckle, sensor noise and JPEG put their power: it rated speckle
+    alone closer to a photo-like brick target than the same bricks rendered differently), and
+    angles over [0°, 180°) (the power spectrum is symmetric), so a pattern turned by 90° moves its
+    power. A cell that no frequency falls in (some angles of the coarsest bands) is left out."""
+    lum = windowed_lightness(img, "the polar spectrum judge")
+    h = lum.shape[-1]
+    power = torch.fft.fft2(lum).abs().square() / (h * h)
+    f = torch.fft.fftfreq(h, d=1.0 / h, device=img.device)
+    fy, fx = f[:, None].expand(h, h), f[None, :].expand(h, h)
+    radius = torch.sqrt(fx**2 + fy**2)
+    bands = int(2 * math.log2(h / 2))                               # [1, h/2) in half octaves
+    band = torch.floor(2 * torch.log2(radius.clamp_min(1e-6))).long()
+    angle = torch.remainder(torch.atan2(fy, fx), math.pi)
+    sector = torch.clamp((angle / math.pi * angles).long(), max=angles - 1)
+    keep = (band >= 0) & (band < bands)
+    cell = (band * angles + sector)[keep]
+    sums = torch.zeros(power.shape[0], bands * angles, dtype=power.dtype, device=img.device)
+    sums = sums.scatter_add_(1, cell.expand(power.shape[0], -1), power[:, keep])
+    counts = torch.bincount(cell, minlength=bands * angles).to(power.dtype)
+    filled = counts > 0
+    mean = sums / counts.clamp_min(1)
+    return torch.log10(mean + 1e-10).view(-1, bands, angles), filled.view(bands, angles)
+
+
+def polar_spectrum_distance(x: Tensor, target: Tensor) -> Tensor:
+    """Mean absolute difference of the polar log10 spectra over the filled cells [B] (decades)."""
+    _check_pair(x, target, "polar_spectrum_distance")
+    a, filled = polar_log_spectrum(x)
+    b, _ = polar_log_spectrum(target)
+    return (a - b).abs()[:, filled].mean(dim=1)
+
 class HeldOutJudge:
     """Gram (style) distance under a backbone the optimiser does not use, at two scales."""
 
-    def __init__(self, backbone: str = JUDGE_BACKBONE, device: str | torch.device = "cpu") -> None:
+    def __init__(self, backbone: str = JUDGE_BACKBONE, device: str | torch.device = "cpu",
+                 scales: tuple[float, ...] = JUDGE_SCALES) -> None:
         self.loss = PerceptualLoss(build_fallback(backbone).to(device), feature_layers=(), style_layers=STYLE_LAYERS,
-                                   scales=JUDGE_SCALES)
+                                   scales=scales)
         self.name = backbone
 
     @torch.no_grad()

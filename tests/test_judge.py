@@ -8,8 +8,8 @@ import torch
 from diffproxy.errors import ImageError
 from diffproxy.graph import load_graph
 from diffproxy.graph.examples import EXAMPLES_DIR
-from diffproxy.judge import (HeldOutJudge, colour_delta_e, ints_exact, optimised_ints, radial_log_spectrum,
-                             spectrum_distance)
+from diffproxy.judge import (HeldOutJudge, colour_delta_e, ints_exact, optimised_ints, polar_log_spectrum,
+                             polar_spectrum_distance, radial_log_spectrum, spectrum_distance)
 
 GRAPH_DIR = EXAMPLES_DIR
 
@@ -53,6 +53,41 @@ def test_spectrum_distance_tells_scales_apart():
 def test_spectrum_refuses_mismatched_images():
     with pytest.raises(ImageError, match="spectrum"):
         spectrum_distance(torch.zeros(1, 3, 16, 16), torch.zeros(1, 3, 32, 32))
+
+
+def test_polar_spectrum_puts_stripes_at_their_band_and_angle():
+    spec, filled = polar_log_spectrum(_stripes(8))           # 8 cycles along x: angle 0, band 2·log2(8) = 6
+    assert spec.shape == (1, 10, 8) and filled.shape == (10, 8)           # half octaves over [1, 32)
+    peak = int(spec[0].masked_fill(~filled, -99).argmax())
+    assert divmod(peak, 8) == (6, 0)
+    turned = polar_log_spectrum(_stripes(8).transpose(-1, -2))[0]
+    assert int(turned[0].masked_fill(~filled, -99).argmax()) == 6 * 8 + 4      # 90°: angle sector 4 of 8
+
+
+def test_polar_spectrum_distance_sees_a_turn_and_a_scale_but_not_a_shift():
+    a = _stripes(8)
+    assert polar_spectrum_distance(a, a).item() == pytest.approx(0.0, abs=1e-9)
+    assert polar_spectrum_distance(a.roll(3, dims=-1), a).item() < 0.05
+    assert polar_spectrum_distance(a.transpose(-1, -2), a).item() > 0.5
+    assert polar_spectrum_distance(_stripes(16), a).item() > 0.5
+
+
+def test_polar_spectrum_distance_grows_with_speckle_blended_over_a_pattern():
+    """What the radial spectrum missed on the brick targets: more speckle is farther, monotonically."""
+    g = torch.Generator().manual_seed(0)
+    target = _stripes(8) + 0.03 * torch.randn(1, 1, 64, 64, generator=g)
+    other = _stripes(8).roll(2, dims=-1) + 0.03 * torch.randn(1, 1, 64, 64, generator=g)
+    noise = 0.5 + 0.2 * torch.randn(1, 1, 64, 64, generator=g).expand(1, 3, 64, 64)
+    d = [polar_spectrum_distance(((1 - a) * other + a * noise).clamp(0, 1), target.clamp(0, 1)).item()
+         for a in (0.0, 0.25, 0.5, 1.0)]
+    assert d == sorted(d) and d[-1] > d[0] + 0.3
+
+
+def test_polar_spectrum_refuses_mismatched_or_tiny_images():
+    with pytest.raises(ImageError, match="polar_spectrum"):
+        polar_spectrum_distance(torch.zeros(1, 3, 16, 16), torch.zeros(1, 3, 32, 32))
+    with pytest.raises(ImageError, match="polar spectrum judge needs square"):
+        polar_log_spectrum(torch.zeros(1, 3, 16, 32))
 
 
 def test_held_out_judge_ranks_a_similar_texture_closer():
