@@ -5,8 +5,9 @@
 Each run folder's final graph (`stages/stage3.json`), rendered with the real generators at 128², is
 compared with the demo photo at 128² by the judges the optimiser never sees, as `benchmarks/photos.py`
 scores them (`photos.judge_record`: colour ΔE of the Lab means and spreads, the log-spectrum
-distance, the held-out Gram judge). Prints JSON: {folder: {"colour_de", "colour_std_de", "spectrum",
-"judge", "counts": {node: {count: value}}}}; lower is better for every judge.
+distance, the held-out Gram judge, the polar-spectrum structure judge). Prints JSON: {folder:
+{"colour_de", "colour_std_de", "spectrum", "judge", "structure", "counts": {node: {count: value}}}};
+lower is better for every judge.
 """
 
 from __future__ import annotations

@@ -6,6 +6,7 @@ optimiser never sees (diffproxy/judge.py). Prints JSON (one record per target ×
                                 [--step-scale 0.5] [--out out/photos] [--json benchmarks/results/photos.json]
                                 [--sheet docs/images/photos.png] [--threads 1]
     python benchmarks/photos.py --merge out/photos/records.jsonl [--keep ours match …] --json … --sheet …
+    python benchmarks/photos.py --rescore out/photos [--json …] [--sheet …]
 
 Targets (24, fixed seeds; `--list` prints them): the CC0 photos available offline (the bundled brick
 photo, which is scikit-image's `brick`, and scikit-image's `gravel` and `grass`), and for every
@@ -18,7 +19,13 @@ Each target is made at `--judge-res` (default 128²) and area-averaged to the pr
 for the optimiser; the judges compare the optimised graph rendered at `--judge-res` with it:
 `colour_de` / `colour_std_de` (CIE76 ΔE of the Lab means / standard deviations), `spectrum`
 (radially averaged log power spectra, decades), `judge` (Gram distance under the held-out random
-VGG) and, for photo-like targets, `ints_exact`; lower is better except `ints_exact`. `feature`,
+VGG), `structure` (log power spectra in half-octave radius × angle cells, decades: the judge that
+ordered `benchmarks/judge_validation.py`'s known pairs best; records from before it lack the field
+and summarise as null) and, for photo-like targets, `ints_exact`; lower is better except
+`ints_exact`. Each run saves the target and every final render at the judge's resolution
+(`OUT/<target>/target.png`, `OUT/<target>/<column>/judge_render.png`); `--rescore OUT` recomputes
+every judge from those files (8-bit, so a record's figures move in the third digit) and prints the
+records and summary, so a new judge needs no rerun. `feature`,
 `style`, `colour` are the optimiser's own loss terms at the end, for comparison; `placement` each
 generator node's placement (quarter turn, repeat) at the end.
 
@@ -46,7 +53,7 @@ import torch.nn.functional as F
 from diffproxy.render import render_maps
 from diffproxy.graph import Evaluator, Graph, load_graph, resolve_graph_path
 from diffproxy.images import grid, load_image, save_png
-from diffproxy.judge import HeldOutJudge, colour_delta_e, ints_exact, spectrum_distance
+from diffproxy.judge import HeldOutJudge, colour_delta_e, ints_exact, polar_spectrum_distance, spectrum_distance
 from diffproxy.optimize import get_preset, run
 from diffproxy.optimize.presets import OptimizePreset
 from diffproxy.optimize.target import Target, load_target
@@ -77,7 +84,7 @@ VARIANTS = {"ours_paper": ("ours", {"polish_radius": 0}), "ours_supersample2": (
             "ours_polish_rescan4_prior0.2": ("ours_polish", {"placement_rescan": 4, "noise_prior_weight": 0.2}),
             "ours_polish_rescan4_prior0.05": ("ours_polish", {"placement_rescan": 4, "noise_prior_weight": 0.05}),
             "exact_rescan2": ("exact", {"hybrid_placement_rescan": 2})}
-METRICS = ("colour_de", "colour_std_de", "spectrum", "judge")
+METRICS = ("colour_de", "colour_std_de", "spectrum", "judge", "structure")
 
 
 def graph_path(name: str) -> Path:
@@ -167,7 +174,8 @@ def final_render(graph: Graph, res: int) -> torch.Tensor:
 def judge_record(judge: HeldOutJudge, render: torch.Tensor, target: torch.Tensor) -> dict[str, float]:
     de, std_de = colour_delta_e(render, target)
     return {"colour_de": float(de[0]), "colour_std_de": float(std_de[0]),
-            "spectrum": float(spectrum_distance(render, target)[0]), "judge": float(judge(render, target)[0])}
+            "spectrum": float(spectrum_distance(render, target)[0]), "judge": float(judge(render, target)[0]),
+            "structure": float(polar_spectrum_distance(render, target)[0])}
 
 
 def label(method: str, colour_weight: float) -> str:
@@ -233,6 +241,28 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
     return records
 
 
+def rescore(folder: Path, judge: HeldOutJudge) -> list[dict]:
+    """The records of a run folder with every judge recomputed from the renders it saved
+    (`target.png` and each column's `judge_render.png`, 8-bit), so a new judge needs no rerun;
+    each rescored record says so (`judged_from`: "png")."""
+    log = folder / "records.jsonl"
+    if not log.exists():
+        raise SystemExit(f"error: --rescore: {log} not found (a photos.py run folder has one)")
+    records = []
+    for r in read_records(log):
+        paths = [folder / slug(r["target"]) / "target.png", folder / slug(r["target"]) / slug(r["method"]) / "judge_render.png"]
+        missing = [str(p) for p in paths if not p.exists()]
+        if missing:
+            raise SystemExit(f"error: --rescore: {r['target']} / {r['method']}: {missing[0]} not found")
+        target, render = (torch.from_numpy(load_image(p, "RGB")).permute(2, 0, 1)[None] for p in paths)
+        if target.shape != render.shape:
+            raise SystemExit(f"error: --rescore: {r['target']} / {r['method']}: the render is "
+                             f"{tuple(render.shape[-2:])}, the target {tuple(target.shape[-2:])}")
+        records.append({**r, **judge_record(judge, render, target), "judged_from": "png",
+                        "judge_backbone": judge.name})
+    return records
+
+
 def _ours_seconds(records: list[dict], target: str, colour_weight: float) -> float | None:
     """The wall time of `ours` on `target` at `colour_weight` (another process may have written it)."""
     return next((r["seconds"] for r in records if r["target"] == target
@@ -275,6 +305,11 @@ def _kind(target: str) -> str:
     return "photo" if target.startswith("photo:") else target.rsplit(":", 1)[-1]
 
 
+def _mean(records: list[dict], metric: str) -> float | None:
+    """The metric's mean over the records, or None where one lacks it (a record from before that judge)."""
+    return float(np.mean([r[metric] for r in records])) if all(metric in r for r in records) else None
+
+
 def summarize(records: list[dict]) -> dict:
     """Means per method (overall and per target kind), and per metric how often each method beats match."""
     methods = list(dict.fromkeys(r["method"] for r in records))
@@ -284,17 +319,18 @@ def summarize(records: list[dict]) -> dict:
     for method in methods:
         rs = [r for r in records if r["method"] == method]
         ints = [r["ints_exact"] for r in rs if r["ints_exact"] is not None and _kind(r["target"]) == "plain"]
-        row = {m: float(np.mean([r[m] for r in rs])) for m in METRICS + ("feature", "style", "seconds")}
+        row = {m: _mean(rs, m) for m in METRICS + ("feature", "style", "seconds")}
         row["colour_de_max"] = float(max(r["colour_de"] for r in rs))
         row["colour_de_le_5"] = sum(r["colour_de"] <= 5 for r in rs) / len(rs)
         row["ints_exact_plain"] = float(np.mean(ints)) if ints else None
-        row["per_kind"] = {k: {m: float(np.mean([r[m] for r in rs if _kind(r["target"]) == k])) for m in METRICS}
+        row["per_kind"] = {k: {m: _mean([r for r in rs if _kind(r["target"]) == k], m) for m in METRICS}
                            for k in dict.fromkeys(_kind(r["target"]) for r in rs)}
         rival = label("match", rs[0]["colour_weight"])
         rival = rival if rival in methods else "match"
         pairs = [(by[(t, method)], by[(t, rival)]) for t in targets if (t, method) in by and (t, rival) in by]
         if rs[0]["base_method"] != "match" and pairs:
-            wins = {m: sum(a[m] < b[m] for a, b in pairs) / len(pairs) for m in METRICS}
+            wins = {m: sum(a[m] < b[m] for a, b in pairs) / len(pairs) if all(m in a and m in b for a, b in pairs)
+                    else None for m in METRICS}
             wins["all_three"] = sum(all(a[m] < b[m] for m in ("colour_de", "spectrum", "judge"))
                                     for a, b in pairs) / len(pairs)
             row[f"beats_{rival}"] = wins
@@ -340,6 +376,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sheet-cell", type=int, default=64)
     ap.add_argument("--merge", nargs="+", metavar="FILE", help="summarise earlier records (records.jsonl or JSON "
                     "outputs) instead of running; the sheet reads their renders from --out")
+    ap.add_argument("--rescore", metavar="RUN_DIR", help="recompute every judge from a run folder's saved renders "
+                    "(its records.jsonl is left as it is; the sheet reads the renders from RUN_DIR)")
     ap.add_argument("--keep", nargs="+", metavar="COLUMN", help="with --merge: only these columns (e.g. ours "
                     "ours+colour0.5 match), in this order, over the targets that all of them finished")
     ap.add_argument("--threads", type=int, default=1)
@@ -355,7 +393,10 @@ def main(argv=None) -> int:
         args.colour_weight = get_preset(args.preset).colour_weight
     torch.set_num_threads(args.threads)
     warnings.simplefilter("ignore", UserWarning)
-    if args.merge:
+    if args.rescore:
+        records = rescore(Path(args.rescore), HeldOutJudge())
+        args.out = args.rescore
+    elif args.merge:
         records = [r for f in args.merge for r in read_records(Path(f))]
         if args.keep:
             records = complete_targets([r for r in records if r["method"] in args.keep])
