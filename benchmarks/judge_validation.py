@@ -1,6 +1,6 @@
 """Which judge orders candidates as a person does: a validation set with known answers.
 
-    python benchmarks/judge_validation.py [--res 128] [--json benchmarks/results/judge_validation.json]
+    python benchmarks/judge_validation.py [--res 128] [--seed 0] [--json benchmarks/results/judge_validation.json]
                                           [--sheet docs/images/judge_validation.png]
 
 For each target (the three CC0 photos of `benchmarks/photos.py`, each as the top-left quadrant of
@@ -126,8 +126,9 @@ def _render(graph_name: str, res: int, seed: int, rot90: int = 0, scale: float =
     return photolike_render(graph, res, PhotoLook.random(seed + 1, rot90=rot90, pattern_scale=scale), seed=seed + 2)
 
 
-def candidates(name: str, res: int, folder: Path) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-    """The target and its labelled candidates (see the module's docstring)."""
+def candidates(name: str, res: int, folder: Path, seed: int = 0) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """The target and its labelled candidates (see the module's docstring); `seed` shifts every
+    candidate's seeds (the targets stay), for a second draw of the same set."""
     kind, _, rest = name.partition(":")
     cands: dict[str, torch.Tensor] = {}
     if kind == "photo":
@@ -140,23 +141,23 @@ def candidates(name: str, res: int, folder: Path) -> tuple[torch.Tensor, dict[st
         k = GRAPH_NAMES.index(family)
         target = make_target(name, res, folder).image
         rot90 = 1 if look_name == "rot90" else 0
-        graph = _jittered_graph(family, 2000 + k, np.random.default_rng(5000 + k))
-        look = PhotoLook.random(6000 + 10 * k + LOOKS.index(look_name), rot90=rot90)
-        cands["P"] = photolike_render(graph, res, look, seed=7000 + k)
+        graph = _jittered_graph(family, 2000 + k, np.random.default_rng(5000 + k + seed))
+        look = PhotoLook.random(6000 + 10 * k + LOOKS.index(look_name) + 100 * seed, rot90=rot90)
+        cands["P"] = photolike_render(graph, res, look, seed=7000 + k + 100 * seed)
         cands["D half size"] = photolike_render(graph, res, PhotoLook(**{**look.to_json(), "pattern_scale": 0.5}),
-                                                seed=7000 + k)
+                                                seed=7000 + k + 100 * seed)
         if family in DIRECTED:
             cands["D turned 90"] = photolike_render(graph, res, PhotoLook(**{**look.to_json(), "rot90": 1 - rot90}),
-                                                    seed=7000 + k)
+                                                    seed=7000 + k + 100 * seed)
     if kind == "photo" and family in DIRECTED:
         cands["D turned 90"] = torch.rot90(cands["P"], 1, dims=(-2, -1))
     for blur_px, tag in ((0.0, "white"), (1.0, "blurred")):
-        s = speckle(target, 8000 + len(name) + int(blur_px), blur_px)
+        s = speckle(target, 8000 + len(name) + int(blur_px) + 100 * seed, blur_px)
         for a in BLENDS:
             cands[f"P+S {tag} {a:g}"] = (1 - a) * cands["P"] + a * s
         cands[f"S {tag}"] = s
     for i, other in enumerate(WRONG[family]):
-        cands[f"W {other}"] = match_colour(_render(other, res, 9000 + 10 * i), target)
+        cands[f"W {other}"] = match_colour(_render(other, res, 9000 + 10 * i + 100 * seed), target)
     cands[f"W photo {OTHER_PHOTO[family]}"] = match_colour(_quadrant(OTHER_PHOTO[family], "tl", res, folder), target)
     return target, cands
 
@@ -248,6 +249,7 @@ def judges() -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--res", type=int, default=128)
+    ap.add_argument("--seed", type=int, default=0, help="another draw of the candidates (the targets stay)")
     ap.add_argument("--targets", nargs="+", default=[f"photo:{p}" for p in PHOTO_GRAPHS] +
                     [f"photolike:{s}" for s in SYNTHETIC])
     ap.add_argument("--out", default="out/judge_validation", help="where the photos are cached")
@@ -263,7 +265,7 @@ def main(argv=None) -> int:
     right: dict = {j: {} for j in scorers}
     rows = []
     for name in args.targets:
-        target, cands = candidates(name, args.res, folder)
+        target, cands = candidates(name, args.res, folder, args.seed)
         labels = list(cands)
         batch = torch.cat([cands[c] for c in labels])
         with torch.no_grad():
@@ -282,7 +284,7 @@ def main(argv=None) -> int:
         cells = [F.interpolate(c, size=(args.sheet_cell, args.sheet_cell), mode="area")[0].permute(1, 2, 0).numpy()
                  for r in rows for c in r + [torch.ones_like(r[0])] * (width - len(r))]
         save_png(args.sheet, grid(cells, cols=width))
-    text = json.dumps({"targets": args.targets, "res": args.res, "blends": BLENDS, "shares": shares,
+    text = json.dumps({"targets": args.targets, "res": args.res, "seed": args.seed, "blends": BLENDS, "shares": shares,
                        "scores": scores}, indent=1)
     if args.json:
         Path(args.json).write_text(text + "\n")

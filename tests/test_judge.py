@@ -83,6 +83,13 @@ def test_polar_spectrum_distance_grows_with_speckle_blended_over_a_pattern():
     assert d == sorted(d) and d[-1] > d[0] + 0.3
 
 
+def test_polar_spectrum_distance_has_a_gradient():
+    g = torch.Generator().manual_seed(1)
+    x = (0.2 + 0.6 * torch.rand(1, 3, 8, 8, generator=g, dtype=torch.float64)).requires_grad_()
+    target = 0.2 + 0.6 * torch.rand(1, 3, 8, 8, generator=g, dtype=torch.float64)
+    assert torch.autograd.gradcheck(lambda im: polar_spectrum_distance(im, target), (x,))
+
+
 def test_polar_spectrum_refuses_mismatched_or_tiny_images():
     with pytest.raises(ImageError, match="polar_spectrum"):
         polar_spectrum_distance(torch.zeros(1, 3, 16, 16), torch.zeros(1, 3, 32, 32))
