@@ -207,7 +207,39 @@ def test_the_placement_kept_is_the_lowest_after_a_count_scan_under_each_leader(b
     def count_scan():
         return coordinate_scan(problem, problem.evaluator.parameters(), radius=2, floats=0, sweeps=2)
 
-    rescanned = rescan_placements(problem, theta, leaders, count_scan)
+    rescanned = {r.placement: r for r in rescan_placements(problem, theta, leaders, count_scan)}
     assert graph.placement("bricks") == Placement()                   # after the scans: the right one,
     assert {k: graph.params("bricks")[k] for k in ("bricks_x", "bricks_y")} == {"bricks_x": 3, "bricks_y": 6}
-    assert rescanned[Placement()] < 1e-6 < rescanned[Placement(0, 2)]  # with its counts found
+    assert rescanned[Placement()].loss < 1e-6 < rescanned[Placement(0, 2)].loss  # with its counts found
+    assert rescanned[Placement()].full_loss < 1e-6 < rescanned[Placement(0, 2)].full_loss
+
+
+def test_a_saved_rescan_is_reused_only_for_its_own_placement_and_start(backbone):
+    from diffproxy.optimize.init_search import init_search, rescan_placements
+    from diffproxy.optimize.problem import Problem
+    from diffproxy.optimize.scan import coordinate_scan
+
+    preset = dataclasses.replace(get_preset("quick"), res=32, scales=(32,))
+    graph = load_graph(GRAPH)
+    graph.set_params("bricks", {"bricks_x": 3, "bricks_y": 6})
+    target = Problem(graph, torch.zeros(1, 3, 32, 32), preset, backbone).render()
+    graph.set_params("bricks", {"bricks_x": 4, "bricks_y": 8})
+    problem = Problem(graph, target, preset, backbone)
+    theta = problem.evaluator.parameters()
+    leaders = init_search(problem, theta, samples=0, batch=2, placements=placement_candidates((1, 2))).leaders(2)
+    scans = []
+
+    def count_scan():
+        scans.append(graph.placement("bricks"))
+        return coordinate_scan(problem, problem.evaluator.parameters(), radius=1, floats=0, sweeps=1)
+
+    saved = []
+    first = rescan_placements(problem, theta, leaders, count_scan, save=saved.append)
+    kept = graph.to_json()
+    assert saved == first and len(scans) == 2
+    reused = []
+    again = rescan_placements(problem, theta, leaders, count_scan, saved, reused=lambda: reused.append(1))
+    assert again == first and len(scans) == 2 and len(reused) == 2 and graph.to_json() == kept   # nothing rescanned
+    other = dataclasses.replace(saved[1], start="0" * 16)            # a scan from another start: not reused
+    rescan_placements(problem, theta, leaders, count_scan, [saved[0], other])
+    assert scans[2:] == [leaders[1][0]] and graph.to_json() == kept

@@ -49,9 +49,9 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     assert r.stages["init_search"].samples == TINY.init_samples
     search = r.stages["init_search"]     # the start re-scored with them: never worse at 32² either
     assert search.confirmed >= TINY.init_confirm * search.placements and search.best_loss <= search.initial_loss
-    rescanned = {(q["rotate"], q["repeat"]): q["loss"] for q in search.rescanned}   # the leading
+    rescanned = {(q["rotate"], q["repeat"]): q["full_loss"] for q in search.rescanned}  # the leading
     assert len(rescanned) == TINY.hybrid_placement_rescan == 4   # placements, each after its count scan:
-    kept = (search.placement["rotate"], search.placement["repeat"])   # the lowest kept
+    kept = (search.placement["rotate"], search.placement["repeat"])   # the lowest at full resolution kept
     assert rescanned[kept] == min(rescanned.values()) and r.graph.placement("bricks").to_json() == search.placement
     stage2 = r.stages["stage2"]      # the best loss is the lowest step's, the first the start's
     assert len(stage2.history) == TINY.stage2_steps + 1 and stage2.initial_loss == stage2.history[0].loss
@@ -495,3 +495,37 @@ def test_time_budget_must_be_positive_and_finite(target_png, backbone, budget):
     with pytest.raises(DiffproxyError, match="positive, finite"):
         run("red_brick", target_png, preset=TINY, method="cmaes", backbone=backbone,
             time_budget=budget, progress=False)
+
+
+def test_a_run_interrupted_in_its_placement_rescan_resumes_after_the_placements_it_finished(
+        tmp_path, target_png, backbone, monkeypatch):
+    from diffproxy.optimize import methods
+
+    preset = dataclasses.replace(TINY, res=16, scales=(16,), hybrid_placement_rescan=2, init_samples=2, stage1_steps=1,
+                                 stage3_steps=1, hybrid_joint=(1,), hybrid_floats=0, polish_restart=False)
+    kw = dict(preset=preset, method="exact", backbone=backbone, progress=False)
+    real, scans = methods.best_of_starts, []
+
+    def counted(problem, starts, stop_at=None):
+        scans.append(problem.graph.placement("bricks"))
+        if len(scans) == stop_at:
+            raise KeyboardInterrupt
+        return real(problem, starts)
+
+    monkeypatch.setattr(methods, "best_of_starts", counted)
+    whole = run("red_brick", target_png, **kw)
+    assert len(scans) == preset.hybrid_placement_rescan + 1        # one scan per placement, then the polish's
+    scans.clear()
+    with monkeypatch.context() as m:                               # Ctrl-C in the second placement's scan
+        m.setattr(methods, "best_of_starts", lambda problem, starts: counted(problem, starts, stop_at=2))
+        with pytest.raises(KeyboardInterrupt):
+            run("red_brick", target_png, out_dir=tmp_path / "cut", **kw)
+    state = json.loads((tmp_path / "cut" / "run.json").read_text())
+    assert [s["stage"] for s in state["completed"]] == ["stage1"] and len(state[methods.RESCAN_STATE]) == 1
+    first = scans[0]
+    scans.clear()
+    resumed = run("red_brick", target_png, out_dir=tmp_path / "cut", resume=True, **kw)
+    assert first not in scans[:-1] and len(scans) == preset.hybrid_placement_rescan  # the finished one not again
+    assert resumed.final_params == whole.final_params and resumed.final_loss == whole.final_loss
+    assert resumed.stages["init_search"].rescanned == whole.stages["init_search"].rescanned
+    assert resumed.graph.to_json() == whole.graph.to_json()        # the placement kept too

@@ -112,7 +112,7 @@ def test_ours_polish_rescans_its_leading_placements_only_when_the_preset_says_so
                       backbone=backbone, proxy_loader=standin_loader(32), progress=False).stages["init_search"]
                for n in (0, 2)}
     assert results[0].rescanned is None
-    rescanned = {(q["rotate"], q["repeat"]): q["loss"] for q in results[2].rescanned}
+    rescanned = {(q["rotate"], q["repeat"]): q["full_loss"] for q in results[2].rescanned}
     kept = (results[2].placement["rotate"], results[2].placement["repeat"])
     assert len(rescanned) == 2 and rescanned[kept] == min(rescanned.values())
 

@@ -4,12 +4,13 @@ scored through the proxies or the real generators, under each candidate placemen
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import torch
 
-from ..graph import Graph, GraphParameters, Placement
+from ..graph import GraphParameters, Placement
 from ..progress import SILENT, RunProgress
 from ..search import SampleScores, score_samples
 from .problem import Problem
@@ -129,31 +130,77 @@ def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: i
     return InitResult(candidates, {p: s.losses.tolist() for p, s in scores.items()}, confirmed)
 
 
+@dataclass(frozen=True)
+class ScannedPlacement:
+    """One leading placement after its count scan (`rescan_placements`): a digest of the θ_g the scan
+    started from (a saved result is reused only for the same placement and start), every node's
+    parameters as the scan left them, the scan's own loss (at its resolution) and the Stage II
+    objective of that result at the preset's resolution (`full_loss`, what decides between them)."""
+
+    placement: Placement
+    start: str
+    params: dict[str, dict[str, Any]]
+    loss: float
+    full_loss: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {**self.placement.to_json(), "start": self.start, "loss": self.loss, "full_loss": self.full_loss,
+                "params": self.params}
+
+    @classmethod
+    def from_json(cls, doc: dict[str, Any]) -> ScannedPlacement:
+        return cls(Placement.from_json({k: doc[k] for k in ("rotate", "repeat")}, "a saved placement rescan"),
+                   doc["start"], doc["params"], doc["loss"], doc["full_loss"])
+
+
+def start_digest(theta_g: torch.Tensor) -> str:
+    """The first 16 hex digits of the SHA-256 of θ_g's bytes: which start a saved scan ran from."""
+    return hashlib.sha256(theta_g.detach().cpu().contiguous().numpy().tobytes()).hexdigest()[:16]
+
+
 def rescan_placements(problem: Problem, theta: GraphParameters,
                       leaders: Sequence[tuple[Placement, torch.Tensor, float]],
-                      scan: Callable[[], StageSummary]) -> dict[Placement, float]:
+                      scan: Callable[[], StageSummary], saved: Sequence[ScannedPlacement] = (),
+                      save: Callable[[ScannedPlacement], None] = lambda _: None,
+                      reused: Callable[[], None] = lambda: None) -> list[ScannedPlacement]:
     """Under each leading placement (`InitResult.leaders`), from its best θ_g, run `scan` (a count
-    search from the graph's parameters that leaves its best in the graph), and leave the graph at
-    the lowest scanned result: its placement on every generator node and its θ_g. Returns each
-    placement's scanned loss.
+    search from the graph's parameters that leaves its best in the graph), score its result once at
+    the preset's resolution, and leave the graph at the lowest there: its placement on every
+    generator node and its parameters. Returns every placement's result, in the leaders' order.
 
-    Why: the sample search ranks placements by their best prior sample, before any count is
-    searched, and no later stage changes a placement; on ceramic_tiles and cobblestone_arcs the best
-    of 101 samples under a repeat of 2 beat the best under the target's own placement
-    (docs/RESULTS.md), while a count scan takes each placement's pattern to its own best counts.
+    A result in `saved` for the same placement and start is taken as it is instead of scanning
+    again (`reused` is told), and each new one is handed to `save` as soon as it is made: a run
+    interrupted in the rescan resumes after the placements it finished.
+
+    Why the rescan: the sample search ranks placements by their best prior sample, before any count
+    is searched, and no later stage changes a placement; on ceramic_tiles and cobblestone_arcs the
+    best of 101 samples under a repeat of 2 beat the best under the target's own placement, while a
+    count scan takes each placement's pattern to its own best counts (docs/RESULTS.md). Why the
+    full-resolution score decides: the scans rank at a coarse resolution, where two placements that
+    draw nearly the same pattern differ by less than the coarse loss can tell apart.
     """
     nodes = problem.graph.generator_nodes()
-    losses: dict[Placement, float] = {}
-    kept: tuple[Placement, Graph] | None = None
+    earlier = {(s.placement, s.start): s for s in saved}
+    results: list[ScannedPlacement] = []
     for placement, theta_g, _ in leaders:
         for nid in nodes:
             problem.graph.set_placement(nid, placement)
         theta.replace(theta_g=theta_g).write_to(problem.graph)
-        losses[placement] = scan().best_loss
-        if kept is None or losses[placement] < losses[kept[0]]:
-            kept = (placement, problem.graph.copy())
-    placement, graph = kept
-    problem.graph.set_params_from(graph)
+        start = start_digest(theta_g)
+        result = earlier.get((placement, start))
+        if result is not None:
+            reused()
+        else:
+            loss = scan().best_loss
+            problem.set_generator_mode("real")
+            full = float(problem.objective(problem.evaluator.parameters())[0])
+            result = ScannedPlacement(placement, start, {nid: dict(problem.graph.params(nid))
+                                                         for nid in problem.graph.order}, loss, full)
+            save(result)
+        results.append(result)
+    kept = min(results, key=lambda r: r.full_loss)      # equals: the first, in the leaders' order
+    for nid, values in kept.params.items():
+        problem.graph.set_params(nid, values)
     for nid in nodes:
-        problem.graph.set_placement(nid, placement)
-    return losses
+        problem.graph.set_placement(nid, kept.placement)
+    return results

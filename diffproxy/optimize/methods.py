@@ -35,18 +35,18 @@ import functools
 import math
 import time
 from dataclasses import dataclass
-from typing import Callable, Mapping
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 import torch
 
-from ..graph import Graph, GraphParameters
+from ..graph import Graph, GraphParameters, Placement
 from ..graph.model import GeneratorMode
 from ..graph.placement import placement_candidates
 from ..progress import RunProgress
 from ..search import CMAProgress, run_cmaes
 from .adam_stage import AdamStage
-from .init_search import init_search, placements_tried, rescan_placements, search_renders
+from .init_search import ScannedPlacement, init_search, placements_tried, rescan_placements, search_renders
 from .method import Method, Plan, PlannedStage, RunContext
 from .presets import OptimizePreset
 from .problem import Problem
@@ -150,11 +150,10 @@ def _search(ctx: RunContext, mode: GeneratorMode, res: int | None, rescan: Resca
                         placement_candidates(p.placement_repeats), res, True, p.init_confirm)
     leaders = found.leaders(rescan.count(p, len(found.scores))) if rescan else []
     if leaders:
-        rescanned = rescan_placements(problem, theta, leaders, lambda: best_of_starts(problem, [
-            (problem.graph.copy(), search) for search in rescan.scans.searches(problem, ctx.progress, {})]))
-        placement = min(rescanned, key=rescanned.__getitem__)
+        rescanned = _rescan(ctx, theta, leaders, rescan.scans)
+        placement = problem.graph.placement(problem.graph.generator_nodes()[0])
     else:
-        rescanned, placement = {}, found.placement
+        rescanned, placement = [], found.placement
         theta.replace(theta_g=found.theta_g).write_to(problem.graph)
         for nid in problem.graph.generator_nodes():
             problem.graph.set_placement(nid, placement)
@@ -162,8 +161,34 @@ def _search(ctx: RunContext, mode: GeneratorMode, res: int | None, rescan: Resca
     return StageSummary(best_loss=found.best_loss, initial_loss=found.initial_loss, samples=len(first) - 1,
                         placement=placement.to_json(), placements=len(found.scores),
                         confirmed=sum(map(len, found.confirmed.values())) or None,
-                        rescanned=[{**q.to_json(), "loss": loss} for q, loss in rescanned.items()] or None,
+                        rescanned=[{k: v for k, v in r.to_json().items() if k != "params"}
+                                   for r in rescanned] or None,
                         seconds=time.perf_counter() - t0)
+
+
+#: The run state's field holding the placement rescan's finished scans (`ScannedPlacement.to_json`).
+RESCAN_STATE = "placement_rescan"
+
+
+def _rescan(ctx: RunContext, theta: GraphParameters, leaders: Sequence[tuple[Placement, torch.Tensor, float]],
+            scans: CountScans) -> list[ScannedPlacement]:
+    """`rescan_placements` with `scans` from each leader's start, each finished scan saved in the
+    run's state (atomically, with the run's key) and reused on resume. Why: the rescan is most of
+    the hybrid's time (75 % on red_brick; docs/RESULTS.md), and it runs inside one stage."""
+    problem, run = ctx.problem, ctx.run
+    saved = [ScannedPlacement.from_json(doc) for doc in run.state.get(RESCAN_STATE, [])]
+    done = list(saved)
+
+    def save(result: ScannedPlacement) -> None:
+        done.append(result)
+        run.set(**{RESCAN_STATE: [r.to_json() for r in done]})
+
+    def scan() -> StageSummary:
+        return best_of_starts(problem, [(problem.graph.copy(), search)
+                                        for search in scans.searches(problem, ctx.progress, {})])
+
+    return rescan_placements(problem, theta, leaders, scan, saved, save,
+                             reused=lambda: ctx.progress.update(scans.renders(problem)))
 
 
 def _init_search(ctx: RunContext, mode: GeneratorMode, res: int | None, rescan: Rescan | None) -> PlannedStage:

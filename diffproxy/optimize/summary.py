@@ -19,8 +19,9 @@ class StageSummary:
 
     `history` is one `HistoryRecord` per step, generation or improvement. The init search's
     `best_loss` and `initial_loss` are its sample search's scoring (the best sample, under the
-    placement that won there); after a rescan the kept placement's loss under its count scan, a
-    different scoring, is its entry in `rescanned`.
+    placement that won there); after a rescan each leading placement's losses after its count scan,
+    as the scan scored them (`loss`) and at the preset's resolution (`full_loss`, the lowest kept),
+    are its entry in `rescanned`.
     """
 
     best_loss: float = math.nan
@@ -37,7 +38,7 @@ class StageSummary:
     placement: dict[str, int] | None = None  # the placement kept (the best sample's, or the best rescanned)
     placements: int | None = None           # placements tried
     confirmed: int | None = None            # samples (and the start) re-scored at the preset's resolution
-    rescanned: list[dict[str, Any]] | None = None  # the leading placements and each one's loss after its count scan
+    rescanned: list[dict[str, Any]] | None = None  # the leading placements, each one's losses after its count scan
     # coordinate descents (polish, grid)
     sweeps: int | None = None
     start_losses: list[float] | None = None  # each start's best, in the order the starts ran
