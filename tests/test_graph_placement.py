@@ -243,3 +243,16 @@ def test_a_saved_rescan_is_reused_only_for_its_own_placement_and_start(backbone)
     other = dataclasses.replace(saved[1], start="0" * 16)            # a scan from another start: not reused
     rescan_placements(problem, theta, leaders, count_scan, [saved[0], other])
     assert scans[2:] == [leaders[1][0]] and graph.to_json() == kept
+
+
+def test_near_ties_are_the_placements_within_the_margin_from_both_starts_less_the_kept_result():
+    from diffproxy.optimize.init_search import ScannedPlacement, near_ties
+
+    def scanned(placement, full_loss):
+        return ScannedPlacement(placement, "0" * 16, {}, full_loss, full_loss, {})
+
+    best, close, far = scanned(Placement(90, 1), 0.2801), scanned(Placement(), 0.2812), scanned(Placement(0, 2), 0.2921)
+    assert near_ties([close, best, far], 0.01) == [(close, "scanned"), (close, "sample"), (best, "sample")]
+    assert near_ties([close, best, far], 0.05) == [(close, "scanned"), (close, "sample"), (best, "sample"),
+                                                   (far, "scanned"), (far, "sample")]
+    assert near_ties([close, best, far], 0.0) == [] and near_ties([], 0.01) == []

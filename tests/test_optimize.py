@@ -45,7 +45,7 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     preset = dataclasses.replace(TINY, hybrid_search_res=16)   # below res: each placement's best re-scored at 32²
     r = run("red_brick", target_png, preset=preset, method="ours", out_dir=out, backbone=backbone,
             proxy_loader=standin_loader(32), progress=False)
-    assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "stage3"]
+    assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "carry", "stage3"]
     assert r.stages["init_search"].samples == TINY.init_samples
     search = r.stages["init_search"]     # the start re-scored with them: never worse at 32² either
     assert search.confirmed >= TINY.init_confirm * search.placements and search.best_loss <= search.initial_loss
@@ -502,7 +502,8 @@ def test_a_run_interrupted_in_its_placement_rescan_resumes_after_the_placements_
     from diffproxy.optimize import methods
 
     preset = dataclasses.replace(TINY, res=16, scales=(16,), hybrid_placement_rescan=2, init_samples=2, stage1_steps=1,
-                                 stage3_steps=1, hybrid_joint=(1,), hybrid_floats=0, polish_restart=False)
+                                 stage3_steps=1, hybrid_joint=(1,), hybrid_floats=0, polish_restart=False,
+                                 hybrid_carry_margin=0.0)
     kw = dict(preset=preset, method="exact", backbone=backbone, progress=False)
     real, scans = methods.best_of_starts, []
 
@@ -529,3 +530,42 @@ def test_a_run_interrupted_in_its_placement_rescan_resumes_after_the_placements_
     assert resumed.final_params == whole.final_params and resumed.final_loss == whole.final_loss
     assert resumed.stages["init_search"].rescanned == whole.stages["init_search"].rescanned
     assert resumed.graph.to_json() == whole.graph.to_json()        # the placement kept too
+
+
+def test_near_tied_placements_are_finished_the_lowest_kept_and_an_interrupted_carry_resumes(
+        tmp_path, target_png, backbone, monkeypatch):
+    from diffproxy.optimize import methods
+
+    preset = dataclasses.replace(TINY, res=16, scales=(16,), hybrid_placement_rescan=2, init_samples=2, stage1_steps=1,
+                                 stage3_steps=1, hybrid_joint=(1,), hybrid_floats=0, polish_restart=False,
+                                 hybrid_carry_margin=10.0)   # every rescanned placement is a near tie
+    kw = dict(preset=preset, method="exact", backbone=backbone, progress=False)
+    real, scans = methods.best_of_starts, []
+
+    def counted(problem, starts, stop_at=None):
+        scans.append(problem.graph.placement("bricks"))
+        if len(scans) == stop_at:
+            raise KeyboardInterrupt
+        return real(problem, starts)
+
+    monkeypatch.setattr(methods, "best_of_starts", counted)
+    whole = run("red_brick", target_png, **kw)
+    carried = whole.stages["init_search"].carried    # both placements from both starts, less the kept result
+    assert len(carried) == 3 and len(scans) == 2 + 1 + 3   # the rescan's scans, the polish's, one per carried
+    finished = whole.stages["carry"].carried
+    assert [f["start"] for f in finished] == ["scanned", *[c["start"] for c in carried]]
+    lowest = min(finished, key=lambda f: f["loss"])
+    assert whole.stages["carry"].best_loss == lowest["loss"]
+    assert whole.graph.placements_json()["bricks"] == {"rotate": lowest["rotate"], "repeat": lowest["repeat"]}
+    scans.clear()
+    with monkeypatch.context() as m:                     # Ctrl-C in the second carried start's polish
+        m.setattr(methods, "best_of_starts", lambda problem, starts: counted(problem, starts, stop_at=5))
+        with pytest.raises(KeyboardInterrupt):
+            run("red_brick", target_png, out_dir=tmp_path / "cut", **kw)
+    state = json.loads((tmp_path / "cut" / "run.json").read_text())
+    assert len(state[methods.CARRY_STATE]) == 1
+    scans.clear()
+    resumed = run("red_brick", target_png, out_dir=tmp_path / "cut", resume=True, **kw)
+    assert len(scans) == 2                               # the two carried starts left; nothing else again
+    assert resumed.final_params == whole.final_params and resumed.final_loss == whole.final_loss
+    assert resumed.stages["carry"].carried == finished and resumed.graph.to_json() == whole.graph.to_json()

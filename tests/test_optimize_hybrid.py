@@ -53,7 +53,7 @@ def test_hybrid_tunes_continuous_generator_parameters_through_the_exact_generato
     out = tmp_path / "run"
     r = run(WOOD, wood_target, preset=TINY, method="ours", out_dir=out, backbone=backbone,
             proxy_loader=standin_loader(32), progress=False)
-    assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "stage3"]
+    assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "carry", "stage3"]
     after_stage2 = load_graph(out / "stages" / "stage2.json").params("planks")
     after_polish = load_graph(out / "stages" / "polish.json").params("planks")
     # the polish's wide scan, then its local scan (counts only); each continuous parameter keeps
@@ -66,9 +66,11 @@ def test_hybrid_tunes_continuous_generator_parameters_through_the_exact_generato
         spec = next(s for s in space.specs if s.name == name)
         assert after_polish[name] == pytest.approx(after_stage2[name], abs=1e-6) or on_grid(after_polish[name], spec, 3)
     final = planks(r.final_params)
-    # Stage III moves the continuous ones by gradient and leaves the counts where the search put them
-    assert any(final[k] != pytest.approx(after_polish[k], abs=1e-4) for k in ("width", "softness"))
-    assert (final["stripes"], final["shift"]) == (after_polish["stripes"], after_polish["shift"])
+    # Stage III moves the continuous ones by gradient and leaves the counts where the search (and
+    # the near-tied placements' finishes, `carry`) put them
+    before = load_graph(out / "stages" / "carry.json").params("planks")
+    assert any(final[k] != pytest.approx(before[k], abs=1e-4) for k in ("width", "softness"))
+    assert (final["stripes"], final["shift"]) == (before["stripes"], before["shift"])
     assert r.stages["stage3"].best_loss < r.stages["stage3"].initial_loss
     assert r.stages["stage3"].nan_steps == []
 
@@ -88,7 +90,7 @@ def test_the_polish_grid_is_set_per_node(backbone):
 def test_exact_ablation_needs_no_proxy(wood_target, backbone):
     r = run(WOOD, wood_target, preset=TINY, method="exact", backbone=backbone, proxy_loader=no_proxies,
             progress=False)
-    assert list(r.stages) == ["stage1", "init_search", "polish", "stage3"]
+    assert list(r.stages) == ["stage1", "init_search", "polish", "carry", "stage3"]
     assert r.stages["init_search"].samples == TINY.init_samples
     assert r.final_loss["feature"] < r.initial_loss["feature"]
     assert planks(r.final_params) != planks(r.initial_params)
@@ -111,7 +113,7 @@ def test_ours_polish_rescans_its_leading_placements_only_when_the_preset_says_so
     results = {n: run(WOOD, wood_target, preset=dataclasses.replace(TINY, placement_rescan=n), method="ours_polish",
                       backbone=backbone, proxy_loader=standin_loader(32), progress=False).stages["init_search"]
                for n in (0, 2)}
-    assert results[0].rescanned is None
+    assert results[0].rescanned is None and results[2].carried is None   # ours_polish finishes no near tie
     rescanned = {(q["rotate"], q["repeat"]): q["full_loss"] for q in results[2].rescanned}
     kept = (results[2].placement["rotate"], results[2].placement["repeat"])
     assert len(rescanned) == 2 and rescanned[kept] == min(rescanned.values())

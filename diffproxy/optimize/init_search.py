@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Literal, Sequence
 
 import torch
 
@@ -142,15 +142,41 @@ class ScannedPlacement:
     params: dict[str, dict[str, Any]]
     loss: float
     full_loss: float
+    sample: dict[str, dict[str, Any]]       # every node's parameters before the scan: its best sample's
 
     def to_json(self) -> dict[str, Any]:
         return {**self.placement.to_json(), "start": self.start, "loss": self.loss, "full_loss": self.full_loss,
-                "params": self.params}
+                "params": self.params, "sample": self.sample}
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> ScannedPlacement:
         return cls(Placement.from_json({k: doc[k] for k in ("rotate", "repeat")}, "a saved placement rescan"),
-                   doc["start"], doc["params"], doc["loss"], doc["full_loss"])
+                   doc["start"], doc["params"], doc["loss"], doc["full_loss"], doc["sample"])
+
+    def start_params(self, start: StartKind) -> dict[str, dict[str, Any]]:
+        """The parameters a run continues from under this placement: the scan's result or its sample."""
+        return self.params if start == "scanned" else self.sample
+
+
+# Where a carried placement's later stages start: its scanned result or the best prior sample under it.
+StartKind = Literal["scanned", "sample"]
+
+
+def near_ties(results: Sequence[ScannedPlacement], margin: float) -> list[tuple[ScannedPlacement, StartKind]]:
+    """The starts a run finishes (Stage II and the polish) beside the kept placement's scanned
+    result: every rescanned placement whose full-resolution loss is within `margin` (relative) of
+    the lowest, from its scanned result and from its sample (0: none).
+
+    Why both starts and a margin: on paving_stones (docs/RESULTS.md) three placements that draw the
+    same tiling lay within 0.4 % of each other after their scans, the lowest there ended 5.7× higher
+    in feature loss than the third of them, and that one won only from its sample (from its scanned
+    result it ended 4.8× higher); the polish's result told them apart by 18 %, nothing before it did.
+    """
+    if margin <= 0 or not results:
+        return []
+    kept = min(results, key=lambda r: r.full_loss)
+    near = [r for r in results if r.full_loss <= kept.full_loss * (1 + margin)]
+    return [(r, s) for r in near for s in ("scanned", "sample") if (r, s) != (kept, "scanned")]
 
 
 def start_digest(theta_g: torch.Tensor) -> str:
@@ -191,16 +217,25 @@ def rescan_placements(problem: Problem, theta: GraphParameters,
         if result is not None:
             reused()
         else:
+            sample = _all_params(problem)
             loss = scan().best_loss
             problem.set_generator_mode("real")
             full = float(problem.objective(problem.evaluator.parameters())[0])
-            result = ScannedPlacement(placement, start, {nid: dict(problem.graph.params(nid))
-                                                         for nid in problem.graph.order}, loss, full)
+            result = ScannedPlacement(placement, start, _all_params(problem), loss, full, sample)
             save(result)
         results.append(result)
     kept = min(results, key=lambda r: r.full_loss)      # equals: the first, in the leaders' order
-    for nid, values in kept.params.items():
-        problem.graph.set_params(nid, values)
-    for nid in nodes:
-        problem.graph.set_placement(nid, kept.placement)
+    set_start(problem, kept.placement, kept.params)
     return results
+
+
+def set_start(problem: Problem, placement: Placement, params: dict[str, dict[str, Any]]) -> None:
+    """Put the graph at `params` (every node's) with `placement` on every generator node."""
+    for nid, values in params.items():
+        problem.graph.set_params(nid, values)
+    for nid in problem.graph.generator_nodes():
+        problem.graph.set_placement(nid, placement)
+
+
+def _all_params(problem: Problem) -> dict[str, dict[str, Any]]:
+    return {nid: dict(problem.graph.params(nid)) for nid in problem.graph.order}

@@ -46,7 +46,8 @@ from ..graph.placement import placement_candidates
 from ..progress import RunProgress
 from ..search import CMAProgress, run_cmaes
 from .adam_stage import AdamStage
-from .init_search import ScannedPlacement, init_search, placements_tried, rescan_placements, search_renders
+from .init_search import (ScannedPlacement, init_search, near_ties, placements_tried, rescan_placements,
+                          search_renders, set_start)
 from .method import Method, Plan, PlannedStage, RunContext
 from .presets import OptimizePreset
 from .problem import Problem
@@ -124,6 +125,7 @@ class Rescan:
 
     scans: CountScans
     placements: int
+    carry_margin: float = 0.0      # near-tied placements' starts the method finishes too (`near_ties`; 0: none)
 
     def count(self, p: OptimizePreset, tried: int) -> int:
         """How many placements it scans of the `tried`: none below 2 (nothing to choose between) or
@@ -158,12 +160,13 @@ def _search(ctx: RunContext, mode: GeneratorMode, res: int | None, rescan: Resca
         for nid in problem.graph.generator_nodes():
             problem.graph.set_placement(nid, placement)
     first = next(iter(found.scores.values()))
+    carried = [{**r.placement.to_json(), "start": start} for r, start in near_ties(rescanned, rescan.carry_margin if rescan else 0.0)]
     return StageSummary(best_loss=found.best_loss, initial_loss=found.initial_loss, samples=len(first) - 1,
                         placement=placement.to_json(), placements=len(found.scores),
                         confirmed=sum(map(len, found.confirmed.values())) or None,
-                        rescanned=[{k: v for k, v in r.to_json().items() if k != "params"}
+                        rescanned=[{k: v for k, v in r.to_json().items() if k not in ("params", "sample")}
                                    for r in rescanned] or None,
-                        seconds=time.perf_counter() - t0)
+                        carried=carried or None, seconds=time.perf_counter() - t0)
 
 
 #: The run state's field holding the placement rescan's finished scans (`ScannedPlacement.to_json`).
@@ -224,7 +227,63 @@ def _hybrid_init_search(ctx: RunContext) -> PlannedStage:
     later stage changes a placement (docs/RESULTS.md); the leading placements are rescanned with
     the polish's wide scans (`hybrid_placement_rescan` of them)."""
     p = ctx.problem.preset
-    return _init_search(ctx, "real", p.hybrid_search_res, Rescan(_wide_scans(ctx.problem), p.hybrid_placement_rescan))
+    return _init_search(ctx, "real", p.hybrid_search_res,
+                        Rescan(_wide_scans(ctx.problem), p.hybrid_placement_rescan, p.hybrid_carry_margin))
+
+
+#: The run state's field holding the carried starts finished so far (`_carry`).
+CARRY_STATE = "carried_starts"
+
+
+def _carry(ctx: RunContext, through_stage2: bool) -> PlannedStage:
+    """Finish every start the init search carried (`init_search.near_ties`: near-tied placements,
+    each from its scanned result and its sample) through Stage II (`through_stage2`) and the hybrid
+    polish, as the kept one was, and leave the graph at the lowest polish result of them all. Each
+    finished start is saved in the run's state and reused on resume, like the rescan's scans.
+
+    Why after the polish: on paving_stones the polish's result ranked the five finished starts as
+    their final losses did, and neither the rescan's full-resolution losses nor Stage II's did
+    (docs/RESULTS.md)."""
+    problem, run = ctx.problem, ctx.run
+    p = problem.preset
+
+    def carry() -> StageSummary:
+        search = run.done("init_search") or {}
+        todo = search.get("carried") or []
+        if not todo:
+            return StageSummary(stopped="no near-tied placement")
+        t0 = time.perf_counter()
+        scanned = {(r["rotate"], r["repeat"]): ScannedPlacement.from_json(r) for r in run.state.get(RESCAN_STATE, [])}
+        main = {**search["placement"], "start": "scanned", "loss": run.done("polish")["best_loss"]}
+        kept = (main["loss"], problem.graph.copy())
+        done = {(d["rotate"], d["repeat"], d["start"]): d for d in run.state.get(CARRY_STATE, [])}
+        finished = [main]
+        for k, branch in enumerate(todo, 1):
+            key = (branch["rotate"], branch["repeat"], branch["start"])
+            if key not in done:
+                origin = scanned[key[:2]]
+                set_start(problem, origin.placement, origin.start_params(branch["start"]))
+                stage2 = _stage2(ctx, f"carry{k}_stage2")
+                if through_stage2:
+                    stage2.run()
+                loss = _hybrid_polish(ctx).run().best_loss
+                done[key] = {**branch, "loss": loss, "params": {nid: dict(problem.graph.params(nid))
+                                                                for nid in problem.graph.order}}
+                run.set(**{CARRY_STATE: list(done.values())})
+                run.checkpoint(stage2.name).unlink(missing_ok=True)
+            finished.append({q: v for q, v in done[key].items() if q != "params"})
+            if done[key]["loss"] < kept[0]:
+                set_start(problem, scanned[key[:2]].placement, done[key]["params"])
+                kept = (done[key]["loss"], problem.graph.copy())
+        problem.graph.set_params_from(kept[1])
+        for nid in problem.graph.generator_nodes():
+            problem.graph.set_placement(nid, kept[1].placement(nid))
+        return StageSummary(best_loss=kept[0], initial_loss=main["loss"], carried=finished,
+                            seconds=time.perf_counter() - t0)
+
+    rescan = p.hybrid_placement_rescan >= 2 and p.polish_on and p.hybrid_carry_margin > 0
+    units = ((_stage2(ctx).units if through_stage2 else 0) + _hybrid_polish(ctx).units) if rescan else 0
+    return PlannedStage("carry", units, carry)
 
 
 def _polish(ctx: RunContext) -> PlannedStage:
@@ -303,11 +362,11 @@ def _stage1(ctx: RunContext) -> PlannedStage:
                      lr=p.lr_filters, optional=True).planned(ctx)
 
 
-def _stage2(ctx: RunContext) -> PlannedStage:
+def _stage2(ctx: RunContext, name: str = "stage2") -> PlannedStage:
     """Stage II: every parameter through the proxies on the global loss, the rate halving (the nodes a
     noise source feeds held where the preset says so: `noise_hold.py`)."""
     p = ctx.problem.preset
-    return AdamStage(name="stage2", mode="proxy", moves="generators_and_filters", loss="global",
+    return AdamStage(name=name, mode="proxy", moves="generators_and_filters", loss="global",
                      steps=p.stage2_steps, lr=p.lr_global, halve_every=p.halve_every,
                      hold_noise=p.hold_noise_in_proxy_stages).planned(ctx)
 
@@ -335,7 +394,8 @@ def _stage3_exact(ctx: RunContext) -> PlannedStage:
 @method("ours", needs_proxies=True, description="the hybrid: counts by real-generator search, Stage II through "
         "the proxies and coarse-to-fine scans, continuous generator parameters through the exact generators")
 def ours(ctx: RunContext) -> Plan:
-    return [_stage1(ctx), _hybrid_init_search(ctx), _stage2(ctx), _hybrid_polish(ctx), _stage3_exact(ctx)]
+    return [_stage1(ctx), _hybrid_init_search(ctx), _stage2(ctx), _hybrid_polish(ctx), _carry(ctx, True),
+            _stage3_exact(ctx)]
 
 
 @method("ours_paper", needs_proxies=True, description="the paper's three stages through the proxies")
@@ -352,7 +412,7 @@ def ours_polish(ctx: RunContext) -> Plan:
 @method("exact", needs_proxies=False, description="the hybrid without proxies (search and scans with the real "
         "generators, Stage III through the exact ones)")
 def exact(ctx: RunContext) -> Plan:
-    return [_stage1(ctx), _hybrid_init_search(ctx), _hybrid_polish(ctx), _stage3_exact(ctx)]
+    return [_stage1(ctx), _hybrid_init_search(ctx), _hybrid_polish(ctx), _carry(ctx, False), _stage3_exact(ctx)]
 
 
 @method("match", needs_proxies=False, description="filters only (MATch)")

@@ -77,11 +77,16 @@ class OptimizePreset:
     hybrid_local_sweeps: int = 2      # up to this many sweeps
     hybrid_placement_rescan: int = 4  # its init search's `placement_rescan`, with the wide scans (4: every
                                       # placement of the default repeats; 2 missed cobblestone_arcs' own)
+    hybrid_carry_margin: float = 0.01  # every rescanned placement within this share of the lowest's
+                                      # full-resolution loss is finished too (Stage II and the polish, from its
+                                      # scanned result and its sample), the lowest polish result kept (0: off;
+                                      # paving_stones' near-tied placements: `init_search.near_ties`)
     exact_loss: Literal["global", "style"] = "style"  # the hybrid's Stage III: Stage II's objective or the style loss
 
     def __post_init__(self) -> None:
         for what, w in (("colour weight (--colour-weight)", self.colour_weight),
-                        ("noise prior weight", self.noise_prior_weight)):
+                        ("noise prior weight", self.noise_prior_weight),
+                        ("hybrid_carry_margin", self.hybrid_carry_margin)):
             if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
                 raise DiffproxyError(f"preset '{self.name}': {what} must be a finite number ≥ 0, not {w!r}")
         for setting, value, none_ok in (("supersample", self.supersample, False),

@@ -39,6 +39,8 @@ class StageSummary:
     placements: int | None = None           # placements tried
     confirmed: int | None = None            # samples (and the start) re-scored at the preset's resolution
     rescanned: list[dict[str, Any]] | None = None  # the leading placements, each one's losses after its count scan
+    carried: list[dict[str, Any]] | None = None  # near-tied placements' starts finished too (`near_ties`); the
+                                            # hybrid's carry stage: every start finished, with its polish loss
     # coordinate descents (polish, grid)
     sweeps: int | None = None
     start_losses: list[float] | None = None  # each start's best, in the order the starts ran
