@@ -30,7 +30,8 @@ the second with γ = 0.1; `ours_polish_prior0.2` pulls them towards the graph's 
 gradient stage (`noise_prior_weight` 0.2); `ours_norescan` and `ours_rescan2` confirm none and
 the leading two of the hybrid's placements by their count scans (`hybrid_placement_rescan`, 4 by
 default), `ours_polish_rescan2` and `ours_polish_rescan4` two and four of ours_polish's
-(`placement_rescan`, off by default). (The hybrid's own polish
+(`placement_rescan`, off by default); `ours_nocarry` is ours without finishing its near-tied
+placements (`hybrid_carry_margin` 0). (The hybrid's own polish
 scores its wide scans at `hybrid_scan_res`, half the preset's resolution in every preset (32² in
 quick), so the earlier `*_res32` variants of ours and exact are in effect its default now.)
 `--resume` continues each run from the stages its folder already holds (a stage's result does not
@@ -80,6 +81,7 @@ VARIANTS = {"ours_joint": ("ours_polish", {"polish_joint": (1024,)}),
             "ours_polish_prior0.2": ("ours_polish", {"noise_prior_weight": 0.2}),
             "ours_norescan": ("ours", {"hybrid_placement_rescan": 0}),
             "ours_rescan2": ("ours", {"hybrid_placement_rescan": 2}),
+            "ours_nocarry": ("ours", {"hybrid_carry_margin": 0.0}),
             "ours_polish_rescan2": ("ours_polish", {"placement_rescan": 2}),
             "ours_polish_rescan4": ("ours_polish", {"placement_rescan": 4})}
 GRAPHS = ("red_brick", "paving_stones", "ceramic_tiles", "wood_planks", "scratched_metal", "cobblestone_arcs",

@@ -497,28 +497,38 @@ def test_time_budget_must_be_positive_and_finite(target_png, backbone, budget):
             time_budget=budget, progress=False)
 
 
+# A hybrid run small enough to run three times in a test: two placements rescanned, counts one at a time.
+RESCAN = dataclasses.replace(TINY, res=16, scales=(16,), hybrid_placement_rescan=2, init_samples=2, stage1_steps=1,
+                             stage3_steps=1, hybrid_joint=(1,), hybrid_floats=0, polish_restart=False)
+
+
+def _count_scans(monkeypatch, scans: list, stop_at: int | None = None) -> None:
+    """Record the placement of every `best_of_starts` search the methods run; Ctrl-C at search `stop_at`."""
+    from diffproxy.optimize import methods
+    from diffproxy.optimize.scan import best_of_starts
+
+    def counted(problem, starts):
+        scans.append(problem.graph.placement("bricks"))
+        if len(scans) == stop_at:
+            raise KeyboardInterrupt
+        return best_of_starts(problem, starts)
+
+    monkeypatch.setattr(methods, "best_of_starts", counted)
+
+
 def test_a_run_interrupted_in_its_placement_rescan_resumes_after_the_placements_it_finished(
         tmp_path, target_png, backbone, monkeypatch):
     from diffproxy.optimize import methods
 
-    preset = dataclasses.replace(TINY, res=16, scales=(16,), hybrid_placement_rescan=2, init_samples=2, stage1_steps=1,
-                                 stage3_steps=1, hybrid_joint=(1,), hybrid_floats=0, polish_restart=False,
-                                 hybrid_carry_margin=0.0)
+    preset = dataclasses.replace(RESCAN, hybrid_carry_margin=0.0)
     kw = dict(preset=preset, method="exact", backbone=backbone, progress=False)
-    real, scans = methods.best_of_starts, []
-
-    def counted(problem, starts, stop_at=None):
-        scans.append(problem.graph.placement("bricks"))
-        if len(scans) == stop_at:
-            raise KeyboardInterrupt
-        return real(problem, starts)
-
-    monkeypatch.setattr(methods, "best_of_starts", counted)
+    scans = []
+    _count_scans(monkeypatch, scans)
     whole = run("red_brick", target_png, **kw)
     assert len(scans) == preset.hybrid_placement_rescan + 1        # one scan per placement, then the polish's
     scans.clear()
     with monkeypatch.context() as m:                               # Ctrl-C in the second placement's scan
-        m.setattr(methods, "best_of_starts", lambda problem, starts: counted(problem, starts, stop_at=2))
+        _count_scans(m, scans, stop_at=2)
         with pytest.raises(KeyboardInterrupt):
             run("red_brick", target_png, out_dir=tmp_path / "cut", **kw)
     state = json.loads((tmp_path / "cut" / "run.json").read_text())
@@ -536,19 +546,10 @@ def test_near_tied_placements_are_finished_the_lowest_kept_and_an_interrupted_ca
         tmp_path, target_png, backbone, monkeypatch):
     from diffproxy.optimize import methods
 
-    preset = dataclasses.replace(TINY, res=16, scales=(16,), hybrid_placement_rescan=2, init_samples=2, stage1_steps=1,
-                                 stage3_steps=1, hybrid_joint=(1,), hybrid_floats=0, polish_restart=False,
-                                 hybrid_carry_margin=10.0)   # every rescanned placement is a near tie
+    preset = dataclasses.replace(RESCAN, hybrid_carry_margin=10.0)   # every rescanned placement is a near tie
     kw = dict(preset=preset, method="exact", backbone=backbone, progress=False)
-    real, scans = methods.best_of_starts, []
-
-    def counted(problem, starts, stop_at=None):
-        scans.append(problem.graph.placement("bricks"))
-        if len(scans) == stop_at:
-            raise KeyboardInterrupt
-        return real(problem, starts)
-
-    monkeypatch.setattr(methods, "best_of_starts", counted)
+    scans = []
+    _count_scans(monkeypatch, scans)
     whole = run("red_brick", target_png, **kw)
     carried = whole.stages["init_search"].carried    # both placements from both starts, less the kept result
     assert len(carried) == 3 and len(scans) == 2 + 1 + 3   # the rescan's scans, the polish's, one per carried
@@ -559,7 +560,7 @@ def test_near_tied_placements_are_finished_the_lowest_kept_and_an_interrupted_ca
     assert whole.graph.placements_json()["bricks"] == {"rotate": lowest["rotate"], "repeat": lowest["repeat"]}
     scans.clear()
     with monkeypatch.context() as m:                     # Ctrl-C in the second carried start's polish
-        m.setattr(methods, "best_of_starts", lambda problem, starts: counted(problem, starts, stop_at=5))
+        _count_scans(m, scans, stop_at=5)
         with pytest.raises(KeyboardInterrupt):
             run("red_brick", target_png, out_dir=tmp_path / "cut", **kw)
     state = json.loads((tmp_path / "cut" / "run.json").read_text())

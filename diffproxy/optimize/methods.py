@@ -21,6 +21,11 @@ finely than a grid; the coarse grid is there so that a count is not scanned at c
 would compensate for. A node whose generator has no exact version gets the polish's full
 `polish_floats` grid and no gradient in Stage III.
 
+Both the hybrid and `exact` finish every near-tied placement of their init search's rescan
+(`_carry`): where two placements end their count scans within `hybrid_carry_margin` of each other,
+the scan cannot tell which one the later stages can fit, so each goes on to the polish and the
+lowest polish result is kept.
+
 `exact`: the hybrid without any learned proxy (no Stage II).
 
 `match`: filters only (MATch). `cmaes`: gradient-free CMA-ES over every parameter with the real
@@ -160,7 +165,8 @@ def _search(ctx: RunContext, mode: GeneratorMode, res: int | None, rescan: Resca
         for nid in problem.graph.generator_nodes():
             problem.graph.set_placement(nid, placement)
     first = next(iter(found.scores.values()))
-    carried = [{**r.placement.to_json(), "start": start} for r, start in near_ties(rescanned, rescan.carry_margin if rescan else 0.0)]
+    margin = rescan.carry_margin if rescan else 0.0
+    carried = [{**r.placement.to_json(), "start": start} for r, start in near_ties(rescanned, margin)]
     return StageSummary(best_loss=found.best_loss, initial_loss=found.initial_loss, samples=len(first) - 1,
                         placement=placement.to_json(), placements=len(found.scores),
                         confirmed=sum(map(len, found.confirmed.values())) or None,
