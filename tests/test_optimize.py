@@ -52,7 +52,14 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     rescanned = {(q["rotate"], q["repeat"]): q["full_loss"] for q in search.rescanned}  # the leading
     assert len(rescanned) == TINY.hybrid_placement_rescan == 4   # placements, each after its count scan:
     kept = (search.placement["rotate"], search.placement["repeat"])   # the lowest at full resolution kept
-    assert rescanned[kept] == min(rescanned.values()) and r.graph.placement("bricks").to_json() == search.placement
+    assert rescanned[kept] == min(rescanned.values())
+    carry = r.stages["carry"]        # the kept placement's sample at least is carried through Stage II and
+    assert {"rotate": kept[0], "repeat": kept[1], "start": "sample"} in search.carried   # the polish;
+    lowest = min(carry.carried, key=lambda f: f["loss"])   # the lowest polish result goes on to Stage III
+    assert carry.carried[0]["start"] == "scanned" and len(carry.carried) == len(search.carried) + 1
+    assert carry.best_loss == lowest["loss"] and r.graph.placement("bricks").to_json() == {
+        "rotate": lowest["rotate"], "repeat": lowest["repeat"]}
+    assert not list((out / "checkpoints").glob("carry*"))   # the carried Stage IIs' checkpoints removed
     stage2 = r.stages["stage2"]      # the best loss is the lowest step's, the first the start's
     assert len(stage2.history) == TINY.stage2_steps + 1 and stage2.initial_loss == stage2.history[0].loss
     assert stage2.best_loss == min(h.loss for h in stage2.history)
