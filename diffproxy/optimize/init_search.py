@@ -171,6 +171,7 @@ def near_ties(results: Sequence[ScannedPlacement], margin: float) -> list[tuple[
     same tiling lay within 0.4 % of each other after their scans, the lowest there ended 5.7× higher
     in feature loss than the third of them, and that one won only from its sample (from its scanned
     result it ended 4.8× higher); the polish's result told them apart by 18 %, nothing before it did.
+    On ceramic_tiles the 64² score preferred a repeat of 2 over the target's placement by 0.4 %.
     """
     if margin <= 0 or not results:
         return []
@@ -202,8 +203,9 @@ def rescan_placements(problem: Problem, theta: GraphParameters,
     is searched, and no later stage changes a placement; on ceramic_tiles and cobblestone_arcs the
     best of 101 samples under a repeat of 2 beat the best under the target's own placement, while a
     count scan takes each placement's pattern to its own best counts (docs/RESULTS.md). Why the
-    full-resolution score decides: the scans rank at a coarse resolution, where two placements that
-    draw nearly the same pattern differ by less than the coarse loss can tell apart.
+    full-resolution score decides: the scans rank at a coarse resolution (cobblestone_arcs' own
+    placement led by 0.75 % at 32² and by 8 % at 64²); where that is a near tie too, the method's
+    later stages decide (`near_ties`).
     """
     nodes = problem.graph.generator_nodes()
     earlier = {(s.placement, s.start): s for s in saved}
@@ -217,11 +219,11 @@ def rescan_placements(problem: Problem, theta: GraphParameters,
         if result is not None:
             reused()
         else:
-            sample = _all_params(problem)
+            sample = all_params(problem)
             loss = scan().best_loss
             problem.set_generator_mode("real")
             full = float(problem.objective(problem.evaluator.parameters())[0])
-            result = ScannedPlacement(placement, start, _all_params(problem), loss, full, sample)
+            result = ScannedPlacement(placement, start, all_params(problem), loss, full, sample)
             save(result)
         results.append(result)
     kept = min(results, key=lambda r: r.full_loss)      # equals: the first, in the leaders' order
@@ -237,5 +239,6 @@ def set_start(problem: Problem, placement: Placement, params: dict[str, dict[str
         problem.graph.set_placement(nid, placement)
 
 
-def _all_params(problem: Problem) -> dict[str, dict[str, Any]]:
+def all_params(problem: Problem) -> dict[str, dict[str, Any]]:
+    """Every node's parameters, as a saved start or result holds them."""
     return {nid: dict(problem.graph.params(nid)) for nid in problem.graph.order}

@@ -51,8 +51,8 @@ from ..graph.placement import placement_candidates
 from ..progress import RunProgress
 from ..search import CMAProgress, run_cmaes
 from .adam_stage import AdamStage
-from .init_search import (ScannedPlacement, init_search, near_ties, placements_tried, rescan_placements,
-                          search_renders, set_start)
+from .init_search import (ScannedPlacement, all_params, init_search, near_ties, placements_tried,
+                          rescan_placements, search_renders, set_start)
 from .method import Method, Plan, PlannedStage, RunContext
 from .presets import OptimizePreset
 from .problem import Problem
@@ -273,8 +273,7 @@ def _carry(ctx: RunContext, through_stage2: bool) -> PlannedStage:
                 if through_stage2:
                     stage2.run()
                 loss = _hybrid_polish(ctx).run().best_loss
-                done[key] = {**branch, "loss": loss, "params": {nid: dict(problem.graph.params(nid))
-                                                                for nid in problem.graph.order}}
+                done[key] = {**branch, "loss": loss, "params": all_params(problem)}
                 run.set(**{CARRY_STATE: list(done.values())})
                 run.checkpoint(stage2.name).unlink(missing_ok=True)
             finished.append({q: v for q, v in done[key].items() if q != "params"})
