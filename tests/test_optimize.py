@@ -45,14 +45,21 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     preset = dataclasses.replace(TINY, hybrid_search_res=16)   # below res: each placement's best re-scored at 32²
     r = run("red_brick", target_png, preset=preset, method="ours", out_dir=out, backbone=backbone,
             proxy_loader=standin_loader(32), progress=False)
-    assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "stage3"]
+    assert list(r.stages) == ["stage1", "init_search", "stage2", "polish", "carry", "stage3"]
     assert r.stages["init_search"].samples == TINY.init_samples
     search = r.stages["init_search"]     # the start re-scored with them: never worse at 32² either
     assert search.confirmed >= TINY.init_confirm * search.placements and search.best_loss <= search.initial_loss
-    rescanned = {(q["rotate"], q["repeat"]): q["loss"] for q in search.rescanned}   # the leading
+    rescanned = {(q["rotate"], q["repeat"]): q["full_loss"] for q in search.rescanned}  # the leading
     assert len(rescanned) == TINY.hybrid_placement_rescan == 4   # placements, each after its count scan:
-    kept = (search.placement["rotate"], search.placement["repeat"])   # the lowest kept
-    assert rescanned[kept] == min(rescanned.values()) and r.graph.placement("bricks").to_json() == search.placement
+    kept = (search.placement["rotate"], search.placement["repeat"])   # the lowest at full resolution kept
+    assert rescanned[kept] == min(rescanned.values())
+    carry = r.stages["carry"]        # the kept placement's sample at least is carried through Stage II and
+    assert {"rotate": kept[0], "repeat": kept[1], "start": "sample"} in search.carried   # the polish;
+    lowest = min(carry.carried, key=lambda f: f["loss"])   # the lowest polish result goes on to Stage III
+    assert carry.carried[0]["start"] == "scanned" and len(carry.carried) == len(search.carried) + 1
+    assert carry.best_loss == lowest["loss"] and r.graph.placement("bricks").to_json() == {
+        "rotate": lowest["rotate"], "repeat": lowest["repeat"]}
+    assert not list((out / "checkpoints").glob("carry*"))   # the carried Stage IIs' checkpoints removed
     stage2 = r.stages["stage2"]      # the best loss is the lowest step's, the first the start's
     assert len(stage2.history) == TINY.stage2_steps + 1 and stage2.initial_loss == stage2.history[0].loss
     assert stage2.best_loss == min(h.loss for h in stage2.history)
@@ -495,3 +502,78 @@ def test_time_budget_must_be_positive_and_finite(target_png, backbone, budget):
     with pytest.raises(DiffproxyError, match="positive, finite"):
         run("red_brick", target_png, preset=TINY, method="cmaes", backbone=backbone,
             time_budget=budget, progress=False)
+
+
+# A hybrid run small enough to run three times in a test: two placements rescanned, counts one at a time.
+RESCAN = dataclasses.replace(TINY, res=16, scales=(16,), hybrid_placement_rescan=2, init_samples=2, stage1_steps=1,
+                             stage3_steps=1, hybrid_joint=(1,), hybrid_floats=0, polish_restart=False)
+
+
+def _count_scans(monkeypatch, scans: list, stop_at: int | None = None) -> None:
+    """Record the placement of every `best_of_starts` search the methods run; Ctrl-C at search `stop_at`."""
+    from diffproxy.optimize import methods
+    from diffproxy.optimize.scan import best_of_starts
+
+    def counted(problem, starts):
+        scans.append(problem.graph.placement("bricks"))
+        if len(scans) == stop_at:
+            raise KeyboardInterrupt
+        return best_of_starts(problem, starts)
+
+    monkeypatch.setattr(methods, "best_of_starts", counted)
+
+
+def test_a_run_interrupted_in_its_placement_rescan_resumes_after_the_placements_it_finished(
+        tmp_path, target_png, backbone, monkeypatch):
+    from diffproxy.optimize import methods
+
+    preset = dataclasses.replace(RESCAN, hybrid_carry_margin=0.0)
+    kw = dict(preset=preset, method="exact", backbone=backbone, progress=False)
+    scans = []
+    _count_scans(monkeypatch, scans)
+    whole = run("red_brick", target_png, **kw)
+    assert len(scans) == preset.hybrid_placement_rescan + 1        # one scan per placement, then the polish's
+    scans.clear()
+    with monkeypatch.context() as m:                               # Ctrl-C in the second placement's scan
+        _count_scans(m, scans, stop_at=2)
+        with pytest.raises(KeyboardInterrupt):
+            run("red_brick", target_png, out_dir=tmp_path / "cut", **kw)
+    state = json.loads((tmp_path / "cut" / "run.json").read_text())
+    assert [s["stage"] for s in state["completed"]] == ["stage1"] and len(state[methods.RESCAN_STATE]) == 1
+    first = scans[0]
+    scans.clear()
+    resumed = run("red_brick", target_png, out_dir=tmp_path / "cut", resume=True, **kw)
+    assert first not in scans[:-1] and len(scans) == preset.hybrid_placement_rescan  # the finished one not again
+    assert resumed.final_params == whole.final_params and resumed.final_loss == whole.final_loss
+    assert resumed.stages["init_search"].rescanned == whole.stages["init_search"].rescanned
+    assert resumed.graph.to_json() == whole.graph.to_json()        # the placement kept too
+
+
+def test_near_tied_placements_are_finished_the_lowest_kept_and_an_interrupted_carry_resumes(
+        tmp_path, target_png, backbone, monkeypatch):
+    from diffproxy.optimize import methods
+
+    preset = dataclasses.replace(RESCAN, hybrid_carry_margin=10.0)   # every rescanned placement is a near tie
+    kw = dict(preset=preset, method="exact", backbone=backbone, progress=False)
+    scans = []
+    _count_scans(monkeypatch, scans)
+    whole = run("red_brick", target_png, **kw)
+    carried = whole.stages["init_search"].carried    # both placements from both starts, less the kept result
+    assert len(carried) == 3 and len(scans) == 2 + 1 + 3   # the rescan's scans, the polish's, one per carried
+    finished = whole.stages["carry"].carried
+    assert [f["start"] for f in finished] == ["scanned", *[c["start"] for c in carried]]
+    lowest = min(finished, key=lambda f: f["loss"])
+    assert whole.stages["carry"].best_loss == lowest["loss"]
+    assert whole.graph.placements_json()["bricks"] == {"rotate": lowest["rotate"], "repeat": lowest["repeat"]}
+    scans.clear()
+    with monkeypatch.context() as m:                     # Ctrl-C in the second carried start's polish
+        _count_scans(m, scans, stop_at=5)
+        with pytest.raises(KeyboardInterrupt):
+            run("red_brick", target_png, out_dir=tmp_path / "cut", **kw)
+    state = json.loads((tmp_path / "cut" / "run.json").read_text())
+    assert len(state[methods.CARRY_STATE]) == 1
+    scans.clear()
+    resumed = run("red_brick", target_png, out_dir=tmp_path / "cut", resume=True, **kw)
+    assert len(scans) == 2                               # the two carried starts left; nothing else again
+    assert resumed.final_params == whole.final_params and resumed.final_loss == whole.final_loss
+    assert resumed.stages["carry"].carried == finished and resumed.graph.to_json() == whole.graph.to_json()

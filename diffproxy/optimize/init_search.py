@@ -4,12 +4,13 @@ scored through the proxies or the real generators, under each candidate placemen
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Any, Callable, Literal, Sequence
 
 import torch
 
-from ..graph import Graph, GraphParameters, Placement
+from ..graph import GraphParameters, Placement
 from ..progress import SILENT, RunProgress
 from ..search import SampleScores, score_samples
 from .problem import Problem
@@ -129,31 +130,115 @@ def init_search(problem: Problem, theta: GraphParameters, samples: int, batch: i
     return InitResult(candidates, {p: s.losses.tolist() for p, s in scores.items()}, confirmed)
 
 
+@dataclass(frozen=True)
+class ScannedPlacement:
+    """One leading placement after its count scan (`rescan_placements`): a digest of the θ_g the scan
+    started from (a saved result is reused only for the same placement and start), every node's
+    parameters as the scan left them, the scan's own loss (at its resolution) and the Stage II
+    objective of that result at the preset's resolution (`full_loss`, what decides between them)."""
+
+    placement: Placement
+    start: str
+    params: dict[str, dict[str, Any]]
+    loss: float
+    full_loss: float
+    sample: dict[str, dict[str, Any]]       # every node's parameters before the scan: its best sample's
+
+    def to_json(self) -> dict[str, Any]:
+        return {**self.placement.to_json(), "start": self.start, "loss": self.loss, "full_loss": self.full_loss,
+                "params": self.params, "sample": self.sample}
+
+    @classmethod
+    def from_json(cls, doc: dict[str, Any]) -> ScannedPlacement:
+        return cls(Placement.from_json({k: doc[k] for k in ("rotate", "repeat")}, "a saved placement rescan"),
+                   doc["start"], doc["params"], doc["loss"], doc["full_loss"], doc["sample"])
+
+    def start_params(self, start: StartKind) -> dict[str, dict[str, Any]]:
+        """The parameters a run continues from under this placement: the scan's result or its sample."""
+        return self.params if start == "scanned" else self.sample
+
+
+# Where a carried placement's later stages start: its scanned result or the best prior sample under it.
+StartKind = Literal["scanned", "sample"]
+
+
+def near_ties(results: Sequence[ScannedPlacement], margin: float) -> list[tuple[ScannedPlacement, StartKind]]:
+    """The starts a run finishes (Stage II and the polish) beside the kept placement's scanned
+    result: every rescanned placement whose full-resolution loss is within `margin` (relative) of
+    the lowest, from its scanned result and from its sample (0: none).
+
+    Why both starts and a margin: on paving_stones (docs/RESULTS.md) three placements that draw the
+    same tiling lay within 0.4 % of each other after their scans, the lowest there ended 5.7× higher
+    in feature loss than the third of them, and that one won only from its sample (from its scanned
+    result it ended 4.8× higher); the polish's result told them apart by 18 %, nothing before it did.
+    On ceramic_tiles the 64² score preferred a repeat of 2 over the target's placement by 0.4 %.
+    """
+    if margin <= 0 or not results:
+        return []
+    kept = min(results, key=lambda r: r.full_loss)
+    near = [r for r in results if r.full_loss <= kept.full_loss * (1 + margin)]
+    return [(r, s) for r in near for s in ("scanned", "sample") if (r, s) != (kept, "scanned")]
+
+
+def start_digest(theta_g: torch.Tensor) -> str:
+    """The first 16 hex digits of the SHA-256 of θ_g's bytes: which start a saved scan ran from."""
+    return hashlib.sha256(theta_g.detach().cpu().contiguous().numpy().tobytes()).hexdigest()[:16]
+
+
 def rescan_placements(problem: Problem, theta: GraphParameters,
                       leaders: Sequence[tuple[Placement, torch.Tensor, float]],
-                      scan: Callable[[], StageSummary]) -> dict[Placement, float]:
+                      scan: Callable[[], StageSummary], saved: Sequence[ScannedPlacement] = (),
+                      save: Callable[[ScannedPlacement], None] = lambda _: None,
+                      reused: Callable[[], None] = lambda: None) -> list[ScannedPlacement]:
     """Under each leading placement (`InitResult.leaders`), from its best θ_g, run `scan` (a count
-    search from the graph's parameters that leaves its best in the graph), and leave the graph at
-    the lowest scanned result: its placement on every generator node and its θ_g. Returns each
-    placement's scanned loss.
+    search from the graph's parameters that leaves its best in the graph), score its result once at
+    the preset's resolution, and leave the graph at the lowest there: its placement on every
+    generator node and its parameters. Returns every placement's result, in the leaders' order.
 
-    Why: the sample search ranks placements by their best prior sample, before any count is
-    searched, and no later stage changes a placement; on ceramic_tiles and cobblestone_arcs the best
-    of 101 samples under a repeat of 2 beat the best under the target's own placement
-    (docs/RESULTS.md), while a count scan takes each placement's pattern to its own best counts.
+    A result in `saved` for the same placement and start is taken as it is instead of scanning
+    again (`reused` is told), and each new one is handed to `save` as soon as it is made: a run
+    interrupted in the rescan resumes after the placements it finished.
+
+    Why the rescan: the sample search ranks placements by their best prior sample, before any count
+    is searched, and no later stage changes a placement; on ceramic_tiles and cobblestone_arcs the
+    best of 101 samples under a repeat of 2 beat the best under the target's own placement, while a
+    count scan takes each placement's pattern to its own best counts (docs/RESULTS.md). Why the
+    full-resolution score decides: the scans rank at a coarse resolution (cobblestone_arcs' own
+    placement led by 0.75 % at 32² and by 8 % at 64²); where that is a near tie too, the method's
+    later stages decide (`near_ties`).
     """
     nodes = problem.graph.generator_nodes()
-    losses: dict[Placement, float] = {}
-    kept: tuple[Placement, Graph] | None = None
+    earlier = {(s.placement, s.start): s for s in saved}
+    results: list[ScannedPlacement] = []
     for placement, theta_g, _ in leaders:
         for nid in nodes:
             problem.graph.set_placement(nid, placement)
         theta.replace(theta_g=theta_g).write_to(problem.graph)
-        losses[placement] = scan().best_loss
-        if kept is None or losses[placement] < losses[kept[0]]:
-            kept = (placement, problem.graph.copy())
-    placement, graph = kept
-    problem.graph.set_params_from(graph)
-    for nid in nodes:
+        start = start_digest(theta_g)
+        result = earlier.get((placement, start))
+        if result is not None:
+            reused()
+        else:
+            sample = all_params(problem)
+            loss = scan().best_loss
+            problem.set_generator_mode("real")
+            full = float(problem.objective(problem.evaluator.parameters())[0])
+            result = ScannedPlacement(placement, start, all_params(problem), loss, full, sample)
+            save(result)
+        results.append(result)
+    kept = min(results, key=lambda r: r.full_loss)      # equals: the first, in the leaders' order
+    set_start(problem, kept.placement, kept.params)
+    return results
+
+
+def set_start(problem: Problem, placement: Placement, params: dict[str, dict[str, Any]]) -> None:
+    """Put the graph at `params` (every node's) with `placement` on every generator node."""
+    for nid, values in params.items():
+        problem.graph.set_params(nid, values)
+    for nid in problem.graph.generator_nodes():
         problem.graph.set_placement(nid, placement)
-    return losses
+
+
+def all_params(problem: Problem) -> dict[str, dict[str, Any]]:
+    """Every node's parameters, as a saved start or result holds them."""
+    return {nid: dict(problem.graph.params(nid)) for nid in problem.graph.order}

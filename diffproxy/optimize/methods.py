@@ -21,6 +21,11 @@ finely than a grid; the coarse grid is there so that a count is not scanned at c
 would compensate for. A node whose generator has no exact version gets the polish's full
 `polish_floats` grid and no gradient in Stage III.
 
+Both the hybrid and `exact` finish every near-tied placement of their init search's rescan
+(`_carry`): where two placements end their count scans within `hybrid_carry_margin` of each other,
+the scan cannot tell which one the later stages can fit, so each goes on to the polish and the
+lowest polish result is kept.
+
 `exact`: the hybrid without any learned proxy (no Stage II).
 
 `match`: filters only (MATch). `cmaes`: gradient-free CMA-ES over every parameter with the real
@@ -35,18 +40,19 @@ import functools
 import math
 import time
 from dataclasses import dataclass
-from typing import Callable, Mapping
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 import torch
 
-from ..graph import Graph, GraphParameters
+from ..graph import Graph, GraphParameters, Placement
 from ..graph.model import GeneratorMode
 from ..graph.placement import placement_candidates
 from ..progress import RunProgress
 from ..search import CMAProgress, run_cmaes
 from .adam_stage import AdamStage
-from .init_search import init_search, placements_tried, rescan_placements, search_renders
+from .init_search import (ScannedPlacement, all_params, init_search, near_ties, placements_tried,
+                          rescan_placements, search_renders, set_start)
 from .method import Method, Plan, PlannedStage, RunContext
 from .presets import OptimizePreset
 from .problem import Problem
@@ -124,6 +130,7 @@ class Rescan:
 
     scans: CountScans
     placements: int
+    carry_margin: float = 0.0      # near-tied placements' starts the method finishes too (`near_ties`; 0: none)
 
     def count(self, p: OptimizePreset, tried: int) -> int:
         """How many placements it scans of the `tried`: none below 2 (nothing to choose between) or
@@ -150,20 +157,47 @@ def _search(ctx: RunContext, mode: GeneratorMode, res: int | None, rescan: Resca
                         placement_candidates(p.placement_repeats), res, True, p.init_confirm)
     leaders = found.leaders(rescan.count(p, len(found.scores))) if rescan else []
     if leaders:
-        rescanned = rescan_placements(problem, theta, leaders, lambda: best_of_starts(problem, [
-            (problem.graph.copy(), search) for search in rescan.scans.searches(problem, ctx.progress, {})]))
-        placement = min(rescanned, key=rescanned.__getitem__)
+        rescanned = _rescan(ctx, theta, leaders, rescan.scans)
+        placement = problem.graph.placement(problem.graph.generator_nodes()[0])
     else:
-        rescanned, placement = {}, found.placement
+        rescanned, placement = [], found.placement
         theta.replace(theta_g=found.theta_g).write_to(problem.graph)
         for nid in problem.graph.generator_nodes():
             problem.graph.set_placement(nid, placement)
     first = next(iter(found.scores.values()))
+    margin = rescan.carry_margin if rescan else 0.0
+    carried = [{**r.placement.to_json(), "start": start} for r, start in near_ties(rescanned, margin)]
     return StageSummary(best_loss=found.best_loss, initial_loss=found.initial_loss, samples=len(first) - 1,
                         placement=placement.to_json(), placements=len(found.scores),
                         confirmed=sum(map(len, found.confirmed.values())) or None,
-                        rescanned=[{**q.to_json(), "loss": loss} for q, loss in rescanned.items()] or None,
-                        seconds=time.perf_counter() - t0)
+                        rescanned=[{k: v for k, v in r.to_json().items() if k not in ("params", "sample")}
+                                   for r in rescanned] or None,
+                        carried=carried or None, seconds=time.perf_counter() - t0)
+
+
+#: The run state's field holding the placement rescan's finished scans (`ScannedPlacement.to_json`).
+RESCAN_STATE = "placement_rescan"
+
+
+def _rescan(ctx: RunContext, theta: GraphParameters, leaders: Sequence[tuple[Placement, torch.Tensor, float]],
+            scans: CountScans) -> list[ScannedPlacement]:
+    """`rescan_placements` with `scans` from each leader's start, each finished scan saved in the
+    run's state (atomically, with the run's key) and reused on resume. Why: the rescan is most of
+    the hybrid's time (75 % on red_brick; docs/RESULTS.md), and it runs inside one stage."""
+    problem, run = ctx.problem, ctx.run
+    saved = [ScannedPlacement.from_json(doc) for doc in run.state.get(RESCAN_STATE, [])]
+    done = list(saved)
+
+    def save(result: ScannedPlacement) -> None:
+        done.append(result)
+        run.set(**{RESCAN_STATE: [r.to_json() for r in done]})
+
+    def scan() -> StageSummary:
+        return best_of_starts(problem, [(problem.graph.copy(), search)
+                                        for search in scans.searches(problem, ctx.progress, {})])
+
+    return rescan_placements(problem, theta, leaders, scan, saved, save,
+                             reused=lambda: ctx.progress.update(scans.renders(problem)))
 
 
 def _init_search(ctx: RunContext, mode: GeneratorMode, res: int | None, rescan: Rescan | None) -> PlannedStage:
@@ -199,7 +233,62 @@ def _hybrid_init_search(ctx: RunContext) -> PlannedStage:
     later stage changes a placement (docs/RESULTS.md); the leading placements are rescanned with
     the polish's wide scans (`hybrid_placement_rescan` of them)."""
     p = ctx.problem.preset
-    return _init_search(ctx, "real", p.hybrid_search_res, Rescan(_wide_scans(ctx.problem), p.hybrid_placement_rescan))
+    return _init_search(ctx, "real", p.hybrid_search_res,
+                        Rescan(_wide_scans(ctx.problem), p.hybrid_placement_rescan, p.hybrid_carry_margin))
+
+
+#: The run state's field holding the carried starts finished so far (`_carry`).
+CARRY_STATE = "carried_starts"
+
+
+def _carry(ctx: RunContext, through_stage2: bool) -> PlannedStage:
+    """Finish every start the init search carried (`init_search.near_ties`: near-tied placements,
+    each from its scanned result and its sample) through Stage II (`through_stage2`) and the hybrid
+    polish, as the kept one was, and leave the graph at the lowest polish result of them all. Each
+    finished start is saved in the run's state and reused on resume, like the rescan's scans.
+
+    Why after the polish: on paving_stones the polish's result ranked the five finished starts as
+    their final losses did, and neither the rescan's full-resolution losses nor Stage II's did
+    (docs/RESULTS.md)."""
+    problem, run = ctx.problem, ctx.run
+    p = problem.preset
+
+    def carry() -> StageSummary:
+        search = run.done("init_search") or {}
+        todo = search.get("carried") or []
+        if not todo:
+            return StageSummary(stopped="no near-tied placement")
+        t0 = time.perf_counter()
+        scanned = {(r["rotate"], r["repeat"]): ScannedPlacement.from_json(r) for r in run.state.get(RESCAN_STATE, [])}
+        main = {**search["placement"], "start": "scanned", "loss": run.done("polish")["best_loss"]}
+        kept = (main["loss"], problem.graph.copy())
+        done = {(d["rotate"], d["repeat"], d["start"]): d for d in run.state.get(CARRY_STATE, [])}
+        finished = [main]
+        for k, branch in enumerate(todo, 1):
+            key = (branch["rotate"], branch["repeat"], branch["start"])
+            if key not in done:
+                origin = scanned[key[:2]]
+                set_start(problem, origin.placement, origin.start_params(branch["start"]))
+                stage2 = _stage2(ctx, f"carry{k}_stage2")
+                if through_stage2:
+                    stage2.run()
+                loss = _hybrid_polish(ctx).run().best_loss
+                done[key] = {**branch, "loss": loss, "params": all_params(problem)}
+                run.set(**{CARRY_STATE: list(done.values())})
+                run.checkpoint(stage2.name).unlink(missing_ok=True)
+            finished.append({q: v for q, v in done[key].items() if q != "params"})
+            if done[key]["loss"] < kept[0]:
+                set_start(problem, scanned[key[:2]].placement, done[key]["params"])
+                kept = (done[key]["loss"], problem.graph.copy())
+        problem.graph.set_params_from(kept[1])
+        for nid in problem.graph.generator_nodes():
+            problem.graph.set_placement(nid, kept[1].placement(nid))
+        return StageSummary(best_loss=kept[0], initial_loss=main["loss"], carried=finished,
+                            seconds=time.perf_counter() - t0)
+
+    rescan = p.hybrid_placement_rescan >= 2 and p.polish_on and p.hybrid_carry_margin > 0
+    units = ((_stage2(ctx).units if through_stage2 else 0) + _hybrid_polish(ctx).units) if rescan else 0
+    return PlannedStage("carry", units, carry)
 
 
 def _polish(ctx: RunContext) -> PlannedStage:
@@ -278,11 +367,11 @@ def _stage1(ctx: RunContext) -> PlannedStage:
                      lr=p.lr_filters, optional=True).planned(ctx)
 
 
-def _stage2(ctx: RunContext) -> PlannedStage:
+def _stage2(ctx: RunContext, name: str = "stage2") -> PlannedStage:
     """Stage II: every parameter through the proxies on the global loss, the rate halving (the nodes a
     noise source feeds held where the preset says so: `noise_hold.py`)."""
     p = ctx.problem.preset
-    return AdamStage(name="stage2", mode="proxy", moves="generators_and_filters", loss="global",
+    return AdamStage(name=name, mode="proxy", moves="generators_and_filters", loss="global",
                      steps=p.stage2_steps, lr=p.lr_global, halve_every=p.halve_every,
                      hold_noise=p.hold_noise_in_proxy_stages).planned(ctx)
 
@@ -310,7 +399,8 @@ def _stage3_exact(ctx: RunContext) -> PlannedStage:
 @method("ours", needs_proxies=True, description="the hybrid: counts by real-generator search, Stage II through "
         "the proxies and coarse-to-fine scans, continuous generator parameters through the exact generators")
 def ours(ctx: RunContext) -> Plan:
-    return [_stage1(ctx), _hybrid_init_search(ctx), _stage2(ctx), _hybrid_polish(ctx), _stage3_exact(ctx)]
+    return [_stage1(ctx), _hybrid_init_search(ctx), _stage2(ctx), _hybrid_polish(ctx), _carry(ctx, True),
+            _stage3_exact(ctx)]
 
 
 @method("ours_paper", needs_proxies=True, description="the paper's three stages through the proxies")
@@ -327,7 +417,7 @@ def ours_polish(ctx: RunContext) -> Plan:
 @method("exact", needs_proxies=False, description="the hybrid without proxies (search and scans with the real "
         "generators, Stage III through the exact ones)")
 def exact(ctx: RunContext) -> Plan:
-    return [_stage1(ctx), _hybrid_init_search(ctx), _hybrid_polish(ctx), _stage3_exact(ctx)]
+    return [_stage1(ctx), _hybrid_init_search(ctx), _hybrid_polish(ctx), _carry(ctx, False), _stage3_exact(ctx)]
 
 
 @method("match", needs_proxies=False, description="filters only (MATch)")
