@@ -168,6 +168,21 @@ def test_closed_form_border_matches_the_marching_search():
     assert (closed[inner] - searched[inner]).abs().max() < 5e-3
 
 
+@pytest.mark.parametrize("tiling", [2, 6, 10, 13])
+def test_border_refined_against_the_nearest_neighbours_equals_refining_against_all(monkeypatch, tiling):
+    """The bisection and Newton step measure only the neighbours nearest at the marched step's two
+    ends (`REFINE_NEIGHBOURS`): the same radii as measuring every bounding neighbour (with 3 per
+    end instead of 4, tiling 2's differ)."""
+    table = build_cells(TILINGS[tiling], np.diag([4.0, 4.0]), np.zeros(2), seed=7, jitter=0.5,
+                        device=torch.device("cpu"))
+    angle0 = start_angles(table)
+    narrowed = border_radii(table, TILINGS[tiling], angle0, 4.0, 0.8, 2.7)
+    monkeypatch.setattr(window, "REFINE_NEIGHBOURS", window.BORDER_NEIGHBOURS)
+    every = border_radii(table, TILINGS[tiling], angle0, 4.0, 0.8, 2.7)
+    assert narrowed[table.inner].min() > 0
+    assert torch.equal(narrowed, every)
+
+
 def test_window_smoothness_cuts_then_rounds_the_polygon_corners():
     """Chamfering (1) cuts each corner at the edge midpoints; rounding (2) bulges back out between them."""
     base = {**CELLS, "window_arity": 2.0, "jitter": 0.6}

@@ -5,8 +5,9 @@ the feature point p₀ to the cell border along the ray p₀ → x. The border i
 polygon with 2^round(arity) vertices at a random start angle (capped at `MAX_VERTICES`, which is
 within 0.5 % of the true border). The vertex radii depend only on the cell, so they are computed
 once per cell: in closed form for Voronoi cells (larp 0, norm 2), otherwise by marching along each
-vertex ray to the first step where p₀ is no longer the nearest point under the cell distance and
-bisecting that step (the shader's search, vectorised), then one Newton step (`implicit_root`).
+vertex ray to the first step where p₀ is no longer the nearest point under the cell distance
+(against every bounding neighbour), bisecting that step against the few neighbours nearest at its
+two ends (the border within one step is one of theirs), then one Newton step (`implicit_root`).
 Per pixel, the ray is intersected with the polygon edge (linear cell), the chord between edge
 midpoints (chamfered) or the quadratic Bézier through the midpoints around the vertex (rounded),
 lerped by smoothness.
@@ -29,6 +30,7 @@ MIN_NORM = 0.5  # L_n for n below this is too degenerate to be a distance
 BORDER_NEIGHBOURS = 24
 MARCH_STEPS = 8
 BISECTION_STEPS = 7
+REFINE_NEIGHBOURS = 4  # per end of the marched step: the neighbours the bisection and Newton step measure
 EPS = 1e-6
 POWER_FLOOR = 1e-30  # under a gradient, 0^p is taken as this^p (0 in float32), whose derivatives are finite
 
@@ -143,30 +145,45 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
     p0_x, p0_y = p0[:, 0, None, None], p0[:, 1, None, None]
     pj_x, pj_y = pj[..., 0][:, :, None].contiguous(), pj[..., 1][:, :, None].contiguous()
     blocked = torch.zeros(ok.shape, device=p0.device).masked_fill(~ok, float("inf"))[:, :, None]
+    neighbours = (pj_x, pj_y, *rooms_j, blocked)  # each (C, 1, 1, K)
 
-    def margin(t: torch.Tensor) -> torch.Tensor:
-        """Own cell distance minus the nearest neighbour's at p0 + t·ray (t: (C, V, …)); ≤ 0 inside."""
-        y_x, y_y = p0_x + t * ray_x, p0_y + t * ray_y  # (C, V, M)
+    def distances(t: torch.Tensor, bounding: Sequence[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Own cell distance (C, V, M) and each `bounding` neighbour's (C, V, M, K') at p0 + t·ray
+        (t: (C, V, M)); blocked neighbours are infinitely far."""
+        y_x, y_y = p0_x + t * ray_x, p0_y + t * ray_y
         own = cell_distance(y_x - p0_x, y_y - p0_y, rooms0, larp, norm)[0]
-        other = cell_distance(y_x[..., None] - pj_x, y_y[..., None] - pj_y, rooms_j, larp, norm)[0]
-        return own - (other + blocked).amin(-1)
+        nx, ny, *rooms, block = bounding
+        return own, cell_distance(y_x[..., None] - nx, y_y[..., None] - ny, rooms, larp, norm)[0] + block
 
-    def inside(t: torch.Tensor) -> torch.Tensor:
-        return margin(t) <= 0
+    def margin(t: torch.Tensor, bounding: Sequence[torch.Tensor]) -> torch.Tensor:
+        """Own cell distance minus the nearest neighbour's at p0 + t·ray; ≤ 0 inside."""
+        own, other = distances(t, bounding)
+        return own - other.amin(-1)
 
-    # march out to the first step outside (the cell may reappear beyond a neighbour, so no plain
-    # bisection over [0, reach]), then bisect that step
-    steps = reach[..., None] * torch.arange(1, MARCH_STEPS + 1, device=p0.device) / MARCH_STEPS
-    outside = ~inside(steps)
-    first = torch.where(outside.any(-1), outside.to(torch.int8).argmax(-1), MARCH_STEPS)
-    hi = reach * (first + 1).clamp(max=MARCH_STEPS) / MARCH_STEPS
-    lo = reach * first / MARCH_STEPS
-    for _ in range(BISECTION_STEPS):
-        mid = 0.5 * (lo + hi)
-        keep = inside(mid[..., None])[..., 0]
-        lo, hi = torch.where(keep, mid, lo), torch.where(keep, hi, mid)
+    with torch.no_grad():  # the march and bisection only choose; the Newton step carries the derivative
+        # march out to the first step outside (the cell may reappear beyond a neighbour, so no plain
+        # bisection over [0, reach]), then bisect that step
+        steps = reach[..., None] * torch.arange(1, MARCH_STEPS + 1, device=p0.device) / MARCH_STEPS
+        own, other = distances(steps, neighbours)
+        outside = own > other.amin(-1)
+        first = torch.where(outside.any(-1), outside.to(torch.int8).argmax(-1), MARCH_STEPS)
+        # the border within the step is one of the neighbours nearest at its ends (t = 0: p0 itself)
+        at_p0 = distances(torch.zeros_like(reach[:, :1, None]), neighbours)[1].expand(-1, count, -1, -1)
+        other = torch.cat([at_p0, other], 2)
+        ends = [other.gather(2, end.clamp(max=MARCH_STEPS)[..., None, None].expand(-1, -1, 1, other.shape[-1]))
+                for end in (first, first + 1)]
+        k = min(REFINE_NEIGHBOURS, other.shape[-1])
+        pick = torch.cat([end.topk(k, dim=-1, largest=False).indices for end in ends], -1)  # (C, V, 1, 2k)
+    bounding = [q.expand(-1, count, -1, -1).gather(-1, pick) for q in neighbours]
+    with torch.no_grad():
+        hi = reach * (first + 1).clamp(max=MARCH_STEPS) / MARCH_STEPS
+        lo = reach * first / MARCH_STEPS
+        for _ in range(BISECTION_STEPS):
+            mid = 0.5 * (lo + hi)
+            keep = margin(mid[..., None], bounding)[..., 0] <= 0
+            lo, hi = torch.where(keep, mid, lo), torch.where(keep, hi, mid)
     found = first < MARCH_STEPS
-    radii[rows] = implicit_root(lambda t: margin(t[..., None])[..., 0], lo.detach(), found, reach / 1024)
+    radii[rows] = implicit_root(lambda t: margin(t[..., None], bounding)[..., 0], lo, found, reach / 1024)
     return radii
 
 
