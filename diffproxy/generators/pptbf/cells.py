@@ -59,6 +59,11 @@ class CellTable:
         """Table rows (P, S) of the cells of the 3×3 blocks around lattice points x (P, 2)."""
         return self.grid.slot_index(tiling.base.candidates(x, self.grid))
 
+    def neighbour_blocks(self, x: torch.Tensor, tiling: TilingType) -> torch.Tensor:
+        """Table blocks (P, 9) of the 3×3 blocks around lattice points x (P, 2): `neighbours` is
+        their slots in order, S = 9·slots."""
+        return self.grid.block_index(tiling.base.candidates(x, self.grid))
+
 
 def take(table: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
     """table[rows] for a (N, …) table and integer rows of any shape (index_select: several times faster)."""

@@ -40,10 +40,10 @@ CHUNK_BUDGET = {"cpu": 1 << 18, "cuda": 1 << 23}
 class WindowPairs:
     """One chunk's (pixel, point) pairs that a window can weight, waiting for the second pass."""
 
-    nearest: torch.Tensor  # (P,) table row of each pixel's nearest point
+    nearest: torch.Tensor  # (P,) int32: table row of each pixel's nearest point
     near: torch.Tensor  # (P,) its cell distance
-    pixel: torch.Tensor  # (Q,) the pixel of each pair
-    row: torch.Tensor  # (Q,) the table row of its point
+    pixel: torch.Tensor  # (Q,) int32: the pixel of each pair
+    row: torch.Tensor  # (Q,) int32: the table row of its point
     radius: torch.Tensor  # (Q,) their distance in the window norm
     first: torch.Tensor  # (Q,) bool: the point is the pixel's nearest
 
@@ -163,27 +163,36 @@ class PPTBFPattern:
         return polygon_vertices(self.angle0, radii)
 
     def _candidates(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Table rows (P, S) of the cells of x's 3×3 blocks, their cell distances (P, S) and their
-        distances in the window norm (P, S).
+        """Table blocks (P, 9) of x's 3×3 blocks, the cell distances (P, S) to their cells (S = 9·slots,
+        block by block, as in `CellTable.neighbours`) and their distances in the window norm (P, S).
 
         The point and border rooms of every candidate come in one lookup of the (6, N) `lookup`
-        table, one contiguous row per quantity: a gather costs per index, and the arithmetic after
-        it runs several times faster on contiguous rows than on interleaved columns.
+        table, one contiguous row per quantity, a block's slots at a time: a gather costs per
+        index, and the arithmetic after it runs several times faster on contiguous rows than on
+        interleaved columns.
         """
         s = self.settings
-        rows = self.cells.neighbours(x, self.tiling)
+        blocks = self.cells.neighbour_blocks(x, self.tiling)
         quantities = 2 if shortcut(s.window_larp, 0.0) else 6  # larp 0: no border rooms needed
-        gathered = self.lookup[:quantities].index_select(1, rows.flatten()).view(quantities, *rows.shape)
+        per_block = self.lookup[:quantities].view(quantities, -1, self.cells.grid.slots)
+        gathered = per_block.index_select(1, blocks.flatten()).view(quantities, len(x), -1)
         dx, dy = x[:, 0:1] - gathered[0], x[:, 1:2] - gathered[1]
-        return rows, *cell_distance(dx, dy, gathered[2:], s.window_larp, s.window_norm)
+        return blocks, *cell_distance(dx, dy, gathered[2:], s.window_larp, s.window_norm)
+
+    def _rows(self, blocks: torch.Tensor, pixel: torch.Tensor, column: torch.Tensor) -> torch.Tensor:
+        """Table rows of candidates `column` (any shape) of pixels `pixel` (broadcasting) among the
+        candidates of `blocks` (P, 9) (`_candidates`)."""
+        slots = self.cells.grid.slots
+        block = torch.div(column, slots, rounding_mode="floor")
+        return blocks.view(-1)[pixel * blocks.shape[1] + block] * slots + (column - block * slots)
 
     def _nearest(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The `NEAREST_POINTS` table rows nearest to x (P, 2) under the cell distance (P, K) and the
         cell distance to the nearest (P,): the unwindowed modes' kernels are those of every one."""
-        rows, dist, _ = self._candidates(x)
+        blocks, dist, _ = self._candidates(x)
         near, order = dist.topk(min(NEAREST_POINTS, dist.shape[1]), dim=1, largest=False)
         # empty slots are FAR, so they carry no weight
-        return rows.gather(1, order), near[:, 0]
+        return self._rows(blocks, torch.arange(len(x), device=x.device)[:, None], order), near[:, 0]
 
     def window_pairs(self, x: torch.Tensor) -> WindowPairs:
         """The (pixel, point) pairs of x (P, 2) that a window can weight: among each pixel's
@@ -193,8 +202,9 @@ class PPTBFPattern:
         No sort: where the points within the footprint are all among the `NEAREST_POINTS` nearest
         (no more than that many cells are as near as the farthest of them), which holds for almost
         every pixel, they are the pairs; only the other pixels find their K-th nearest distance.
+        Indices are int32 (all pairs of an image wait for the second pass).
         """
-        rows, dist, radius = self._candidates(x)
+        blocks, dist, radius = self._candidates(x)
         near, first = dist.min(1)
         count = dist.shape[1]
         weighted = radius <= self.footprint
@@ -207,9 +217,11 @@ class PPTBFPattern:
                 weighted[crowded] &= dist[crowded] <= kth
         pair = torch.nonzero(weighted.view(-1))[:, 0]
         pixel = torch.div(pair, count, rounding_mode="floor")
-        nearest = rows.gather(1, first[:, None])[:, 0]
-        return WindowPairs(nearest, near, pixel, rows.view(-1).index_select(0, pair),
-                           radius.view(-1).index_select(0, pair), pair - pixel * count == first.index_select(0, pixel))
+        column = pair - pixel * count
+        nearest = self._rows(blocks, torch.arange(len(x), device=x.device), first)
+        return WindowPairs(nearest.to(torch.int32), near, pixel.to(torch.int32),
+                           self._rows(blocks, pixel, column).to(torch.int32), radius.view(-1).index_select(0, pair),
+                           column == first.index_select(0, pixel))
 
     def _window_weights(self, x: torch.Tensor, pairs: WindowPairs, vertices: torch.Tensor | None) -> torch.Tensor:
         """W (Q,) of every pair: the radial window of its point plus, for a pixel's nearest point,

@@ -66,11 +66,16 @@ class BlockGrid:
     slots: int
     extra: dict[str, torch.Tensor]
 
-    def slot_index(self, blocks: torch.Tensor) -> torch.Tensor:
-        """Table rows of every slot of `blocks` (…, Q, 2) → (…, Q·slots); the sentinel block outside."""
+    def block_index(self, blocks: torch.Tensor) -> torch.Tensor:
+        """Table blocks (…, Q) of block coordinates `blocks` (…, Q, 2); the sentinel block outside.
+        Block b holds table rows b·slots … b·slots + slots − 1."""
         bi, bj = blocks[..., 0] - self.i0, blocks[..., 1] - self.j0
         inside = (bi >= 0) & (bi < self.nbx) & (bj >= 0) & (bj < self.nby)
-        block = torch.where(inside, bj * self.nbx + bi, self.nbx * self.nby)  # per block, not per slot
+        return torch.where(inside, bj * self.nbx + bi, self.nbx * self.nby)
+
+    def slot_index(self, blocks: torch.Tensor) -> torch.Tensor:
+        """Table rows of every slot of `blocks` (…, Q, 2) → (…, Q·slots); the sentinel block outside."""
+        block = self.block_index(blocks)
         return (block[..., None] * self.slots + torch.arange(self.slots, device=blocks.device)).flatten(-2)
 
 
