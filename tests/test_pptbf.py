@@ -295,6 +295,7 @@ def test_window_pairs_are_the_weighted_ones_among_the_nearest(params):
     got = {(p, r, round(d, 5)) for p, r, d in zip(found.pixel.tolist(), found.row.tolist(), found.radius.tolist())}
     assert got == brute_force_pairs(pattern, x)
     assert found.first.sum() == len(x) and (found.row[found.first] == found.nearest[found.pixel[found.first]]).all()
+    assert found.pixel.dtype == found.row.dtype == found.nearest.dtype == torch.int32  # held for a whole image
     if params["tiling"] == 17 and params["zoom"] == 3.5:  # the case that needs the 18th distance
         within = sum(1 for p, r, d in brute_force_pairs(pattern, x) if d <= pattern.footprint)
         rows = pattern.cells.neighbours(x, pattern.tiling)

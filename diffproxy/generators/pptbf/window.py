@@ -168,8 +168,7 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
         outside = own > other.amin(-1)
         first = torch.where(outside.any(-1), outside.to(torch.int8).argmax(-1), MARCH_STEPS)
         # the border within the step is one of the neighbours nearest at its ends (t = 0: p0 itself)
-        at_p0 = distances(torch.zeros_like(reach[:, :1, None]), neighbours)[1].expand(-1, count, -1, -1)
-        other = torch.cat([at_p0, other], 2)
+        other = torch.cat([distances(torch.zeros_like(steps[..., :1]), neighbours)[1], other], 2)
         ends = [other.gather(2, end.clamp(max=MARCH_STEPS)[..., None, None].expand(-1, -1, 1, other.shape[-1]))
                 for end in (first, first + 1)]
         k = min(REFINE_NEIGHBOURS, other.shape[-1])
