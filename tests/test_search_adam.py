@@ -101,3 +101,26 @@ def test_a_ctrl_c_between_the_update_and_the_projection_resumes_without_applying
                    checkpoint=FileStore(ckpt, 100), keep_best=False, kind="real")
     assert [h.step for h in out.history] == list(range(9))
     assert torch.equal(resumed, whole)
+
+
+def test_a_ctrl_c_held_back_over_an_update_reaches_the_handler_that_was_in_place():
+    """A host's own SIGINT handler gets the signal too, after the block, once; outside a block at once."""
+    import os
+    import signal
+
+    from diffproxy.search.interrupts import interrupts_deferred
+
+    seen: list[str] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: seen.append("host"))
+    try:
+        with interrupts_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            seen.append("block ran on")
+        assert seen == ["block ran on", "host"]
+        with pytest.raises(ValueError):
+            with interrupts_deferred():
+                os.kill(os.getpid(), signal.SIGINT)
+                raise ValueError("the block fails")
+        assert seen == ["block ran on", "host", "host"]
+    finally:
+        signal.signal(signal.SIGINT, previous)

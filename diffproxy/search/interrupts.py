@@ -11,24 +11,26 @@ from __future__ import annotations
 import signal
 import threading
 from contextlib import contextmanager
+from types import FrameType
 from typing import Iterator
 
 
 @contextmanager
 def interrupts_deferred() -> Iterator[None]:
-    """Run the block whole: a SIGINT that arrives inside it raises KeyboardInterrupt at its end.
+    """Run the block whole: a SIGINT that arrives inside it is handed to the handler that was in place
+    (Python's default raises KeyboardInterrupt) when the block ends, also when it ends by an exception.
 
-    Only the main thread receives signals (and may install a handler), so elsewhere it does nothing.
-    A handler other than Python's default one (someone else's) is left in place."""
-    if threading.current_thread() is not threading.main_thread() or \
-            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+    Only the main thread receives signals (and may install a handler), so elsewhere it does nothing; so
+    too where SIGINT is ignored or left to the operating system (no Python handler to hand it to)."""
+    previous = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or not callable(previous):
         yield
         return
-    arrived: list[int] = []
-    signal.signal(signal.SIGINT, lambda signum, frame: arrived.append(signum))
+    arrived: list[FrameType | None] = []
+    signal.signal(signal.SIGINT, lambda signum, frame: arrived.append(frame))
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    if arrived:
-        raise KeyboardInterrupt
+        signal.signal(signal.SIGINT, previous)
+        if arrived:
+            previous(signal.SIGINT, arrived[0])
