@@ -8,7 +8,10 @@ feature / style / integers exact. Prints JSON.
                                         [--placements 0/1 90/1]
 
 `--start sample` finishes each placement from its best prior sample (the init search's θ_g under
-it) instead of its scanned result; `--placements` finishes only those (rotate/repeat).
+it) instead of its scanned result; `--placements` finishes only those (rotate/repeat). The first
+run is the method's own either way. Every run has the carry off (`hybrid_carry_margin` 0, whatever
+the method): with it on, a finish would also finish the other near-tied starts and keep the lowest,
+so it would not say where its own placement leads.
 
 Why: two placements that draw nearly the same pattern (a square tiling turned by 90°) come out of
 the rescan within a fraction of a percent of each other, and which one the run keeps decides what
@@ -29,27 +32,35 @@ import sys
 import time
 import warnings
 from pathlib import Path
+from typing import get_args
 
 import torch
 
 from diffproxy.judge import ints_exact
-from diffproxy.optimize import get_preset, methods, run
-from diffproxy.optimize.methods import RESCAN_STATE
+from diffproxy.optimize import get_preset, run
+from diffproxy.optimize.init_search import ScannedPlacement, StartKind
+from diffproxy.optimize.methods import CARRY_STATE, RESCAN_STATE
 from diffproxy.perceptual import load_backbone
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from recovery import VARIANTS, synthetic_target  # noqa: E402
 
 
-def forced_copy(base: Path, dest: Path, keep: dict) -> None:
+def forced_copy(base: Path, dest: Path, keep: dict, start: StartKind) -> None:
     """A copy of the run folder `base` that resumes after Stage I with the rescan's saved results,
-    every placement but `keep` made unchoosable."""
+    every placement but `keep` made unchoosable and `keep`'s result replaced by its `start`
+    (`ScannedPlacement.start_params`), which the resumed rescan then puts in the graph."""
     shutil.copytree(base, dest)
     (dest / ".diffproxy.lock").unlink(missing_ok=True)
     state = json.loads((dest / "run.json").read_text())
     state["completed"] = [s for s in state["completed"] if s["stage"] == "stage1"]
-    state[RESCAN_STATE] = [dict(r, full_loss=r["full_loss"] if (r["rotate"], r["repeat"]) ==
-                                (keep["rotate"], keep["repeat"]) else math.inf) for r in state[RESCAN_STATE]]
+    state.pop(CARRY_STATE, None)
+
+    def forced(r: ScannedPlacement) -> ScannedPlacement:
+        if r.placement.to_json() != {k: keep[k] for k in ("rotate", "repeat")}:
+            return dataclasses.replace(r, full_loss=math.inf)
+        return dataclasses.replace(r, params=r.start_params(start))
+    state[RESCAN_STATE] = [forced(ScannedPlacement.from_json(r)).to_json() for r in state[RESCAN_STATE]]
     (dest / "run.json").write_text(json.dumps(state, indent=2))
 
 
@@ -61,13 +72,13 @@ def main(argv=None) -> int:
     ap.add_argument("--method", default="ours")
     ap.add_argument("--out", default="out/placement_ties")
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--start", choices=("scanned", "sample"), default="scanned")
+    ap.add_argument("--start", choices=get_args(StartKind), default="scanned")
     ap.add_argument("--placements", nargs="+", metavar="ROTATE/REPEAT")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     warnings.simplefilter("ignore", UserWarning)
     base_method, changes = VARIANTS.get(args.method, (args.method, {}))
-    preset = dataclasses.replace(get_preset(args.preset), **changes)
+    preset = dataclasses.replace(get_preset(args.preset), **{**changes, "hybrid_carry_margin": 0.0})
     target, truth, _ = synthetic_target(args.graph, args.target, preset.res)
     backbone = load_backbone("auto")
     root = Path(args.out) / args.graph / str(args.target)
@@ -80,15 +91,6 @@ def main(argv=None) -> int:
                 "stages": {k: s.best_loss for k, s in r.stages.items()}}
 
     t0 = time.perf_counter()
-    rescan = methods.rescan_placements
-    if args.start == "sample":
-        def from_sample(problem, theta, leaders, *a, **k):
-            """The rescan (its saved scans) decides the placement; the kept one starts from its sample."""
-            out = rescan(problem, theta, leaders, *a, **k)
-            kept = problem.graph.placement(problem.graph.generator_nodes()[0])
-            theta.replace(theta_g=next(t for p, t, _ in leaders if p == kept)).write_to(problem.graph)
-            return out
-        methods.rescan_placements = from_sample
     base = root / "run"
     if (base / "run.json").exists():
         first = run(args.graph, target, out_dir=base, resume=True, **kw)
@@ -106,7 +108,7 @@ def main(argv=None) -> int:
         name = f"rotate{scanned['rotate']}_repeat{scanned['repeat']}" + ("_sample" if args.start == "sample" else "")
         dest = root / name
         shutil.rmtree(dest, ignore_errors=True)
-        forced_copy(root / "run", dest, scanned)
+        forced_copy(root / "run", dest, scanned, args.start)
         t0 = time.perf_counter()
         r = run(args.graph, target, out_dir=dest, resume=True, **kw)
         out["finished_from"].append({**scanned, **record(r, time.perf_counter() - t0)})

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, field
-from typing import Any, Callable, Literal, Sequence
+from typing import Any, Callable, Literal, Sequence, get_args
 
 import torch
 
@@ -177,7 +177,7 @@ def near_ties(results: Sequence[ScannedPlacement], margin: float) -> list[tuple[
         return []
     kept = min(results, key=lambda r: r.full_loss)
     near = [r for r in results if r.full_loss <= kept.full_loss * (1 + margin)]
-    return [(r, s) for r in near for s in ("scanned", "sample") if (r, s) != (kept, "scanned")]
+    return [(r, s) for r in near for s in get_args(StartKind) if (r, s) != (kept, "scanned")]
 
 
 def start_digest(theta_g: torch.Tensor) -> str:
