@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import math
+import shutil
 from types import SimpleNamespace
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 import torch
 from PIL import Image
 
-from diffproxy.errors import DiffproxyError, ImageError
+from diffproxy.errors import CheckpointError, DiffproxyError, ImageError
 from diffproxy.graph import load_graph
 from diffproxy.optimize import get_preset, run
 from diffproxy.optimize.problem import Problem
@@ -523,6 +524,15 @@ def _count_scans(monkeypatch, scans: list, stop_at: int | None = None) -> None:
     monkeypatch.setattr(methods, "best_of_starts", counted)
 
 
+def _edited_copy(run_dir, dest, field: str, key: str) -> None:
+    """A copy of the interrupted run folder `run_dir` whose run.json lacks `key` in `field`'s first entry."""
+    shutil.copytree(run_dir, dest)
+    (dest / ".diffproxy.lock").unlink(missing_ok=True)
+    state = json.loads((dest / "run.json").read_text())
+    del state[field][0][key]
+    (dest / "run.json").write_text(json.dumps(state))
+
+
 def test_a_run_interrupted_in_its_placement_rescan_resumes_after_the_placements_it_finished(
         tmp_path, target_png, backbone, monkeypatch):
     from diffproxy.optimize import methods
@@ -540,6 +550,9 @@ def test_a_run_interrupted_in_its_placement_rescan_resumes_after_the_placements_
             run("red_brick", target_png, out_dir=tmp_path / "cut", **kw)
     state = json.loads((tmp_path / "cut" / "run.json").read_text())
     assert [s["stage"] for s in state["completed"]] == ["stage1"] and len(state[methods.RESCAN_STATE]) == 1
+    _edited_copy(tmp_path / "cut", tmp_path / "edited", methods.RESCAN_STATE, "full_loss")
+    with pytest.raises(CheckpointError, match="run.json .*'full_loss'.*--force"):   # an edited result: one line
+        run("red_brick", target_png, out_dir=tmp_path / "edited", resume=True, **kw)
     first = scans[0]
     scans.clear()
     resumed = run("red_brick", target_png, out_dir=tmp_path / "cut", resume=True, **kw)
@@ -572,6 +585,9 @@ def test_near_tied_placements_are_finished_the_lowest_kept_and_an_interrupted_ca
             run("red_brick", target_png, out_dir=tmp_path / "cut", **kw)
     state = json.loads((tmp_path / "cut" / "run.json").read_text())
     assert len(state[methods.CARRY_STATE]) == 1
+    _edited_copy(tmp_path / "cut", tmp_path / "edited", methods.CARRY_STATE, "start")
+    with pytest.raises(CheckpointError, match="run.json .*carried start.*--force"):
+        run("red_brick", target_png, out_dir=tmp_path / "edited", resume=True, **kw)
     scans.clear()
     resumed = run("red_brick", target_png, out_dir=tmp_path / "cut", resume=True, **kw)
     assert len(scans) == 2                               # the two carried starts left; nothing else again

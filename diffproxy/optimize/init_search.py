@@ -10,6 +10,7 @@ from typing import Any, Callable, Literal, Sequence, get_args
 
 import torch
 
+from ..errors import CheckpointError
 from ..graph import GraphParameters, Placement
 from ..progress import SILENT, RunProgress
 from ..search import SampleScores, score_samples
@@ -150,8 +151,15 @@ class ScannedPlacement:
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> ScannedPlacement:
-        return cls(Placement.from_json({k: doc[k] for k in ("rotate", "repeat")}, "a saved placement rescan"),
-                   doc["start"], doc["params"], doc["loss"], doc["full_loss"], doc["sample"])
+        """A saved rescan result (run.json); an unusable one (edited, or written by an older version)
+        is a `CheckpointError` naming what is missing."""
+        try:
+            return cls(Placement.from_json({k: doc[k] for k in ("rotate", "repeat")}, "a saved placement rescan"),
+                       str(doc["start"]), dict(doc["params"]), float(doc["loss"]), float(doc["full_loss"]),
+                       dict(doc["sample"]))
+        except (KeyError, TypeError, ValueError) as e:
+            raise CheckpointError(f"run.json holds an unusable placement rescan result ({e!r} in {doc}); "
+                                  f"use --force to start over") from None
 
     def start_params(self, start: StartKind) -> dict[str, dict[str, Any]]:
         """The parameters a run continues from under this placement: the scan's result or its sample."""

@@ -40,11 +40,12 @@ import functools
 import math
 import time
 from dataclasses import dataclass
-from typing import Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import torch
 
+from ..errors import CheckpointError
 from ..graph import Graph, GraphParameters, Placement
 from ..graph.model import GeneratorMode
 from ..graph.placement import placement_candidates
@@ -259,14 +260,18 @@ def _carry(ctx: RunContext, through_stage2: bool) -> PlannedStage:
         if not todo:
             return StageSummary(stopped="no near-tied placement")
         t0 = time.perf_counter()
-        scanned = {(r["rotate"], r["repeat"]): ScannedPlacement.from_json(r) for r in run.state.get(RESCAN_STATE, [])}
+        scanned = {(r.placement.rotate, r.placement.repeat): r
+                   for r in map(ScannedPlacement.from_json, run.state.get(RESCAN_STATE, []))}
         main = {**search["placement"], "start": "scanned", "loss": run.done("polish")["best_loss"]}
         kept = (main["loss"], problem.graph.copy())
-        done = {(d["rotate"], d["repeat"], d["start"]): d for d in run.state.get(CARRY_STATE, [])}
+        done = {_carry_key(d): d for d in run.state.get(CARRY_STATE, [])}
         finished = [main]
         for k, branch in enumerate(todo, 1):
-            key = (branch["rotate"], branch["repeat"], branch["start"])
+            key = _carry_key(branch)
             if key not in done:
+                if key[:2] not in scanned:
+                    raise CheckpointError(f"run.json carries placement {key[:2]} but holds no rescan result for "
+                                          "it; use --force to start over")
                 origin = scanned[key[:2]]
                 set_start(problem, origin.placement, origin.start_params(branch["start"]))
                 stage2 = _stage2(ctx, f"carry{k}_stage2")
@@ -289,6 +294,15 @@ def _carry(ctx: RunContext, through_stage2: bool) -> PlannedStage:
     rescan = p.hybrid_placement_rescan >= 2 and p.polish_on and p.hybrid_carry_margin > 0
     units = ((_stage2(ctx).units if through_stage2 else 0) + _hybrid_polish(ctx).units) if rescan else 0
     return PlannedStage("carry", units, carry)
+
+
+def _carry_key(doc: Mapping[str, Any]) -> tuple[int, int, str]:
+    """A carried start's placement and start kind, as run.json holds them (`CheckpointError` if not)."""
+    try:
+        return int(doc["rotate"]), int(doc["repeat"]), str(doc["start"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise CheckpointError(f"run.json holds an unusable carried start ({e!r} in {doc}); "
+                              "use --force to start over") from None
 
 
 def _polish(ctx: RunContext) -> PlannedStage:
