@@ -238,8 +238,10 @@ def test_a_saved_rescan_is_reused_only_for_its_own_placement_and_start(backbone)
     kept = graph.to_json()
     assert saved == first and len(scans) == 2
     reused = []
+    graph.set_all_modes("proxy")                     # as an init search through the proxies leaves it
     again = rescan_placements(problem, theta, leaders, count_scan, saved, reused=lambda: reused.append(1))
-    assert again == first and len(scans) == 2 and len(reused) == 2 and graph.to_json() == kept   # nothing rescanned
+    assert again == first and len(scans) == 2 and len(reused) == 2   # nothing rescanned, and the graph as
+    assert graph.to_json() == kept and graph.mode("bricks") == "real"  # a scan leaves it: its mode too
     other = dataclasses.replace(saved[1], start="0" * 16)            # a scan from another start: not reused
     rescan_placements(problem, theta, leaders, count_scan, [saved[0], other])
     assert scans[2:] == [leaders[1][0]] and graph.to_json() == kept

@@ -234,6 +234,7 @@ def rescan_placements(problem: Problem, theta: GraphParameters,
             result = ScannedPlacement(placement, start, all_params(problem), loss, full, sample)
             save(result)
         results.append(result)
+    problem.set_generator_mode("real")      # as a scan leaves it, where every result was reused too
     kept = min(results, key=lambda r: r.full_loss)      # equals: the first, in the leaders' order
     set_start(problem, kept.placement, kept.params)
     return results
