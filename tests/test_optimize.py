@@ -58,7 +58,7 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     assert {"rotate": kept[0], "repeat": kept[1], "start": "sample"} in search.carried   # the polish;
     lowest = min(carry.carried, key=lambda f: f["loss"])   # the lowest polish result goes on to Stage III
     assert carry.carried[0]["start"] == "scanned" and len(carry.carried) == len(search.carried) + 1
-    assert carry.best_loss == lowest["loss"] and r.graph.placement("bricks").to_json() == {
+    assert carry.best_loss == lowest["loss"] and r.graph.placement("bricks").to_json() == carry.placement == {
         "rotate": lowest["rotate"], "repeat": lowest["repeat"]}
     assert not list((out / "checkpoints").glob("carry*"))   # the carried Stage IIs' checkpoints removed
     stage2 = r.stages["stage2"]      # the best loss is the lowest step's, the first the start's
@@ -577,7 +577,8 @@ def test_near_tied_placements_are_finished_the_lowest_kept_and_an_interrupted_ca
     assert [f["start"] for f in finished] == ["scanned", *[c["start"] for c in carried]]
     lowest = min(finished, key=lambda f: f["loss"])
     assert whole.stages["carry"].best_loss == lowest["loss"]
-    assert whole.graph.placements_json()["bricks"] == {"rotate": lowest["rotate"], "repeat": lowest["repeat"]}
+    assert whole.graph.placements_json()["bricks"] == whole.stages["carry"].placement == {
+        "rotate": lowest["rotate"], "repeat": lowest["repeat"]}
     scans.clear()
     with monkeypatch.context() as m:                     # Ctrl-C in the second carried start's polish
         _count_scans(m, scans, stop_at=5)

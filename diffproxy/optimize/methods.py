@@ -233,9 +233,14 @@ def _hybrid_init_search(ctx: RunContext) -> PlannedStage:
     this chose the pattern repeated twice where the proxies' search at 64² kept it once, and no
     later stage changes a placement (docs/RESULTS.md); the leading placements are rescanned with
     the polish's wide scans (`hybrid_placement_rescan` of them)."""
-    p = ctx.problem.preset
-    return _init_search(ctx, "real", p.hybrid_search_res,
-                        Rescan(_wide_scans(ctx.problem), p.hybrid_placement_rescan, p.hybrid_carry_margin))
+    return _init_search(ctx, "real", ctx.problem.preset.hybrid_search_res, _hybrid_rescan(ctx.problem))
+
+
+def _hybrid_rescan(problem: Problem) -> Rescan:
+    """The hybrid's placement rescan: the polish's wide scans under `hybrid_placement_rescan` leaders,
+    the near ties within `hybrid_carry_margin` carried."""
+    p = problem.preset
+    return Rescan(_wide_scans(problem), p.hybrid_placement_rescan, p.hybrid_carry_margin)
 
 
 #: The run state's field holding the carried starts finished so far (`_carry`).
@@ -246,7 +251,10 @@ def _carry(ctx: RunContext, through_stage2: bool) -> PlannedStage:
     """Finish every start the init search carried (`init_search.near_ties`: near-tied placements,
     each from its scanned result and its sample) through Stage II (`through_stage2`) and the hybrid
     polish, as the kept one was, and leave the graph at the lowest polish result of them all. Each
-    finished start is saved in the run's state and reused on resume, like the rescan's scans.
+    finished start is saved in the run's state and reused on resume, like the rescan's scans. Its
+    planned share of the progress bar is the most starts the rescan could carry (both starts of every
+    rescanned placement, less the kept result), so the bar moves with each; fewer carried, it jumps
+    to the stage's end when the stage ends.
 
     Why after the polish: on paving_stones the polish's result ranked the five finished starts as
     their final losses did, and neither the rescan's full-resolution losses nor Stage II's did
@@ -288,11 +296,15 @@ def _carry(ctx: RunContext, through_stage2: bool) -> PlannedStage:
         problem.graph.set_params_from(kept[1])
         for nid in problem.graph.generator_nodes():
             problem.graph.set_placement(nid, kept[1].placement(nid))
-        return StageSummary(best_loss=kept[0], initial_loss=main["loss"], carried=finished,
-                            seconds=time.perf_counter() - t0)
+        placement = kept[1].placement(kept[1].generator_nodes()[0])
+        return StageSummary(best_loss=kept[0], initial_loss=main["loss"], placement=placement.to_json(),
+                            carried=finished, seconds=time.perf_counter() - t0)
 
-    rescan = p.hybrid_placement_rescan >= 2 and p.polish_on and p.hybrid_carry_margin > 0
-    units = ((_stage2(ctx).units if through_stage2 else 0) + _hybrid_polish(ctx).units) if rescan else 0
+    rescan = _hybrid_rescan(problem)
+    scanned_count = rescan.count(p, len(placements_tried(problem, placement_candidates(p.placement_repeats))[1]))
+    carries = rescan.carry_margin > 0 and scanned_count > 0
+    most = 2 * scanned_count - 1 if carries else 0    # every placement from both starts, less the kept result
+    units = most * ((_stage2(ctx).units if through_stage2 else 0) + _hybrid_polish(ctx).units)
     return PlannedStage("carry", units, carry)
 
 

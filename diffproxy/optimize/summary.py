@@ -33,9 +33,10 @@ class StageSummary:
     # Adam stages
     skipped: bool | None = None             # an optional stage that found nothing better than its start
     nan_steps: list[int] | None = None      # steps whose loss or gradient was NaN/Inf
-    # the init search
+    # the init search (`placement` the carry's too)
     samples: int | None = None              # prior samples scored per placement (the start not counted)
-    placement: dict[str, int] | None = None  # the placement kept (the best sample's, or the best rescanned)
+    placement: dict[str, int] | None = None  # the placement the stage kept: the init search's best sample's or
+                                            # best rescanned, which a carry's kept start can replace
     placements: int | None = None           # placements tried
     confirmed: int | None = None            # samples (and the start) re-scored at the preset's resolution
     rescanned: list[dict[str, Any]] | None = None  # the leading placements, each one's losses after its count scan
