@@ -594,3 +594,32 @@ def test_near_tied_placements_are_finished_the_lowest_kept_and_an_interrupted_ca
     assert len(scans) == 2                               # the two carried starts left; nothing else again
     assert resumed.final_params == whole.final_params and resumed.final_loss == whole.final_loss
     assert resumed.stages["carry"].carried == finished and resumed.graph.to_json() == whole.graph.to_json()
+
+
+def test_a_run_killed_in_a_carried_stage2_resumes_from_its_checkpoint_to_the_uninterrupted_result(
+        tmp_path, target_png, backbone, monkeypatch):
+    from diffproxy.optimize import methods
+
+    preset = dataclasses.replace(RESCAN, hybrid_carry_margin=1e-9)   # the kept placement's sample carried
+    kw = dict(preset=preset, method="ours", backbone=backbone, progress=False, proxy_loader=standin_loader(16))
+    whole = run("red_brick", target_png, **kw)
+    out = tmp_path / "cut"
+    saved = out / "checkpoints" / "carry1_stage2.safetensors"
+    real = Problem.render
+
+    def render(self, *args, **kwargs):   # killed at the first render after the carried Stage II's first checkpoint
+        if saved.exists():
+            raise Killed
+        return real(self, *args, **kwargs)
+
+    with monkeypatch.context() as m:
+        m.setattr(Problem, "render", render)
+        with pytest.raises(Killed):
+            run("red_brick", target_png, out_dir=out, **kw)
+    state = json.loads((out / "run.json").read_text())
+    assert saved.exists() and methods.CARRY_STATE not in state   # inside the first carried start's Stage II
+    assert [s["stage"] for s in state["completed"]] == ["stage1", "init_search", "stage2", "polish"]
+    resumed = run("red_brick", target_png, out_dir=out, resume=True, **kw)
+    assert resumed.final_params == whole.final_params and resumed.final_loss == whole.final_loss
+    assert resumed.stages["carry"].carried == whole.stages["carry"].carried
+    assert resumed.graph.to_json() == whole.graph.to_json() and not saved.exists()
