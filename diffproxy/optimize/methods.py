@@ -22,9 +22,11 @@ would compensate for. A node whose generator has no exact version gets the polis
 `polish_floats` grid and no gradient in Stage III.
 
 Both the hybrid and `exact` finish every near-tied placement of their init search's rescan
-(`_carry`): where two placements end their count scans within `hybrid_carry_margin` of each other,
-the scan cannot tell which one the later stages can fit, so each goes on to the polish and the
-lowest polish result is kept.
+(`_carry`): where a placement's count scan ends, scored at the preset's resolution (`full_loss`),
+within `hybrid_carry_margin` (relative) of the lowest, the scan cannot tell which one the later
+stages can fit, so each goes on through Stage II (the hybrid's) and the polish, from its scanned
+result and its sample, and the lowest polish result is kept. The kept placement's sample is among
+them whenever the margin is above 0, near tie or not.
 
 `exact`: the hybrid without any learned proxy (no Stage II).
 
