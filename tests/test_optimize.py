@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import math
+import shutil
 from types import SimpleNamespace
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 import torch
 from PIL import Image
 
-from diffproxy.errors import DiffproxyError, ImageError
+from diffproxy.errors import CheckpointError, DiffproxyError, ImageError
 from diffproxy.graph import load_graph
 from diffproxy.optimize import get_preset, run
 from diffproxy.optimize.problem import Problem
@@ -57,7 +58,7 @@ def test_ours_runs_three_stages_and_writes_everything(tmp_path, target_png, back
     assert {"rotate": kept[0], "repeat": kept[1], "start": "sample"} in search.carried   # the polish;
     lowest = min(carry.carried, key=lambda f: f["loss"])   # the lowest polish result goes on to Stage III
     assert carry.carried[0]["start"] == "scanned" and len(carry.carried) == len(search.carried) + 1
-    assert carry.best_loss == lowest["loss"] and r.graph.placement("bricks").to_json() == {
+    assert carry.best_loss == lowest["loss"] and r.graph.placement("bricks").to_json() == carry.placement == {
         "rotate": lowest["rotate"], "repeat": lowest["repeat"]}
     assert not list((out / "checkpoints").glob("carry*"))   # the carried Stage IIs' checkpoints removed
     stage2 = r.stages["stage2"]      # the best loss is the lowest step's, the first the start's
@@ -523,6 +524,15 @@ def _count_scans(monkeypatch, scans: list, stop_at: int | None = None) -> None:
     monkeypatch.setattr(methods, "best_of_starts", counted)
 
 
+def _edited_copy(run_dir, dest, field: str, key: str) -> None:
+    """A copy of the interrupted run folder `run_dir` whose run.json lacks `key` in `field`'s first entry."""
+    shutil.copytree(run_dir, dest)
+    (dest / ".diffproxy.lock").unlink(missing_ok=True)
+    state = json.loads((dest / "run.json").read_text())
+    del state[field][0][key]
+    (dest / "run.json").write_text(json.dumps(state))
+
+
 def test_a_run_interrupted_in_its_placement_rescan_resumes_after_the_placements_it_finished(
         tmp_path, target_png, backbone, monkeypatch):
     from diffproxy.optimize import methods
@@ -540,6 +550,9 @@ def test_a_run_interrupted_in_its_placement_rescan_resumes_after_the_placements_
             run("red_brick", target_png, out_dir=tmp_path / "cut", **kw)
     state = json.loads((tmp_path / "cut" / "run.json").read_text())
     assert [s["stage"] for s in state["completed"]] == ["stage1"] and len(state[methods.RESCAN_STATE]) == 1
+    _edited_copy(tmp_path / "cut", tmp_path / "edited", methods.RESCAN_STATE, "full_loss")
+    with pytest.raises(CheckpointError, match="run.json .*'full_loss'.*--force"):   # an edited result: one line
+        run("red_brick", target_png, out_dir=tmp_path / "edited", resume=True, **kw)
     first = scans[0]
     scans.clear()
     resumed = run("red_brick", target_png, out_dir=tmp_path / "cut", resume=True, **kw)
@@ -564,7 +577,8 @@ def test_near_tied_placements_are_finished_the_lowest_kept_and_an_interrupted_ca
     assert [f["start"] for f in finished] == ["scanned", *[c["start"] for c in carried]]
     lowest = min(finished, key=lambda f: f["loss"])
     assert whole.stages["carry"].best_loss == lowest["loss"]
-    assert whole.graph.placements_json()["bricks"] == {"rotate": lowest["rotate"], "repeat": lowest["repeat"]}
+    assert whole.graph.placements_json()["bricks"] == whole.stages["carry"].placement == {
+        "rotate": lowest["rotate"], "repeat": lowest["repeat"]}
     scans.clear()
     with monkeypatch.context() as m:                     # Ctrl-C in the second carried start's polish
         _count_scans(m, scans, stop_at=5)
@@ -572,8 +586,40 @@ def test_near_tied_placements_are_finished_the_lowest_kept_and_an_interrupted_ca
             run("red_brick", target_png, out_dir=tmp_path / "cut", **kw)
     state = json.loads((tmp_path / "cut" / "run.json").read_text())
     assert len(state[methods.CARRY_STATE]) == 1
+    _edited_copy(tmp_path / "cut", tmp_path / "edited", methods.CARRY_STATE, "start")
+    with pytest.raises(CheckpointError, match="run.json .*carried start.*--force"):
+        run("red_brick", target_png, out_dir=tmp_path / "edited", resume=True, **kw)
     scans.clear()
     resumed = run("red_brick", target_png, out_dir=tmp_path / "cut", resume=True, **kw)
     assert len(scans) == 2                               # the two carried starts left; nothing else again
     assert resumed.final_params == whole.final_params and resumed.final_loss == whole.final_loss
     assert resumed.stages["carry"].carried == finished and resumed.graph.to_json() == whole.graph.to_json()
+
+
+def test_a_run_killed_in_a_carried_stage2_resumes_from_its_checkpoint_to_the_uninterrupted_result(
+        tmp_path, target_png, backbone, monkeypatch):
+    from diffproxy.optimize import methods
+
+    preset = dataclasses.replace(RESCAN, hybrid_carry_margin=1e-9)   # the kept placement's sample carried
+    kw = dict(preset=preset, method="ours", backbone=backbone, progress=False, proxy_loader=standin_loader(16))
+    whole = run("red_brick", target_png, **kw)
+    out = tmp_path / "cut"
+    saved = out / "checkpoints" / "carry1_stage2.safetensors"
+    real = Problem.render
+
+    def render(self, *args, **kwargs):   # killed at the first render after the carried Stage II's first checkpoint
+        if saved.exists():
+            raise Killed
+        return real(self, *args, **kwargs)
+
+    with monkeypatch.context() as m:
+        m.setattr(Problem, "render", render)
+        with pytest.raises(Killed):
+            run("red_brick", target_png, out_dir=out, **kw)
+    state = json.loads((out / "run.json").read_text())
+    assert saved.exists() and methods.CARRY_STATE not in state   # inside the first carried start's Stage II
+    assert [s["stage"] for s in state["completed"]] == ["stage1", "init_search", "stage2", "polish"]
+    resumed = run("red_brick", target_png, out_dir=out, resume=True, **kw)
+    assert resumed.final_params == whole.final_params and resumed.final_loss == whole.final_loss
+    assert resumed.stages["carry"].carried == whole.stages["carry"].carried
+    assert resumed.graph.to_json() == whole.graph.to_json() and not saved.exists()

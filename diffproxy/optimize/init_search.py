@@ -6,10 +6,11 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, field
-from typing import Any, Callable, Literal, Sequence
+from typing import Any, Callable, Literal, Sequence, get_args
 
 import torch
 
+from ..errors import CheckpointError
 from ..graph import GraphParameters, Placement
 from ..progress import SILENT, RunProgress
 from ..search import SampleScores, score_samples
@@ -150,8 +151,15 @@ class ScannedPlacement:
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> ScannedPlacement:
-        return cls(Placement.from_json({k: doc[k] for k in ("rotate", "repeat")}, "a saved placement rescan"),
-                   doc["start"], doc["params"], doc["loss"], doc["full_loss"], doc["sample"])
+        """A saved rescan result (run.json); an unusable one (edited, or written by an older version)
+        is a `CheckpointError` naming what is missing."""
+        try:
+            return cls(Placement.from_json({k: doc[k] for k in ("rotate", "repeat")}, "a saved placement rescan"),
+                       str(doc["start"]), dict(doc["params"]), float(doc["loss"]), float(doc["full_loss"]),
+                       dict(doc["sample"]))
+        except (KeyError, TypeError, ValueError) as e:
+            raise CheckpointError(f"run.json holds an unusable placement rescan result ({e!r} in {doc}); "
+                                  f"use --force to start over") from None
 
     def start_params(self, start: StartKind) -> dict[str, dict[str, Any]]:
         """The parameters a run continues from under this placement: the scan's result or its sample."""
@@ -177,7 +185,7 @@ def near_ties(results: Sequence[ScannedPlacement], margin: float) -> list[tuple[
         return []
     kept = min(results, key=lambda r: r.full_loss)
     near = [r for r in results if r.full_loss <= kept.full_loss * (1 + margin)]
-    return [(r, s) for r in near for s in ("scanned", "sample") if (r, s) != (kept, "scanned")]
+    return [(r, s) for r in near for s in get_args(StartKind) if (r, s) != (kept, "scanned")]
 
 
 def start_digest(theta_g: torch.Tensor) -> str:
@@ -226,6 +234,7 @@ def rescan_placements(problem: Problem, theta: GraphParameters,
             result = ScannedPlacement(placement, start, all_params(problem), loss, full, sample)
             save(result)
         results.append(result)
+    problem.set_generator_mode("real")      # as a scan leaves it, where every result was reused too
     kept = min(results, key=lambda r: r.full_loss)      # equals: the first, in the leaders' order
     set_start(problem, kept.placement, kept.params)
     return results

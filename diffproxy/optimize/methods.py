@@ -22,9 +22,11 @@ would compensate for. A node whose generator has no exact version gets the polis
 `polish_floats` grid and no gradient in Stage III.
 
 Both the hybrid and `exact` finish every near-tied placement of their init search's rescan
-(`_carry`): where two placements end their count scans within `hybrid_carry_margin` of each other,
-the scan cannot tell which one the later stages can fit, so each goes on to the polish and the
-lowest polish result is kept.
+(`_carry`): where a placement's count scan ends, scored at the preset's resolution (`full_loss`),
+within `hybrid_carry_margin` (relative) of the lowest, the scan cannot tell which one the later
+stages can fit, so each goes on through Stage II (the hybrid's) and the polish, from its scanned
+result and its sample, and the lowest polish result is kept. The kept placement's sample is among
+them whenever the margin is above 0, near tie or not.
 
 `exact`: the hybrid without any learned proxy (no Stage II).
 
@@ -40,11 +42,12 @@ import functools
 import math
 import time
 from dataclasses import dataclass
-from typing import Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import torch
 
+from ..errors import CheckpointError
 from ..graph import Graph, GraphParameters, Placement
 from ..graph.model import GeneratorMode
 from ..graph.placement import placement_candidates
@@ -232,9 +235,14 @@ def _hybrid_init_search(ctx: RunContext) -> PlannedStage:
     this chose the pattern repeated twice where the proxies' search at 64² kept it once, and no
     later stage changes a placement (docs/RESULTS.md); the leading placements are rescanned with
     the polish's wide scans (`hybrid_placement_rescan` of them)."""
-    p = ctx.problem.preset
-    return _init_search(ctx, "real", p.hybrid_search_res,
-                        Rescan(_wide_scans(ctx.problem), p.hybrid_placement_rescan, p.hybrid_carry_margin))
+    return _init_search(ctx, "real", ctx.problem.preset.hybrid_search_res, _hybrid_rescan(ctx.problem))
+
+
+def _hybrid_rescan(problem: Problem) -> Rescan:
+    """The hybrid's placement rescan: the polish's wide scans under `hybrid_placement_rescan` leaders,
+    the near ties within `hybrid_carry_margin` carried."""
+    p = problem.preset
+    return Rescan(_wide_scans(problem), p.hybrid_placement_rescan, p.hybrid_carry_margin)
 
 
 #: The run state's field holding the carried starts finished so far (`_carry`).
@@ -245,7 +253,10 @@ def _carry(ctx: RunContext, through_stage2: bool) -> PlannedStage:
     """Finish every start the init search carried (`init_search.near_ties`: near-tied placements,
     each from its scanned result and its sample) through Stage II (`through_stage2`) and the hybrid
     polish, as the kept one was, and leave the graph at the lowest polish result of them all. Each
-    finished start is saved in the run's state and reused on resume, like the rescan's scans.
+    finished start is saved in the run's state and reused on resume, like the rescan's scans. Its
+    planned share of the progress bar is the most starts the rescan could carry (both starts of every
+    rescanned placement, less the kept result), so the bar moves with each; fewer carried, it jumps
+    to the stage's end when the stage ends.
 
     Why after the polish: on paving_stones the polish's result ranked the five finished starts as
     their final losses did, and neither the rescan's full-resolution losses nor Stage II's did
@@ -259,14 +270,18 @@ def _carry(ctx: RunContext, through_stage2: bool) -> PlannedStage:
         if not todo:
             return StageSummary(stopped="no near-tied placement")
         t0 = time.perf_counter()
-        scanned = {(r["rotate"], r["repeat"]): ScannedPlacement.from_json(r) for r in run.state.get(RESCAN_STATE, [])}
+        scanned = {(r.placement.rotate, r.placement.repeat): r
+                   for r in map(ScannedPlacement.from_json, run.state.get(RESCAN_STATE, []))}
         main = {**search["placement"], "start": "scanned", "loss": run.done("polish")["best_loss"]}
         kept = (main["loss"], problem.graph.copy())
-        done = {(d["rotate"], d["repeat"], d["start"]): d for d in run.state.get(CARRY_STATE, [])}
+        done = {_carry_key(d): d for d in run.state.get(CARRY_STATE, [])}
         finished = [main]
         for k, branch in enumerate(todo, 1):
-            key = (branch["rotate"], branch["repeat"], branch["start"])
+            key = _carry_key(branch)
             if key not in done:
+                if key[:2] not in scanned:
+                    raise CheckpointError(f"run.json carries placement {key[:2]} but holds no rescan result for "
+                                          "it; use --force to start over")
                 origin = scanned[key[:2]]
                 set_start(problem, origin.placement, origin.start_params(branch["start"]))
                 stage2 = _stage2(ctx, f"carry{k}_stage2")
@@ -283,12 +298,25 @@ def _carry(ctx: RunContext, through_stage2: bool) -> PlannedStage:
         problem.graph.set_params_from(kept[1])
         for nid in problem.graph.generator_nodes():
             problem.graph.set_placement(nid, kept[1].placement(nid))
-        return StageSummary(best_loss=kept[0], initial_loss=main["loss"], carried=finished,
-                            seconds=time.perf_counter() - t0)
+        placement = kept[1].placement(kept[1].generator_nodes()[0])
+        return StageSummary(best_loss=kept[0], initial_loss=main["loss"], placement=placement.to_json(),
+                            carried=finished, seconds=time.perf_counter() - t0)
 
-    rescan = p.hybrid_placement_rescan >= 2 and p.polish_on and p.hybrid_carry_margin > 0
-    units = ((_stage2(ctx).units if through_stage2 else 0) + _hybrid_polish(ctx).units) if rescan else 0
+    rescan = _hybrid_rescan(problem)
+    scanned_count = rescan.count(p, len(placements_tried(problem, placement_candidates(p.placement_repeats))[1]))
+    carries = rescan.carry_margin > 0 and scanned_count > 0
+    most = 2 * scanned_count - 1 if carries else 0    # every placement from both starts, less the kept result
+    units = most * ((_stage2(ctx).units if through_stage2 else 0) + _hybrid_polish(ctx).units)
     return PlannedStage("carry", units, carry)
+
+
+def _carry_key(doc: Mapping[str, Any]) -> tuple[int, int, str]:
+    """A carried start's placement and start kind, as run.json holds them (`CheckpointError` if not)."""
+    try:
+        return int(doc["rotate"]), int(doc["repeat"]), str(doc["start"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise CheckpointError(f"run.json holds an unusable carried start ({e!r} in {doc}); "
+                              "use --force to start over") from None
 
 
 def _polish(ctx: RunContext) -> PlannedStage:
