@@ -14,7 +14,8 @@ samples (sampling seed 0) in one `render_torch` batch; prints JSON:
 - `compiled`: the render with the per-chunk methods of the first pass (`window_pairs`,
   `_nearest`) and of the second (`_windowed_value`, `_unwindowed_value`) under
   `torch.compile(dynamic=True)`: the first call (compilation) and the best later one, against eager,
-  and the images' max |Δ|.
+  and the images' max |Δ|. The first call counts the CPU time of inductor's compile worker
+  subprocesses too (`first_call_children_s`, those that ended during the call).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import time
 from typing import Any, Callable
 
@@ -32,6 +34,12 @@ from diffproxy.generators.pptbf import pattern
 from diffproxy.generators.pptbf.window import power
 
 PER_CHUNK = ("window_pairs", "_nearest", "_windowed_value", "_unwindowed_value")
+
+
+def child_cpu_seconds() -> float:
+    """User and system CPU seconds of this process's ended child processes (inductor's compile workers)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def cpu_seconds(fn: Callable[[], Any], repeats: int) -> float:
@@ -57,7 +65,7 @@ def elementwise(repeats: int) -> dict[str, dict[str, float]]:
     for name, chain in chains.items():
         compiled = torch.compile(chain, dynamic=False)
         compiled(dx, dy, p)
-        out[name] = {mode: cpu_seconds(lambda: [fn(dx, dy, p) for _ in range(20)], repeats) / 20 / dx.numel() * 1e9
+        out[name] = {mode: cpu_seconds(lambda fn=fn: [fn(dx, dy, p) for _ in range(20)], repeats) / 20 / dx.numel() * 1e9
                      for mode, fn in (("eager", chain), ("compiled", compiled))}
     return out
 
@@ -95,10 +103,10 @@ def main() -> None:
         torch._dynamo.config.recompile_limit = 64
         for name in PER_CHUNK:
             setattr(pattern.PPTBFPattern, name, torch.compile(getattr(pattern.PPTBFPattern, name), dynamic=True))
-        start = time.process_time()
+        start, children = time.process_time(), child_cpu_seconds()
         compiled_images = render()
-        first = time.process_time() - start
-        result["compiled"] = {"eager_s": eager, "first_call_s": first, "later_s": cpu_seconds(render, args.repeats),
+        first, children = time.process_time() - start, child_cpu_seconds() - children
+        result["compiled"] = {"eager_s": eager, "first_call_s": first, "first_call_children_s": children, "later_s": cpu_seconds(render, args.repeats),
                               "max_abs_diff": float((compiled_images - reference).abs().max())}
     result["load_average_before_after"] = [load_before, os.getloadavg()[0]]
     print(json.dumps(result, indent=2))

@@ -3,9 +3,8 @@
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/pptbf_phases.py [--res 256] [--n 16] [--repeats 2]
 
 Renders `--n` artist-prior samples (sampling seed 0) in one `render_torch` batch under no_grad,
-one torch thread, after a warm-up render of the same batch (a compiled path's compilation is
-not throughput), and prints JSON: the CPU seconds of the best of `--repeats` renders and, for
-that render, of each phase: set-up (cell table, kernels), turbulence, the first pass (candidates,
+one torch thread, after a warm-up render of the same batch, and prints JSON: the CPU seconds of
+the best of `--repeats` renders and, for that render, of each phase: set-up (cell table, kernels), turbulence, the first pass (candidates,
 cell distances, the window pairs or the nearest points), the cell polygons, the second pass
 (windows, kernels) and the coverage cut. Phases are timed by wrapping the functions that make
 them up, so the figures include those functions' Python overhead and nothing else.

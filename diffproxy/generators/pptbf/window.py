@@ -165,7 +165,7 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
         # bisection over [0, reach]), then bisect that step
         steps = reach[..., None] * torch.arange(1, MARCH_STEPS + 1, device=p0.device) / MARCH_STEPS
         own, other = distances(steps, neighbours)
-        outside = own > other.amin(-1)
+        outside = ~(own <= other.amin(-1))  # a NaN margin counts as outside
         first = torch.where(outside.any(-1), outside.to(torch.int8).argmax(-1), MARCH_STEPS)
         # the border within the step is one of the neighbours nearest at its ends (t = 0: p0 itself)
         other = torch.cat([distances(torch.zeros_like(steps[..., :1]), neighbours)[1], other], 2)
