@@ -168,17 +168,21 @@ def test_closed_form_border_matches_the_marching_search():
     assert (closed[inner] - searched[inner]).abs().max() < 5e-3
 
 
-@pytest.mark.parametrize("tiling", [2, 6, 10, 13])
-def test_border_refined_against_the_nearest_neighbours_equals_refining_against_all(monkeypatch, tiling):
-    """The bisection and Newton step measure only the neighbours nearest at the marched step's two
-    ends (`REFINE_NEIGHBOURS`): the same radii as measuring every bounding neighbour (with 3 per
-    end instead of 4, tiling 2's differ)."""
-    table = build_cells(TILINGS[tiling], np.diag([4.0, 4.0]), np.zeros(2), seed=7, jitter=0.5,
+@pytest.mark.parametrize("tiling, seed, jitter, larp, norm, arity", [
+    (2, 7, 0.5, 0.8, 2.7, 4.0), (6, 7, 0.5, 0.8, 2.7, 4.0), (10, 7, 0.5, 0.8, 2.7, 4.0), (13, 7, 0.5, 0.8, 2.7, 4.0),
+    (15, 12, 0.9, 0.9, 1.5, 6.0), (15, 11, 1.0, 0.9, 1.5, 6.0), (15, 12, 0.85, 0.9, 1.0, 8.0)])
+def test_border_refined_against_the_nearest_neighbours_equals_refining_against_all(
+        monkeypatch, tiling, seed, jitter, larp, norm, arity):
+    """The bisection and Newton step measure the neighbours nearest at the marched step's two ends
+    (`REFINE_NEIGHBOURS`), then check those points against every neighbour: the same radii as
+    measuring every bounding neighbour throughout (tiling 15's cases need the check: a neighbour
+    nearest only inside the step)."""
+    table = build_cells(TILINGS[tiling], np.diag([4.0, 4.0]), np.zeros(2), seed=seed, jitter=jitter,
                         device=torch.device("cpu"))
     angle0 = start_angles(table)
-    narrowed = border_radii(table, TILINGS[tiling], angle0, 4.0, 0.8, 2.7)
+    narrowed = border_radii(table, TILINGS[tiling], angle0, arity, larp, norm)
     monkeypatch.setattr(window, "REFINE_NEIGHBOURS", window.BORDER_NEIGHBOURS)
-    every = border_radii(table, TILINGS[tiling], angle0, 4.0, 0.8, 2.7)
+    every = border_radii(table, TILINGS[tiling], angle0, arity, larp, norm)
     assert narrowed[table.inner].min() > 0
     assert torch.equal(narrowed, every)
 

@@ -146,43 +146,64 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
     pj_x, pj_y = pj[..., 0][:, :, None].contiguous(), pj[..., 1][:, :, None].contiguous()
     blocked = torch.zeros(ok.shape, device=p0.device).masked_fill(~ok, float("inf"))[:, :, None]
     neighbours = (pj_x, pj_y, *rooms_j, blocked)  # each (C, 1, 1, K)
+    own_cell = (ray_x, ray_y, p0_x, p0_y, *rooms0)  # each (C, …): a cell subset indexes them all
 
-    def distances(t: torch.Tensor, bounding: Sequence[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    def distances(t: torch.Tensor, bounding: Sequence[torch.Tensor],
+                  cell: Sequence[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """Own cell distance (C, V, M) and each `bounding` neighbour's (C, V, M, K') at p0 + t·ray
         (t: (C, V, M)); blocked neighbours are infinitely far."""
-        y_x, y_y = p0_x + t * ray_x, p0_y + t * ray_y
-        own = cell_distance(y_x - p0_x, y_y - p0_y, rooms0, larp, norm)[0]
+        r_x, r_y, q_x, q_y, *rooms_own = cell
+        y_x, y_y = q_x + t * r_x, q_y + t * r_y
+        own = cell_distance(y_x - q_x, y_y - q_y, rooms_own, larp, norm)[0]
         nx, ny, *rooms, block = bounding
         return own, cell_distance(y_x[..., None] - nx, y_y[..., None] - ny, rooms, larp, norm)[0] + block
 
-    def margin(t: torch.Tensor, bounding: Sequence[torch.Tensor]) -> torch.Tensor:
+    def margin(t: torch.Tensor, bounding: Sequence[torch.Tensor], cell: Sequence[torch.Tensor]) -> torch.Tensor:
         """Own cell distance minus the nearest neighbour's at p0 + t·ray; ≤ 0 inside."""
-        own, other = distances(t, bounding)
+        own, other = distances(t, bounding, cell)
         return own - other.amin(-1)
 
-    with torch.no_grad():  # the march and bisection only choose; the Newton step carries the derivative
+    def refine(lo: torch.Tensor, hi: torch.Tensor, found: torch.Tensor, bounding: Sequence[torch.Tensor],
+               cell: Sequence[torch.Tensor], step: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The border bisected within [lo, hi] (C, V), and after the Newton step from it."""
+        with torch.no_grad():
+            for _ in range(BISECTION_STEPS):
+                mid = 0.5 * (lo + hi)
+                keep = margin(mid[..., None], bounding, cell)[..., 0] <= 0
+                lo, hi = torch.where(keep, mid, lo), torch.where(keep, hi, mid)
+        return lo, implicit_root(lambda t: margin(t[..., None], bounding, cell)[..., 0], lo, found, step)
+
+    with torch.no_grad():  # the march and the choice of neighbours carry no derivative
         # march out to the first step outside (the cell may reappear beyond a neighbour, so no plain
         # bisection over [0, reach]), then bisect that step
         steps = reach[..., None] * torch.arange(1, MARCH_STEPS + 1, device=p0.device) / MARCH_STEPS
-        own, other = distances(steps, neighbours)
+        own, other = distances(steps, neighbours, own_cell)
         outside = ~(own <= other.amin(-1))  # a NaN margin counts as outside
         first = torch.where(outside.any(-1), outside.to(torch.int8).argmax(-1), MARCH_STEPS)
-        # the border within the step is one of the neighbours nearest at its ends (t = 0: p0 itself)
-        other = torch.cat([distances(torch.zeros_like(steps[..., :1]), neighbours)[1], other], 2)
+        # the border within the step is mostly one of the neighbours nearest at its ends (t = 0: p0 itself)
+        other = torch.cat([distances(torch.zeros_like(steps[..., :1]), neighbours, own_cell)[1], other], 2)
         ends = [other.gather(2, end.clamp(max=MARCH_STEPS)[..., None, None].expand(-1, -1, 1, other.shape[-1]))
                 for end in (first, first + 1)]
         k = min(REFINE_NEIGHBOURS, other.shape[-1])
         pick = torch.cat([end.topk(k, dim=-1, largest=False).indices for end in ends], -1)  # (C, V, 1, 2k)
     bounding = [q.expand(-1, count, -1, -1).gather(-1, pick) for q in neighbours]
+    hi = reach * (first + 1).clamp(max=MARCH_STEPS) / MARCH_STEPS
+    lo = reach * first / MARCH_STEPS
+    found, step = first < MARCH_STEPS, reach / 1024
+    bisected, border = refine(lo, hi, found, bounding, own_cell, step)
     with torch.no_grad():
-        hi = reach * (first + 1).clamp(max=MARCH_STEPS) / MARCH_STEPS
-        lo = reach * first / MARCH_STEPS
-        for _ in range(BISECTION_STEPS):
-            mid = 0.5 * (lo + hi)
-            keep = margin(mid[..., None], bounding)[..., 0] <= 0
-            lo, hi = torch.where(keep, mid, lo), torch.where(keep, hi, mid)
-    found = first < MARCH_STEPS
-    radii[rows] = implicit_root(lambda t: margin(t[..., None], bounding)[..., 0], lo, found, reach / 1024)
+        # a neighbour left out can only be nearer (a min over a subset is never below the min over all):
+        # where the margin against every neighbour differs at the points the Newton step measured
+        # (the bisected border and a step either side), that cell's vertices are refined again
+        # against every neighbour
+        probe = bisected[..., None] + step[..., None] * torch.tensor([-1.0, 0.0, 1.0], device=p0.device)
+        narrowed, every = margin(probe, bounding, own_cell), margin(probe, neighbours, own_cell)
+        redo = torch.nonzero((~torch.isclose(narrowed, every, rtol=0, atol=0, equal_nan=True)).any(-1).any(-1))[:, 0]
+    if len(redo):
+        cell = [q[redo] for q in own_cell]
+        _, again = refine(lo[redo], hi[redo], found[redo], [q[redo] for q in neighbours], cell, step[redo])
+        border = border.index_put((redo,), again)
+    radii[rows] = border
     return radii
 
 
