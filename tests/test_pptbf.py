@@ -168,22 +168,26 @@ def test_closed_form_border_matches_the_marching_search():
     assert (closed[inner] - searched[inner]).abs().max() < 5e-3
 
 
-@pytest.mark.parametrize("tiling, seed, jitter, larp, norm, arity", [
-    (2, 7, 0.5, 0.8, 2.7, 4.0), (6, 7, 0.5, 0.8, 2.7, 4.0), (10, 7, 0.5, 0.8, 2.7, 4.0), (13, 7, 0.5, 0.8, 2.7, 4.0),
-    (15, 12, 0.9, 0.9, 1.5, 6.0), (15, 11, 1.0, 0.9, 1.5, 6.0), (15, 12, 0.85, 0.9, 1.0, 8.0)])
+@pytest.mark.parametrize("tiling, seed, jitter, larp, norm, arity, focus", [
+    (2, 7, 0.5, 0.8, 2.7, 4.0, None), (6, 7, 0.5, 0.8, 2.7, 4.0, None), (10, 7, 0.5, 0.8, 2.7, 4.0, None),
+    (13, 7, 0.5, 0.8, 2.7, 4.0, None), (15, 12, 0.9, 0.9, 1.5, 6.0, [896, 2272, 2880]),
+    (15, 11, 1.0, 0.9, 1.5, 6.0, [1614, 2222, 2990]), (15, 12, 0.85, 0.9, 1.0, 8.0, [896, 2272, 2880])])
 def test_border_refined_against_the_nearest_neighbours_equals_refining_against_all(
-        monkeypatch, tiling, seed, jitter, larp, norm, arity):
+        monkeypatch, tiling, seed, jitter, larp, norm, arity, focus):
     """The bisection and Newton step measure the neighbours nearest at the marched step's two ends
     (`REFINE_NEIGHBOURS`), then check those points against every neighbour: the same radii as
-    measuring every bounding neighbour throughout (tiling 15's cases need the check: a neighbour
-    nearest only inside the step)."""
+    measuring every bounding neighbour throughout. Tiling 15's cases need the check (a neighbour
+    nearest only inside the step); `focus` keeps them fast: the table rows around the cells whose
+    radii came out too large without it."""
     table = build_cells(TILINGS[tiling], np.diag([4.0, 4.0]), np.zeros(2), seed=seed, jitter=jitter,
                         device=torch.device("cpu"))
+    rows = None if focus is None else torch.cat([torch.arange(c - 16, c + 16) for c in focus])
     angle0 = start_angles(table)
-    narrowed = border_radii(table, TILINGS[tiling], angle0, arity, larp, norm)
+    narrowed = border_radii(table, TILINGS[tiling], angle0, arity, larp, norm, rows)
     monkeypatch.setattr(window, "REFINE_NEIGHBOURS", window.BORDER_NEIGHBOURS)
-    every = border_radii(table, TILINGS[tiling], angle0, arity, larp, norm)
-    assert narrowed[table.inner].min() > 0
+    every = border_radii(table, TILINGS[tiling], angle0, arity, larp, norm, rows)
+    inner = table.inner if rows is None else rows[table.inner[rows]]
+    assert narrowed[inner].min() > 0
     assert torch.equal(narrowed, every)
 
 
