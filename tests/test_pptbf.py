@@ -1,5 +1,7 @@
 """The PPTBF generator: quantile coverage, the 18 tilings, lattice snapping, windows, masks, batching."""
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -169,26 +171,27 @@ def test_closed_form_border_matches_the_marching_search():
 
 
 @pytest.mark.parametrize("tiling, seed, jitter, larp, norm, arity, focus", [
-    (2, 7, 0.5, 0.8, 2.7, 4.0, None), (6, 7, 0.5, 0.8, 2.7, 4.0, None), (10, 7, 0.5, 0.8, 2.7, 4.0, None),
-    (13, 7, 0.5, 0.8, 2.7, 4.0, None), (15, 12, 0.9, 0.9, 1.5, 6.0, [896, 2272, 2880]),
+    (2, 7, 0.5, 0.8, 2.7, 4.0, [40, 41, 42]), (15, 12, 0.9, 0.9, 1.5, 6.0, [896, 2272, 2880]),
     (15, 11, 1.0, 0.9, 1.5, 6.0, [1614, 2222, 2990]), (15, 12, 0.85, 0.9, 1.0, 8.0, [896, 2272, 2880])])
-def test_border_refined_against_the_nearest_neighbours_equals_refining_against_all(
-        monkeypatch, tiling, seed, jitter, larp, norm, arity, focus):
-    """The bisection and Newton step measure the neighbours nearest at the marched step's two ends
-    (`REFINE_NEIGHBOURS`), then check those points against every neighbour: the same radii as
-    measuring every bounding neighbour throughout. Tiling 15's cases need the check (a neighbour
-    nearest only inside the step); `focus` keeps them fast: the table rows around the cells whose
-    radii came out too large without it."""
+def test_marched_border_is_where_the_cell_stops_being_nearest(tiling, seed, jitter, larp, norm, arity, focus):
+    """Just inside each marched vertex radius the cell's point is the nearest of every cell in the
+    table under the cell distance, just outside it is not (tiling 15's cases: a neighbour nearest only
+    inside the marched step, which a bisection against the few nearest at the step's ends missed)."""
     table = build_cells(TILINGS[tiling], np.diag([4.0, 4.0]), np.zeros(2), seed=seed, jitter=jitter,
                         device=torch.device("cpu"))
-    rows = None if focus is None else torch.cat([torch.arange(c - 16, c + 16) for c in focus])
+    rows = torch.tensor(focus)[table.inner[focus]]
     angle0 = start_angles(table)
-    narrowed = border_radii(table, TILINGS[tiling], angle0, arity, larp, norm, rows)
-    monkeypatch.setattr(window, "REFINE_NEIGHBOURS", window.BORDER_NEIGHBOURS)
-    every = border_radii(table, TILINGS[tiling], angle0, arity, larp, norm, rows)
-    inner = table.inner if rows is None else rows[table.inner[rows]]
-    assert narrowed[inner].min() > 0
-    assert torch.equal(narrowed, every)
+    radii = border_radii(table, TILINGS[tiling], angle0, arity, larp, norm, rows)[rows]
+    angle = angle0[rows][:, None] + 2 * math.pi / radii.shape[1] * torch.arange(radii.shape[1])
+    ray = torch.stack([torch.cos(angle), torch.sin(angle)], -1)
+    rooms = window.border_rooms(table.point, table.centre, table.half).unbind(-1)
+    reach = 2.0 * table.half[rows].sum(-1)[:, None]
+    for shift, own_nearest in ((-1.2e-3, True), (1.2e-3, False)):
+        x = table.point[rows][:, None] + (radii + shift)[..., None] * ray  # (C, V, 2)
+        d = window.cell_distance(x[..., 0, None] - table.point[:, 0], x[..., 1, None] - table.point[:, 1],
+                                 rooms, larp, norm)[0]  # (C, V, N)
+        nearest = d.argmin(-1) == rows[:, None]
+        assert bool((nearest == own_nearest)[radii < reach - 1e-3].all())
 
 
 def test_window_smoothness_cuts_then_rounds_the_polygon_corners():

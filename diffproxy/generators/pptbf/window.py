@@ -5,9 +5,8 @@ the feature point p₀ to the cell border along the ray p₀ → x. The border i
 polygon with 2^round(arity) vertices at a random start angle (capped at `MAX_VERTICES`, which is
 within 0.5 % of the true border). The vertex radii depend only on the cell, so they are computed
 once per cell: in closed form for Voronoi cells (larp 0, norm 2), otherwise by marching along each
-vertex ray to the first step where p₀ is no longer the nearest point under the cell distance
-(against every bounding neighbour), bisecting that step against the few neighbours nearest at its
-two ends (the border within one step is one of theirs), then one Newton step (`implicit_root`).
+vertex ray to the first step where p₀ is no longer the nearest point under the cell distance and
+bisecting that step (the shader's search, vectorised), then one Newton step (`implicit_root`).
 Per pixel, the ray is intersected with the polygon edge (linear cell), the chord between edge
 midpoints (chamfered) or the quadratic Bézier through the midpoints around the vertex (rounded),
 lerped by smoothness.
@@ -30,7 +29,6 @@ MIN_NORM = 0.5  # L_n for n below this is too degenerate to be a distance
 BORDER_NEIGHBOURS = 24
 MARCH_STEPS = 8
 BISECTION_STEPS = 7
-REFINE_NEIGHBOURS = 4  # per end of the marched step: the neighbours the bisection and Newton step measure
 EPS = 1e-6
 POWER_FLOOR = 1e-30  # under a gradient, 0^p is taken as this^p (0 in float32), whose derivatives are finite
 
@@ -145,65 +143,29 @@ def border_radii(cells: CellTable, tiling: TilingType, angle0: torch.Tensor, ari
     p0_x, p0_y = p0[:, 0, None, None], p0[:, 1, None, None]
     pj_x, pj_y = pj[..., 0][:, :, None].contiguous(), pj[..., 1][:, :, None].contiguous()
     blocked = torch.zeros(ok.shape, device=p0.device).masked_fill(~ok, float("inf"))[:, :, None]
-    neighbours = (pj_x, pj_y, *rooms_j, blocked)  # each (C, 1, 1, K)
-    own_cell = (ray_x, ray_y, p0_x, p0_y, *rooms0)  # each (C, …): a cell subset indexes them all
 
-    def distances(t: torch.Tensor, bounding: Sequence[torch.Tensor],
-                  cell: Sequence[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-        """Own cell distance (C, V, M) and each `bounding` neighbour's (C, V, M, K') at p0 + t·ray
-        (t: (C, V, M)); blocked neighbours are infinitely far."""
-        r_x, r_y, q_x, q_y, *rooms_own = cell
-        y_x, y_y = q_x + t * r_x, q_y + t * r_y
-        own = cell_distance(y_x - q_x, y_y - q_y, rooms_own, larp, norm)[0]
-        nx, ny, *rooms, block = bounding
-        return own, cell_distance(y_x[..., None] - nx, y_y[..., None] - ny, rooms, larp, norm)[0] + block
+    def margin(t: torch.Tensor) -> torch.Tensor:
+        """Own cell distance minus the nearest neighbour's at p0 + t·ray (t: (C, V, …)); ≤ 0 inside."""
+        y_x, y_y = p0_x + t * ray_x, p0_y + t * ray_y  # (C, V, M)
+        own = cell_distance(y_x - p0_x, y_y - p0_y, rooms0, larp, norm)[0]
+        other = cell_distance(y_x[..., None] - pj_x, y_y[..., None] - pj_y, rooms_j, larp, norm)[0]
+        return own - (other + blocked).amin(-1)
 
-    def margin(t: torch.Tensor, bounding: Sequence[torch.Tensor], cell: Sequence[torch.Tensor]) -> torch.Tensor:
-        """Own cell distance minus the nearest neighbour's at p0 + t·ray; ≤ 0 inside."""
-        own, other = distances(t, bounding, cell)
-        return own - other.amin(-1)
-
-    def refine(lo: torch.Tensor, hi: torch.Tensor, found: torch.Tensor, bounding: Sequence[torch.Tensor],
-               cell: Sequence[torch.Tensor], step: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The border bisected within [lo, hi] (C, V), and after the Newton step from it."""
-        with torch.no_grad():
-            for _ in range(BISECTION_STEPS):
-                mid = 0.5 * (lo + hi)
-                keep = margin(mid[..., None], bounding, cell)[..., 0] <= 0
-                lo, hi = torch.where(keep, mid, lo), torch.where(keep, hi, mid)
-        return lo, implicit_root(lambda t: margin(t[..., None], bounding, cell)[..., 0], lo, found, step)
-
-    with torch.no_grad():  # the march and the choice of neighbours carry no derivative
+    with torch.no_grad():  # the march and bisection only choose; the Newton step carries the derivative
         # march out to the first step outside (the cell may reappear beyond a neighbour, so no plain
-        # bisection over [0, reach]), then bisect that step
+        # bisection over [0, reach]), then bisect that step, against every bounding neighbour (the
+        # few nearest at the step's ends miss one that is nearest only inside the step)
         steps = reach[..., None] * torch.arange(1, MARCH_STEPS + 1, device=p0.device) / MARCH_STEPS
-        own, other = distances(steps, neighbours, own_cell)
-        outside = ~(own <= other.amin(-1))  # a NaN margin counts as outside
+        outside = ~(margin(steps) <= 0)  # a NaN margin counts as outside
         first = torch.where(outside.any(-1), outside.to(torch.int8).argmax(-1), MARCH_STEPS)
-        # the border within the step is mostly one of the neighbours nearest at its ends (t = 0: p0 itself)
-        other = torch.cat([distances(torch.zeros_like(steps[..., :1]), neighbours, own_cell)[1], other], 2)
-        ends = [other.gather(2, end.clamp(max=MARCH_STEPS)[..., None, None].expand(-1, -1, 1, other.shape[-1]))
-                for end in (first, first + 1)]
-        k = min(REFINE_NEIGHBOURS, other.shape[-1])
-        pick = torch.cat([end.topk(k, dim=-1, largest=False).indices for end in ends], -1)  # (C, V, 1, 2k)
-    bounding = [q.expand(-1, count, -1, -1).gather(-1, pick) for q in neighbours]
-    hi = reach * (first + 1).clamp(max=MARCH_STEPS) / MARCH_STEPS
-    lo = reach * first / MARCH_STEPS
-    found, step = first < MARCH_STEPS, reach / 1024
-    bisected, border = refine(lo, hi, found, bounding, own_cell, step)
-    with torch.no_grad():
-        # a neighbour left out can only be nearer (a min over a subset is never below the min over all):
-        # where the margin against every neighbour differs at the points the Newton step measured
-        # (the bisected border and a step either side), that cell's vertices are refined again
-        # against every neighbour
-        probe = bisected[..., None] + step[..., None] * torch.tensor([-1.0, 0.0, 1.0], device=p0.device)
-        narrowed, every = margin(probe, bounding, own_cell), margin(probe, neighbours, own_cell)
-        redo = torch.nonzero((~torch.isclose(narrowed, every, rtol=0, atol=0, equal_nan=True)).any(-1).any(-1))[:, 0]
-    if len(redo):
-        cell = [q[redo] for q in own_cell]
-        _, again = refine(lo[redo], hi[redo], found[redo], [q[redo] for q in neighbours], cell, step[redo])
-        border = border.index_put((redo,), again)
-    radii[rows] = border
+        hi = reach * (first + 1).clamp(max=MARCH_STEPS) / MARCH_STEPS
+        lo = reach * first / MARCH_STEPS
+        for _ in range(BISECTION_STEPS):
+            mid = 0.5 * (lo + hi)
+            keep = margin(mid[..., None])[..., 0] <= 0
+            lo, hi = torch.where(keep, mid, lo), torch.where(keep, hi, mid)
+    found = first < MARCH_STEPS
+    radii[rows] = implicit_root(lambda t: margin(t[..., None])[..., 0], lo, found, reach / 1024)
     return radii
 
 
