@@ -77,23 +77,30 @@ def spectrum_distance(x: Tensor, target: Tensor) -> Tensor:
 def polar_log_spectrum(img: Tensor, angles: int = 8) -> tuple[Tensor, Tensor]:
     """Log10 power of the lightness in radius × angle cells [B, R, A] and which cells hold a frequency [R, A].
 
-    Radii in half-octave bands from 1 cycle per image to the Nyquist radius, so that each scale
-    counts as much as another (the radial spectrum's linear bins give the finest octave half of all
-    its weight, and that is where speckle, sensor noise and JPEG put their power: it rated speckle
-    alone closer to a photo-like brick target than the same bricks rendered differently), and
-    angles over [0°, 180°) (the power spectrum is symmetric), so a pattern turned by 90° moves its
-    power. A cell that no frequency falls in (some angles of the coarsest bands) is left out."""
+    Radii in half-octave bands from 1 cycle per image up to (not including) the Nyquist radius h/2,
+    so that each scale counts as much as another (the radial spectrum's linear bins give the finest
+    octave half of all its weight, and that is where speckle, sensor noise and JPEG put their power);
+    where h/2 is not a power of √2 the last band is the partial one that ends at h/2. Band b holds
+    the integer frequencies with 2^b ≤ fx² + fy² < 2^(b+1), compared exactly as integers, so that
+    (±1, ±1) is in band 1. Angles over [0°, 180°): every frequency is folded onto the upper
+    half-plane (its partner −f carries the same power), so a pattern turned by 90° moves its power
+    and f and −f share a cell. A cell that no frequency falls in (some angles of the coarsest bands)
+    is left out."""
     lum = windowed_lightness(img, "the polar spectrum judge")
     h = lum.shape[-1]
     power = torch.fft.fft2(lum).abs().square() / (h * h)
-    f = torch.fft.fftfreq(h, d=1.0 / h, device=img.device)
+    f = torch.fft.fftfreq(h, d=1.0 / h, device=img.device).round().long()
     fy, fx = f[:, None].expand(h, h), f[None, :].expand(h, h)
-    radius = torch.sqrt(fx**2 + fy**2)
-    bands = int(2 * math.log2(h / 2))                               # [1, h/2) in half octaves
-    band = torch.floor(2 * torch.log2(radius.clamp_min(1e-6))).long()
-    angle = torch.remainder(torch.atan2(fy, fx), math.pi)
-    sector = torch.clamp((angle / math.pi * angles).long(), max=angles - 1)
-    keep = (band >= 0) & (band < bands)
+    r2 = fx**2 + fy**2
+    nyquist2 = (h // 2) ** 2
+    bands = (nyquist2 - 1).bit_length()                             # 2^bands ≥ (h/2)² > 2^(bands-1)
+    edges = 2 ** torch.arange(bands + 1, device=img.device)
+    band = torch.bucketize(r2, edges, right=True) - 1               # 2^band ≤ r² < 2^(band+1)
+    lower = (fy < 0) | ((fy == 0) & (fx < 0))
+    ux, uy = torch.where(lower, -fx, fx), torch.where(lower, -fy, fy)
+    angle = torch.atan2(uy.double(), ux.double())                   # [0, π)
+    sector = torch.clamp(torch.floor(angle / math.pi * angles + 1e-9).long(), max=angles - 1)
+    keep = (r2 >= 1) & (r2 < nyquist2)
     cell = (band * angles + sector)[keep]
     sums = torch.zeros(power.shape[0], bands * angles, dtype=power.dtype, device=img.device)
     sums = sums.scatter_add_(1, cell.expand(power.shape[0], -1), power[:, keep])
@@ -109,6 +116,7 @@ def polar_spectrum_distance(x: Tensor, target: Tensor) -> Tensor:
     a, filled = polar_log_spectrum(x)
     b, _ = polar_log_spectrum(target)
     return (a - b).abs()[:, filled].mean(dim=1)
+
 
 class HeldOutJudge:
     """Gram (style) distance under a backbone the optimiser does not use, at two scales."""

@@ -64,6 +64,24 @@ def test_polar_spectrum_puts_stripes_at_their_band_and_angle():
     assert int(turned[0].masked_fill(~filled, -99).argmax()) == 6 * 8 + 4      # 90°: angle sector 4 of 8
 
 
+def test_polar_spectrum_band_one_holds_the_diagonal_neighbours_of_dc():
+    """(±1, ±1) has r² = 2: band 1 (2 ≤ r² < 4) at 45° and 135°, not band 0 by a rounded √2."""
+    _, filled = polar_log_spectrum(_stripes(8))
+    assert filled[1].tolist() == [False, False, True, False, False, False, True, False]
+    assert filled[0].tolist() == [True, False, False, False, True, False, False, False]
+
+
+@pytest.mark.parametrize("sign, sector", [(1, 2), (-1, 6)])
+def test_polar_spectrum_puts_a_diagonal_stripe_and_its_partner_in_one_sector(sign, sector):
+    """A 45° (135°) stripe at (8, ±8) cycles: f and −f share the sector starting at 45° (135°)."""
+    x = torch.arange(64, dtype=torch.float32)
+    img = (0.5 + 0.4 * torch.sin(2 * math.pi * 8 * (x[None, :] + sign * x[:, None]) / 64)).expand(1, 3, 64, 64)
+    spec, _ = polar_log_spectrum(img)
+    band = spec[0, 7]                                       # r² = 128 = 2⁷
+    assert int(band.argmax()) == sector
+    assert band[sector] - band[sector - 1] > 0.4            # the peak is not split with the sector below
+
+
 def test_polar_spectrum_distance_sees_a_turn_and_a_scale_but_not_a_shift():
     a = _stripes(8)
     assert polar_spectrum_distance(a, a).item() == pytest.approx(0.0, abs=1e-9)
