@@ -10,8 +10,9 @@ makes them), candidates whose order nobody disputes, all at the target's size, f
 - **P**, the same pattern rendered differently: for a photo, the bottom-right quadrant (another
   crop); for a graph, the same sampled parameters with the generators' continuous ones moved by
   σ = 3 % of their range, another graph seed and another `PhotoLook` (light, tilt, noise, JPEG…);
-- **P+S a**: P blended with speckle at opacity a ∈ BLENDS (the speckle's colour is the target's),
-  once with white and once with lightly blurred speckle;
+- **P+S a**: P blended with speckle at opacity a ∈ BLENDS, once with white and once with lightly
+  blurred speckle, then recoloured to the target's RGB mean and covariance as W is (a blend of
+  independent fields has less contrast than either, which a spectral judge would reward for free);
 - **S**: the speckle alone: Gaussian noise (white, or box-blurred by 1 px) whose RGB mean and
   covariance are the target's (so its Lab moments nearly are);
 - **W**, a wrong family: other example graphs' renders and another photo, recoloured to the
@@ -54,7 +55,7 @@ from diffproxy.judge import (HeldOutJudge, colour_delta_e, polar_spectrum_distan
                              windowed_lightness)
 from diffproxy.photolike import PhotoLook, photolike_render, sample_prior
 
-from photos import GRAPH_NAMES, LOOKS, PHOTO_GRAPHS, _photo, graph_path, make_target
+from photos import GRAPH_NAMES, LOOKS, PHOTO_GRAPHS, _photo, graph_path, make_target, target_names
 
 SYNTHETIC = ("red_brick:rot90", "red_brick:plain", "wood_planks:plain", "paving_stones:plain",
              "cobblestone_arcs:plain")
@@ -100,11 +101,11 @@ def _quadrant(name: str, corner: str, res: int, folder: Path) -> torch.Tensor:
     return F.interpolate(crop, size=(res, res), mode="area").clamp(0, 1)
 
 
-def _jittered_graph(graph_name: str, prior_seed: int, rng: np.random.Generator):
-    """The graph with the target's sampled parameters, another seed, and each optimised continuous
-    generator parameter moved by N(0, JITTER × its range)."""
+def _jittered_graph(graph_name: str, prior_seed: int, seed_shift: int, rng: np.random.Generator):
+    """The graph with the target's sampled parameters, its seed moved by `seed_shift`, and each
+    optimised continuous generator parameter moved by N(0, JITTER × its range)."""
     doc = json.loads(graph_path(graph_name).read_text())
-    doc["seed"] = int(doc.get("seed", 0)) + 17
+    doc["seed"] = int(doc.get("seed", 0)) + seed_shift
     graph = graph_from_json(doc, graph_name)
     graph.set_all_modes("real")
     sample_prior(graph, prior_seed)
@@ -128,7 +129,9 @@ def _render(graph_name: str, res: int, seed: int, rot90: int = 0, scale: float =
 
 def candidates(name: str, res: int, folder: Path, seed: int = 0) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """The target and its labelled candidates (see the module's docstring); `seed` shifts every
-    candidate's seeds (the targets stay), for a second draw of the same set."""
+    candidate's seeds (the targets stay), for a second draw of the same set: the speckle, the W
+    renders, and for a graph P's jitter, graph seed, look and render seed. A photo's P and D are
+    fixed crops of it, the same in every draw."""
     kind, _, rest = name.partition(":")
     cands: dict[str, torch.Tensor] = {}
     if kind == "photo":
@@ -139,9 +142,10 @@ def candidates(name: str, res: int, folder: Path, seed: int = 0) -> tuple[torch.
     else:
         family, look_name = rest.split(":")
         k = GRAPH_NAMES.index(family)
-        target = make_target(name, res, folder).image
+        bench = make_target(name, res, folder)
+        target = bench.image
         rot90 = 1 if look_name == "rot90" else 0
-        graph = _jittered_graph(family, 2000 + k, np.random.default_rng(5000 + k + seed))
+        graph = _jittered_graph(family, bench.prior_seed, 17 + 100 * seed, np.random.default_rng(5000 + k + seed))
         look = PhotoLook.random(6000 + 10 * k + LOOKS.index(look_name) + 100 * seed, rot90=rot90)
         cands["P"] = photolike_render(graph, res, look, seed=7000 + k + 100 * seed)
         cands["D half size"] = photolike_render(graph, res, PhotoLook(**{**look.to_json(), "pattern_scale": 0.5}),
@@ -152,9 +156,9 @@ def candidates(name: str, res: int, folder: Path, seed: int = 0) -> tuple[torch.
     if kind == "photo" and family in DIRECTED:
         cands["D turned 90"] = torch.rot90(cands["P"], 1, dims=(-2, -1))
     for blur_px, tag in ((0.0, "white"), (1.0, "blurred")):
-        s = speckle(target, 8000 + len(name) + int(blur_px) + 100 * seed, blur_px)
-        for a in BLENDS:
-            cands[f"P+S {tag} {a:g}"] = (1 - a) * cands["P"] + a * s
+        s = speckle(target, 8000 + 2 * target_names().index(name) + int(blur_px) + 100 * seed, blur_px)
+        for a in BLENDS:      # recoloured: a blend of independent fields has less contrast than either
+            cands[f"P+S {tag} {a:g}"] = match_colour((1 - a) * cands["P"] + a * s, target)
         cands[f"S {tag}"] = s
     for i, other in enumerate(WRONG[family]):
         cands[f"W {other}"] = match_colour(_render(other, res, 9000 + 10 * i + 100 * seed), target)
@@ -249,7 +253,8 @@ def judges() -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--res", type=int, default=128)
-    ap.add_argument("--seed", type=int, default=0, help="another draw of the candidates (the targets stay)")
+    ap.add_argument("--seed", type=int, default=0, help="another draw of the candidates: new speckle and W renders, and for "
+                    "the graphs new P / D (jitter, graph seed, look); the targets and the photos' P / D crops stay")
     ap.add_argument("--targets", nargs="+", default=[f"photo:{p}" for p in PHOTO_GRAPHS] +
                     [f"photolike:{s}" for s in SYNTHETIC])
     ap.add_argument("--out", default="out/judge_validation", help="where the photos are cached")

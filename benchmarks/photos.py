@@ -24,7 +24,8 @@ ordered `benchmarks/judge_validation.py`'s known pairs best; records from before
 and summarise as null) and, for photo-like targets, `ints_exact`; lower is better except
 `ints_exact`. Each run saves the target and every final render at the judge's resolution
 (`OUT/<target>/target.png`, `OUT/<target>/<column>/judge_render.png`); `--rescore OUT` recomputes
-every judge from those files (8-bit, so a record's figures move in the third digit) and prints the
+every image judge from those files (16-bit; runs before that saved 8-bit, so their figures move in
+the third digit; `ints_exact` is carried over from the record, not recomputed) and prints the
 records and summary, so a new judge needs no rerun. `feature`,
 `style`, `colour` are the optimiser's own loss terms at the end, for comparison; `placement` each
 generator node's placement (quarter turn, repeat) at the end.
@@ -106,6 +107,12 @@ class BenchTarget:
     image: torch.Tensor                 # [1, 3, judge_res, judge_res]
     truth: dict | None = None           # generator parameters of a photo-like target
     look: dict | None = None
+    prior_seed: int | None = None       # the artist-prior seed of a photo-like target's parameters
+
+
+def prior_seed(graph_name: str) -> int:
+    """The artist-prior seed of the example graph's photo-like targets (one sample per graph, every look)."""
+    return 2000 + GRAPH_NAMES.index(graph_name)
 
 
 def _photo(name: str, folder: Path) -> Path:
@@ -128,13 +135,14 @@ def make_target(name: str, res: int, folder: Path) -> BenchTarget:
     k = GRAPH_NAMES.index(graph_name)
     graph = load_graph(graph_path(graph_name))
     graph.set_all_modes("real")
-    sample_prior(graph, 2000 + k)
+    seed = prior_seed(graph_name)
+    sample_prior(graph, seed)
     rot90 = 1 if look_name == "rot90" else 0
     scale = (2 if k % 2 == 0 else 0.5) if look_name == "scale" else 1
     look = PhotoLook.random(3000 + 10 * k + LOOKS.index(look_name), rot90=rot90, pattern_scale=scale)
     image = photolike_render(graph, res, look, seed=4000 + k)
     truth = {nid: dict(graph.params(nid)) for nid in graph.generator_nodes()}
-    return BenchTarget(name, graph_name, image, truth, look.to_json())
+    return BenchTarget(name, graph_name, image, truth, look.to_json(), seed)
 
 
 def scaled_preset(preset: OptimizePreset, step_scale: float, overrides: dict) -> OptimizePreset:
@@ -206,7 +214,7 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
     for name in args.targets:
         target = make_target(name, args.judge_res, out / "photos")
         small = F.interpolate(target.image, size=(preset.res, preset.res), mode="area")
-        save_png(out / slug(name) / "target.png", _png(target.image))
+        save_png(out / slug(name) / "target.png", _png(target.image), bits=16)
         for method in args.methods:
             column = label(method, args.colour_weight)
             if (name, column) in done:
@@ -224,7 +232,7 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
                     progress=False, time_budget=ours_seconds if method == "cmaes" else None)
             seconds = time.perf_counter() - t0
             render = final_render(r.graph, args.judge_res)
-            save_png(out / slug(name) / slug(column) / "judge_render.png", _png(render))
+            save_png(out / slug(name) / slug(column) / "judge_render.png", _png(render), bits=16)
             rec = {"target": name, "graph": target.graph, "method": column, "base_method": method,
                    "colour_weight": args.colour_weight, **judge_record(judge, render, target.image),
                    "seconds": seconds, "feature": r.final_loss["feature"], "style": r.final_loss["style"],
@@ -242,9 +250,10 @@ def run_jobs(args: argparse.Namespace) -> list[dict]:
 
 
 def rescore(folder: Path, judge: HeldOutJudge) -> list[dict]:
-    """The records of a run folder with every judge recomputed from the renders it saved
-    (`target.png` and each column's `judge_render.png`, 8-bit), so a new judge needs no rerun;
-    each rescored record says so (`judged_from`: "png")."""
+    """The records of a run folder with every image judge recomputed from the renders it saved
+    (`target.png` and each column's `judge_render.png`: 16-bit, or 8-bit in runs before that), so a
+    new judge needs no rerun; each rescored record says so (`judged_from`: "png"). `ints_exact`
+    compares parameters, not images: it is carried over from the record, not recomputed."""
     log = folder / "records.jsonl"
     if not log.exists():
         raise SystemExit(f"error: --rescore: {log} not found (a photos.py run folder has one)")
@@ -361,7 +370,7 @@ def write_sheet(records: list[dict], root: Path, path: Path, cell: int) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--targets", nargs="+", default=target_names())
+    ap.add_argument("--targets", nargs="+", help="default: every target (see --list)")
     ap.add_argument("--list", action="store_true", help="print the target names and exit")
     ap.add_argument("--preset", default="quick")
     ap.add_argument("--methods", nargs="+", default=["ours", "ours_paper", "match", "grid", "cmaes"])
@@ -385,6 +394,11 @@ def main(argv=None) -> int:
     if args.list:
         print("\n".join(target_names()))
         return 0
+    if args.rescore and (args.keep or args.targets):
+        print("error: --rescore recomputes every record of RUN_DIR: it takes no --keep or --targets (summarise "
+              "a subset with --merge on its --json output)", file=sys.stderr)
+        return 2
+    args.targets = args.targets or target_names()
     unknown = sorted(set(args.targets) - set(target_names()))
     if unknown:
         print(f"error: unknown target(s) {', '.join(unknown)} (see --list)", file=sys.stderr)

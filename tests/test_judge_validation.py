@@ -48,3 +48,24 @@ def test_pairs_are_the_speckle_chains_and_p_against_every_d_and_w():
     assert len(pairs) == 2 * 10 + 1 + 1                     # 5-long chain: 10 ordered pairs, twice
     assert ("speckle", "P+S white 0.25", "S white") in pairs and ("speckle", "P", "P+S blurred 0.75") in pairs
     assert ("scale_orientation", "P", "D half size") in pairs and ("wrong_family", "P", "W paving_stones") in pairs
+
+
+@pytest.fixture(scope="module")
+def brick_and_grass(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("photos")
+    return {name: jv.candidates(name, 32, folder) for name in ("photo:brick", "photo:grass")}
+
+
+def test_blends_of_pattern_and_speckle_have_the_targets_colour(brick_and_grass):
+    """A blend of independent fields has less contrast than either: recoloured, as W is, it keeps the target's."""
+    target, cands = brick_and_grass["photo:brick"]
+    for tag in ("white", "blurred"):
+        for a in jv.BLENDS:
+            de, std_de = colour_delta_e(cands[f"P+S {tag} {a:g}"], target)
+            assert de.item() < 1.0 and std_de.item() < 1.0
+
+
+def test_speckle_differs_between_targets_whose_names_are_as_long(brick_and_grass):
+    (_, a), (_, b) = brick_and_grass["photo:brick"], brick_and_grass["photo:grass"]
+    corr = torch.corrcoef(torch.stack([a["S white"][0, 0].flatten(), b["S white"][0, 0].flatten()]))[0, 1]
+    assert abs(corr.item()) < 0.3

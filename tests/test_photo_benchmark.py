@@ -12,7 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 import photos  # noqa: E402
 
 from diffproxy.images import save_png  # noqa: E402
-from diffproxy.judge import polar_spectrum_distance  # noqa: E402
+from diffproxy.judge import colour_delta_e, polar_spectrum_distance, spectrum_distance  # noqa: E402
 
 
 class _FlatJudge:
@@ -50,6 +50,10 @@ def test_rescore_recomputes_every_judge_from_the_saved_renders(tmp_path):
     render, target = (torch.from_numpy(a).permute(2, 0, 1)[None] for a in load)
     assert rec["structure"] == pytest.approx(float(polar_spectrum_distance(render, target)[0]))
     assert rec["judge"] == pytest.approx(float((render - target).abs().mean()))
+    de, std_de = colour_delta_e(render, target)
+    assert (rec["colour_de"], rec["colour_std_de"]) == pytest.approx((float(de[0]), float(std_de[0])))
+    assert rec["spectrum"] == pytest.approx(float(spectrum_distance(render, target)[0]))
+    assert rec["ints_exact"] is None and rec["seconds"] == 1.0          # carried over from the record
     assert rec["spectrum"] != 0.5 and rec["judged_from"] == "png" and rec["judge_backbone"] == "flat"
 
 
@@ -71,3 +75,17 @@ def test_summary_gives_structure_only_where_every_record_has_it():
     summary = photos.summarize(old)
     assert summary["ours"]["structure"] is None and summary["match"]["structure"] == pytest.approx(0.5)
     assert summary["ours"]["beats_match"]["structure"] is None and summary["ours"]["beats_match"]["judge"] == 0.0
+
+
+def test_rescore_refuses_keep_and_targets(tmp_path, capsys):
+    _run_folder(tmp_path)
+    for extra in (["--keep", "ours_polish"], ["--targets", "photo:brick"]):
+        assert photos.main(["--rescore", str(tmp_path), *extra]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error: --rescore") and "\n" not in err
+
+
+def test_make_target_exposes_the_prior_seed_it_sampled(tmp_path):
+    target = photos.make_target("photolike:wood_planks:plain", 16, tmp_path)
+    assert target.prior_seed == photos.prior_seed("wood_planks")
+    assert photos.make_target("photo:brick", 16, tmp_path).prior_seed is None
