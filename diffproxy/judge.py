@@ -4,9 +4,9 @@ Why: the optimiser's own loss (random-weight VGG features and Grams) is also wha
 benchmark reports, so a method can win by exploiting that loss (speckle that scores well, the wrong
 colour). These judges are held out: colour as CIE76 ΔE of the Lab means and of the Lab standard
 deviations, scale as the distance of radially averaged log power spectra, structure as the distance
-of log power spectra in half-octave radius × angle cells (the one of the candidates that ordered a
-validation set with known answers best, `benchmarks/judge_validation.py`: it does not rate speckle
-over a pattern, or speckle alone, closer than the pattern), texture as a Gram distance under another
+of log power spectra in half-octave radius × angle cells (of the candidates measured, the one that
+ordered a small validation set with known answers best, `benchmarks/judge_validation.py`; chosen on
+that set, so its score there is in-sample), texture as a Gram distance under another
 random VGG (seed 1, max pooling: neither the optimiser's seed nor its pooling), and, for synthetic
 targets, the share of integer parameters found exactly.
 """
