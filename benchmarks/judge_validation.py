@@ -25,9 +25,10 @@ Pairs a judge must order (lower = closer to the target): P < P+S(a) < P+S(a') < 
 for both speckles (the whole chain, 10 pairs each); P < D; P < W. Judges scored: the photo
 benchmark's (`diffproxy/judge.py`: colour ΔE of the Lab means and spreads, the radial log-spectrum
 distance, the held-out Gram judge, and `structure`, the polar log-spectrum distance, kept because it
-ordered these pairs best: chosen on them, so in-sample), for reference the optimiser's own style term, and the candidate structure
-judges that were measured and not kept (defined below: the held-out Gram on the images downsampled
-2× and 4×, lightness autocorrelation maps, orientation histograms of blurred gradients). Prints
+ordered these pairs best: chosen on them, so in-sample), for reference the optimiser's own style
+term, and the candidate structure judges that were measured and not kept (defined below: the
+held-out Gram on the images downsampled 2× and 4×, lightness autocorrelation maps, orientation
+histograms of blurred gradients). Prints
 JSON: per judge the share of pairs ordered right, overall and per kind (speckle /
 scale_orientation / wrong_family), and every candidate's score.
 """
