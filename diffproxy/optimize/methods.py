@@ -273,7 +273,8 @@ def _carry(ctx: RunContext, through_stage2: bool) -> PlannedStage:
         scanned = {(r.placement.rotate, r.placement.repeat): r
                    for r in map(ScannedPlacement.from_json, run.state.get(RESCAN_STATE, []))}
         main = {**search["placement"], "start": "scanned", "loss": run.done("polish")["best_loss"]}
-        kept = (main["loss"], problem.graph.copy())
+        first = problem.graph.generator_nodes()[0]
+        kept = (main["loss"], problem.graph.placement(first), all_params(problem))
         done = {_carry_key(d): d for d in run.state.get(CARRY_STATE, [])}
         finished = [main]
         for k, branch in enumerate(todo, 1):
@@ -293,13 +294,10 @@ def _carry(ctx: RunContext, through_stage2: bool) -> PlannedStage:
                 run.checkpoint(stage2.name).unlink(missing_ok=True)
             finished.append({q: v for q, v in done[key].items() if q != "params"})
             if done[key]["loss"] < kept[0]:
-                set_start(problem, scanned[key[:2]].placement, done[key]["params"])
-                kept = (done[key]["loss"], problem.graph.copy())
-        problem.graph.set_params_from(kept[1])
-        for nid in problem.graph.generator_nodes():
-            problem.graph.set_placement(nid, kept[1].placement(nid))
-        placement = kept[1].placement(kept[1].generator_nodes()[0])
-        return StageSummary(best_loss=kept[0], initial_loss=main["loss"], placement=placement.to_json(),
+                kept = (done[key]["loss"], scanned[key[:2]].placement, done[key]["params"])
+        loss, placement, params = kept
+        set_start(problem, placement, params)
+        return StageSummary(best_loss=loss, initial_loss=main["loss"], placement=placement.to_json(),
                             carried=finished, seconds=time.perf_counter() - t0)
 
     rescan = _hybrid_rescan(problem)
